@@ -1,0 +1,144 @@
+"""Env throughput: steps per second per env x observation x backend, single process.
+
+Usage::
+
+    python benchmarks/throughput.py            # full run, writes results/throughput.{md,json}
+    python benchmarks/throughput.py --quick    # a few seconds, prints only
+
+Each case runs a fixed, seeded action sequence (uniform in [-0.5, 0.5] m, so episodes last a
+realistic number of steps) with automatic resets, pinned to one core, after a warm-up. Reported:
+steps/s including resets, mean episode length, time per step alone and per reset alone.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import json
+import os
+import platform
+import shlex
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import lidar_nav_envs  # noqa: F401
+from lidar_nav_envs.io import write_json, write_text
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@dataclass
+class Case:
+    env_id: str
+    backend: str
+    observation: str
+    steps_per_second: float
+    mean_episode_length: float
+    step_us: float
+    reset_ms: float
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}"
+
+
+def measure(env_id: str, backend: str, observation: str, steps: int) -> Case:
+    env = gym.make(env_id, backend=backend, observation=observation)
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-0.5, 0.5, size=(steps, 2)).astype(np.float32)
+    env.reset(seed=0)
+    for action in actions[: max(20, steps // 10)]:  # warm-up (numba cache, pools)
+        _, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            env.reset()
+    env.reset(seed=1)
+    step_time = reset_time = 0.0
+    episodes = 0
+    start = time.perf_counter()
+    for action in actions:
+        t0 = time.perf_counter()
+        _, _, terminated, truncated, _ = env.step(action)
+        t1 = time.perf_counter()
+        step_time += t1 - t0
+        if terminated or truncated:
+            env.reset()
+            reset_time += time.perf_counter() - t1
+            episodes += 1
+    total = time.perf_counter() - start
+    env.close()
+    return Case(
+        env_id=env_id,
+        backend=backend,
+        observation=observation,
+        steps_per_second=steps / total,
+        mean_episode_length=steps / max(episodes, 1),
+        step_us=step_time / steps * 1e6,
+        reset_ms=reset_time / max(episodes, 1) * 1e3,
+    )
+
+
+def markdown(cases: list[Case], command: str) -> str:
+    lines = [
+        "# Env throughput (single process, one core)",
+        "",
+        f"- date: {dt.date.today().isoformat()}",
+        f"- machine: {machine()}",
+        f"- command: `{command}`",
+        "",
+        "| env | backend | observation | steps/s | mean episode length | step (us) | reset (ms) |",
+        "|---|---|---|---:|---:|---:|---:|",
+    ]
+    for c in cases:
+        lines.append(
+            f"| {c.env_id} | {c.backend} | {c.observation} | {c.steps_per_second:,.0f} | "
+            f"{c.mean_episode_length:.1f} | {c.step_us:,.0f} | {c.reset_ms:.2f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="short run, print only")
+    parser.add_argument("--steps", type=int, default=None, help="steps per case")
+    parser.add_argument("--output", default=str(ROOT / "results" / "throughput"))
+    args = parser.parse_args()
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+    cases = []
+    for env_id in ("SimpleRoom-v0", "ClutteredRoom-v0"):
+        for backend in ("pybullet", "analytic"):
+            default = 300 if backend == "pybullet" else 3000
+            steps = args.steps or (default // 10 if args.quick else default)
+            case = measure(env_id, backend, "scan", steps)
+            print(f"{env_id:18s} {backend:9s} scan  {case.steps_per_second:9,.0f} steps/s  "
+                  f"step {case.step_us:7,.0f} us  reset {case.reset_ms:6.2f} ms", flush=True)
+            cases.append(case)
+    command = "python " + " ".join(shlex.quote(a) for a in [os.path.relpath(__file__, ROOT),
+                                                              *sys.argv[1:]])
+    table = markdown(cases, command)
+    print("\n" + table)
+    if not args.quick:
+        write_text(Path(args.output).with_suffix(".md"), table)
+        write_json(Path(args.output).with_suffix(".json"),
+                   {"date": dt.date.today().isoformat(), "machine": machine(),
+                    "command": command, "cases": [asdict(c) for c in cases]})
+        print(f"written to {args.output}.md and .json")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,263 @@
+"""The shared machinery of the simulated navigation envs (one subclass per room type)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from lidar_nav_envs._validation import coerce_config
+from lidar_nav_envs.geometry import FloatArray, rotate, to_world_frame
+from lidar_nav_envs.rendering import PathSketch, render_top_down
+from lidar_nav_envs.sensor import LidarConfig
+from lidar_nav_envs.sim import LidarBackend, make_backend
+from lidar_nav_envs.task import (
+    ConfigurationSpace,
+    Event,
+    TaskConfig,
+    check_pose,
+    configuration_space,
+    resolve_path,
+    sample_start_pose,
+    target_gap,
+)
+from lidar_nav_envs.worlds.world import World, WorldGenerationError
+
+RESET_OPTIONS = ("room_seed", "world", "robot_pose")
+ROOM_ATTEMPTS = 10
+"""Rooms drawn per reset before giving up when no valid start pose exists in them."""
+
+
+class LidarNavEnv(gym.Env):
+    """Base class: a disc robot with a 2D lidar proposing relative targets in a generated room.
+
+    Subclasses set :attr:`room_type` (a frozen dataclass with ``generate(rng) -> World`` and
+    ``max_extent``) and :attr:`default_goal_in_observation`, and document themselves; the
+    arguments are described in each subclass's docstring.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 5}
+    room_type: ClassVar[type]
+    default_goal_in_observation: ClassVar[bool] = False
+
+    def __init__(
+        self,
+        *,
+        room: Any = None,
+        lidar: LidarConfig | Mapping[str, Any] | None = None,
+        task: TaskConfig | Mapping[str, Any] | None = None,
+        backend: str | LidarBackend = "pybullet",
+        goal_in_observation: bool | None = None,
+        render_mode: str | None = None,
+    ) -> None:
+        self.room = coerce_config(self.room_type, room, "room")
+        self.lidar = coerce_config(LidarConfig, lidar, "lidar")
+        self.task = coerce_config(TaskConfig, task, "task")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be None or one of {self.metadata['render_modes']}, "
+                f"got {render_mode!r}"
+            )
+        self.render_mode = render_mode
+        self.backend = make_backend(backend)
+        if goal_in_observation is None:
+            goal_in_observation = self.default_goal_in_observation
+        if not isinstance(goal_in_observation, bool):
+            raise TypeError(f"goal_in_observation must be a bool, got {goal_in_observation!r}")
+        self.goal_in_observation = goal_in_observation
+
+        limit = self.task.action_limit
+        self.action_space = spaces.Box(-limit, limit, shape=(2,), dtype=np.float32)
+        scan_space = spaces.Box(
+            0.0, self.lidar.max_range, shape=(self.lidar.num_beams,), dtype=np.float32
+        )
+        if goal_in_observation:
+            extent = math.ceil(self.room.max_extent)
+            goal_space = spaces.Box(-extent, extent, shape=(2,), dtype=np.float32)
+            self.observation_space = spaces.Dict({"scan": scan_space, "goal": goal_space})
+        else:
+            self.observation_space = scan_space
+
+        self._mount = np.array([self.lidar.mount_x, self.lidar.mount_y])
+        self._world: World | None = None
+        self._space: ConfigurationSpace | None = None
+        self._pose = np.zeros(3)
+        self._room_seed = -1
+        self._targets_proposed = 0
+        self._episode_over = False
+        self._last_scan: np.ndarray | None = None
+        self._last_path: PathSketch | None = None
+
+    # -- public read-only state ---------------------------------------------------------------
+    @property
+    def world(self) -> World:
+        """The current room (after ``reset``)."""
+        if self._world is None:
+            raise gym.error.ResetNeeded("call reset() first: no room has been generated yet")
+        return self._world
+
+    @property
+    def robot_pose(self) -> FloatArray:
+        """The robot's pose ``(x, y, yaw)`` in the world frame (metres, radians)."""
+        return self._pose.copy()
+
+    # -- gymnasium API ------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = dict(options or {})
+        unknown = sorted(set(options) - set(RESET_OPTIONS))
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {unknown}; known: {list(RESET_OPTIONS)}")
+        if "world" in options and "room_seed" in options:
+            raise ValueError("pass either options['world'] or options['room_seed'], not both")
+
+        for attempt in range(ROOM_ATTEMPTS):
+            world, room_seed = self._next_world(options)
+            try:
+                if options.get("robot_pose") is not None:
+                    pose = check_pose(world, self.task, options["robot_pose"])
+                else:
+                    pose = sample_start_pose(world, self.task, self.np_random)
+                break
+            except WorldGenerationError:
+                if "world" in options or "room_seed" in options or attempt == ROOM_ATTEMPTS - 1:
+                    raise
+        self._world, self._room_seed, self._pose = world, room_seed, pose
+        self._space = configuration_space(world, self.task)
+        self.backend.load(world.obstacles, self._space.primitives)
+        self._targets_proposed = 0
+        self._episode_over = False
+        self._last_path = None
+        return self._observe(), self._info("none", False)
+
+    def _next_world(self, options: dict[str, Any]) -> tuple[World, int]:
+        if "world" in options:
+            world = options["world"]
+            if not isinstance(world, World):
+                raise TypeError(f"options['world'] must be a World, got {type(world).__name__}")
+            extent = math.hypot(*world.size)
+            if self.goal_in_observation and extent > self.room.max_extent:
+                raise ValueError(
+                    f"options['world'] is {extent:.2f} m across, more than this env's goal "
+                    f"observation allows ({self.room.max_extent:.2f} m)"
+                )
+            return world, -1
+        room_seed = options.get("room_seed")
+        if room_seed is None:
+            room_seed = int(self.np_random.integers(0, 2**63 - 1))
+        elif isinstance(room_seed, bool) or not isinstance(room_seed, (int, np.integer)):
+            raise TypeError(f"options['room_seed'] must be an int, got {room_seed!r}")
+        elif room_seed < 0:
+            raise ValueError(f"options['room_seed'] must be non-negative, got {room_seed}")
+        return self.room.generate(np.random.default_rng(int(room_seed))), int(room_seed)
+
+    def step(self, action):
+        if self._world is None or self._space is None:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        if self._episode_over:
+            raise gym.error.ResetNeeded("the episode has ended: call reset() before step()")
+        (tx, ty), clipped = self._check_action(action)
+        x, y, yaw = self._pose
+        cos, sin = math.cos(yaw), math.sin(yaw)
+        start = np.array([x, y])
+        end = np.array([x + cos * tx - sin * ty, y + sin * tx + cos * ty])
+        outcome = resolve_path(self.backend, self._space, start, end, float(self._pose[2]))
+        self._pose = np.array([outcome.stop[0], outcome.stop[1], outcome.heading])
+        self._targets_proposed += 1
+        self._last_path = PathSketch(start, end, outcome.event)
+        task = self.task
+        if outcome.event == "reached":
+            reward = task.reach_reward
+        elif outcome.event == "collision":
+            reward = task.collision_reward
+        else:
+            reward = task.step_reward
+        terminated = outcome.event != "none"
+        truncated = not terminated and self._targets_proposed >= task.max_targets
+        self._episode_over = terminated or truncated
+        return (
+            self._observe(),
+            float(reward),
+            terminated,
+            truncated,
+            self._info(outcome.event, clipped),
+        )
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        world = self.world
+        points = None
+        if self._last_scan is not None:
+            valid = self._last_scan > 0
+            local = self.lidar.beam_directions[valid] * self._last_scan[valid, None]
+            points = to_world_frame(self._pose, local + self._mount)
+        return render_top_down(world, self._pose, self.task.robot_radius, points, self._last_path)
+
+    def close(self) -> None:
+        self.backend.close()
+        super().close()
+
+    # -- helpers --------------------------------------------------------------------------------
+    def _check_action(self, action) -> tuple[tuple[float, float], bool]:
+        raw = np.asarray(action)
+        if raw.dtype.kind not in "iuf":
+            raise ValueError(
+                f"action must be numeric (a float array of shape (2,)), got dtype {raw.dtype}"
+            )
+        if raw.shape != (2,):
+            raise ValueError(
+                f"action must have shape (2,): a target (x forward, y left) in metres in the "
+                f"robot frame; got shape {raw.shape}"
+            )
+        tx, ty = float(raw[0]), float(raw[1])
+        if not (math.isfinite(tx) and math.isfinite(ty)):
+            raise ValueError(f"action must be finite, got {[tx, ty]}")
+        limit = self.task.action_limit
+        cx, cy = min(max(tx, -limit), limit), min(max(ty, -limit), limit)
+        return (cx, cy), (cx != tx or cy != ty)
+
+    def _observe(self):
+        pose = self._pose
+        origin = pose[:2] + rotate(self._mount, pose[2])
+        directions = rotate(self.lidar.beam_directions, pose[2])
+        distances = self.backend.cast_scan(origin, directions, self.lidar.max_range)
+        scan = self.lidar.measure(distances, self.np_random)
+        self._last_scan = scan
+        if not self.goal_in_observation:
+            return scan
+        return {"scan": scan, "goal": self._target_relative().astype(np.float32)}
+
+    def _target_relative(self) -> FloatArray:
+        """The target's centre in the robot frame (metres)."""
+        x, y, yaw = self._pose
+        tx, ty = self.world.target_position
+        cos, sin = math.cos(yaw), math.sin(yaw)
+        dx, dy = tx - x, ty - y
+        return np.array([cos * dx + sin * dy, -sin * dx + cos * dy])
+
+    def _info(self, event: Event, action_clipped: bool) -> dict[str, Any]:
+        world = self.world
+        target = world.target_position
+        gap = target_gap(world, self._pose[:2], self.task.robot_radius)
+        return {
+            "event": event,
+            "is_success": event == "reached",
+            "action_clipped": action_clipped,
+            "robot_pose": self._pose.copy(),
+            "target_position": target,
+            "target_relative": self._target_relative(),
+            "target_gap": float(gap),
+            "targets_proposed": self._targets_proposed,
+            "room_seed": self._room_seed,
+        }
+
+    # -- pickling: backends drop simulator handles; the world description rebuilds them -------
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        if self._world is not None and self._space is not None:
+            self.backend.load(self._world.obstacles, self._space.primitives)

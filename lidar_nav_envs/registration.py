@@ -1,0 +1,64 @@
+"""The registered env ids and their entry points.
+
+Every id is registered twice: plain (``SimpleRoom-v0``) and in the ``LidarNav`` namespace
+(``LidarNav/SimpleRoom-v0``). Entry points are strings naming :class:`EnvFactory` objects, which
+build the env and apply the observation wrapper that ``observation=`` asks for, so that
+``gymnasium.make("SimpleRoom-v0", observation="image")`` and subprocess vector envs work alike.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any, ClassVar
+
+import gymnasium as gym
+
+NAMESPACE = "LidarNav"
+
+ENTRY_POINTS: dict[str, str] = {
+    "SimpleRoom-v0": "lidar_nav_envs.registration:simple_room",
+    "ClutteredRoom-v0": "lidar_nav_envs.registration:cluttered_room",
+}
+"""Env id -> entry point (``module:attribute``)."""
+
+ENV_IDS: tuple[str, ...] = tuple(ENTRY_POINTS)
+
+
+class EnvFactory:
+    """An entry point: ``factory(observation=..., encoder=..., **env_kwargs)`` -> env.
+
+    Args:
+        env_class: ``module:ClassName`` of the env, imported on first use.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 5}
+
+    def __init__(self, env_class: str) -> None:
+        self.env_class = env_class
+
+    def __call__(self, *, observation: str = "scan", encoder: Any = None, **env_kwargs: Any):
+        module_name, class_name = self.env_class.split(":")
+        env_cls = getattr(importlib.import_module(module_name), class_name)
+        env = env_cls(**env_kwargs)
+        from lidar_nav_envs.wrappers import wrap_observation
+
+        try:
+            return wrap_observation(env, observation, encoder=encoder)
+        except Exception:
+            env.close()
+            raise
+
+    def __repr__(self) -> str:
+        return f"EnvFactory({self.env_class!r})"
+
+
+simple_room = EnvFactory("lidar_nav_envs.envs.simple_room:SimpleRoomEnv")
+cluttered_room = EnvFactory("lidar_nav_envs.envs.cluttered_room:ClutteredRoomEnv")
+
+
+def register_envs() -> None:
+    """Register every id (idempotent)."""
+    for env_id, entry_point in ENTRY_POINTS.items():
+        for name in (env_id, f"{NAMESPACE}/{env_id}"):
+            if name not in gym.registry:
+                gym.register(id=name, entry_point=entry_point, disable_env_checker=False)

@@ -1,0 +1,45 @@
+"""Shared test helpers: hand-built worlds and noiseless sensors."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from lidar_nav_envs.envs import SimpleRoomEnv
+from lidar_nav_envs.sensor import LidarConfig
+from lidar_nav_envs.worlds import make_world, rectangular_walls
+
+BACKENDS = ("pybullet", "analytic")
+NOISELESS = LidarConfig(range_noise_std=0.0, dropout_probability=0.0)
+
+
+@pytest.fixture(params=BACKENDS)
+def backend(request) -> str:
+    return request.param
+
+
+def room_world(*, size=(6.0, 4.0), walls=(), boxes=(), circles=((3.0, 2.0, 0.1),), target=0):
+    """A rectangular room ``[0, w] x [0, h]`` with extra walls and poles (target: a pole index)."""
+    bounds = (0.0, 0.0, *size)
+    all_walls = np.concatenate(
+        [rectangular_walls(bounds, 0.1), np.asarray(walls, dtype=float).reshape(-1, 5)]
+    )
+    return make_world(walls=all_walls, boxes=boxes, circles=circles, target=target, bounds=bounds)
+
+
+def env_in(world, pose, backend, **kwargs) -> SimpleRoomEnv:
+    """A noiseless SimpleRoom env reset into ``world`` with the robot at ``pose``."""
+    kwargs.setdefault("lidar", NOISELESS)
+    env = SimpleRoomEnv(backend=backend, **kwargs)
+    env.reset(seed=0, options={"world": world, "robot_pose": pose})
+    return env
+
+
+@pytest.fixture(autouse=True)
+def _quiet_box_warning():
+    # The paper's action box is [-2, 2] m; checkers recommend [-1, 1]. That advice is expected.
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*symmetric and normalized.*")
+        yield

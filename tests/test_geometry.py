@@ -1,0 +1,159 @@
+"""Exact 2D geometry: ray casts, signed distances, inflation, with known answers."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from lidar_nav_envs.geometry import (
+    NO_HIT,
+    Grid,
+    Primitives,
+    clearance,
+    connected_to,
+    inflate,
+    ray_cast,
+    signed_distance_to,
+    signed_distances,
+    to_robot_frame,
+    to_world_frame,
+    within_distance,
+)
+
+SQUARE = np.array([[0.0, 0.0, 1.0, 0.5, 0.0]])  # 2 m x 1 m box at the origin
+ROTATED = np.array([[0.0, 0.0, 0.5, 0.5, math.pi / 4]])
+CIRCLE = np.array([[0.0, 0.0, 0.5]])
+
+
+def cast_one(origin, angle, primitives, max_distance=100.0):
+    d, i = ray_cast(np.array(origin), np.array([[math.cos(angle), math.sin(angle)]]), primitives,
+                    max_distance)
+    return d[0], i[0]
+
+
+def test_ray_hits_box_faces_and_corner():
+    box = Primitives(SQUARE, np.zeros((0, 3)))
+    assert cast_one((-3.0, 0.0), 0.0, box) == pytest.approx((2.0, 0))
+    assert cast_one((0.0, 2.0), -math.pi / 2, box)[0] == pytest.approx(1.5)
+    diamond = Primitives(ROTATED, np.zeros((0, 3)))
+    # A rotated square's vertex points along +x at sqrt(2)/2.
+    assert cast_one((3.0, 0.0), math.pi, diamond)[0] == pytest.approx(3.0 - math.sqrt(0.5))
+
+
+def test_ray_hits_circle_and_misses():
+    circle = Primitives(np.zeros((0, 5)), CIRCLE)
+    assert cast_one((-2.0, 0.0), 0.0, circle) == pytest.approx((1.5, 0))
+    # Tangent offset: y = 0.3 -> chord entry at x = -0.4.
+    assert cast_one((-2.0, 0.3), 0.0, circle)[0] == pytest.approx(2.0 - 0.4)
+    d, i = cast_one((-2.0, 0.6), 0.0, circle)
+    assert d == math.inf and i == NO_HIT
+    d, i = cast_one((-2.0, 0.0), math.pi, circle)  # pointing away
+    assert d == math.inf and i == NO_HIT
+
+
+def test_ray_max_distance_and_inside_start():
+    circle = Primitives(np.zeros((0, 5)), CIRCLE)
+    d, i = cast_one((-2.0, 0.0), 0.0, circle, max_distance=1.4)
+    assert d == math.inf and i == NO_HIT
+    assert cast_one((0.1, 0.0), 0.0, circle) == (0.0, 0)  # starts inside
+    box = Primitives(SQUARE, np.zeros((0, 3)))
+    assert cast_one((0.2, 0.1), 1.0, box) == (0.0, 0)
+
+
+def test_ray_axis_parallel_outside_slab_misses():
+    box = Primitives(SQUARE, np.zeros((0, 3)))
+    d, _ = cast_one((-3.0, 0.6), 0.0, box)  # parallel to the box, just above it
+    assert d == math.inf
+
+
+def test_first_hit_is_nearest_primitive_with_index():
+    prims = Primitives(np.array([[5.0, 0.0, 0.5, 0.5, 0.0]]), np.array([[2.0, 0.0, 0.25]]))
+    d, i = cast_one((0.0, 0.0), 0.0, prims)
+    assert d == pytest.approx(1.75) and i == 1  # circle index follows the boxes
+
+
+def test_signed_distances_box_and_circle():
+    prims = Primitives(SQUARE, CIRCLE + [[5.0, 0.0, 0.0]])
+    sd = signed_distances(np.array([[2.0, 0.0], [0.0, 0.0], [2.0, 1.5], [5.0, 2.0]]), prims)
+    assert sd[0, 0] == pytest.approx(1.0)
+    assert sd[1, 0] == pytest.approx(-0.5)  # inside: distance to the nearest face
+    assert sd[2, 0] == pytest.approx(math.hypot(1.0, 1.0))  # beyond a corner
+    assert sd[3, 1] == pytest.approx(1.5)
+    for k, point in enumerate([[2.0, 0.0], [0.0, 0.0], [2.0, 1.5], [5.0, 2.0]]):
+        for j in range(2):
+            assert signed_distance_to(np.array(point), prims, j) == pytest.approx(sd[k, j])
+    assert clearance(np.array([[2.0, 0.0]]), prims)[0] == pytest.approx(1.0)
+
+
+def test_inflate_is_the_exact_minkowski_sum():
+    rng = np.random.default_rng(0)
+    boxes = np.array([[0.0, 0.0, 1.0, 0.2, 0.3], [3.0, 1.0, 0.4, 0.4, 1.1]])
+    circles = np.array([[-2.0, 2.0, 0.3]])
+    prims = Primitives(boxes, circles)
+    margins = np.array([0.2, 0.1, 0.25])
+    inflated = inflate(prims, margins)
+    points = rng.uniform(-4.0, 5.0, size=(20000, 2))
+    # Inside the inflated set iff within `margin` of the original primitive.
+    sd = signed_distances(points, prims)
+    expected = np.any(sd <= margins[None, :], axis=1)
+    got = clearance(points, inflated.primitives) <= 0.0
+    boundary = np.abs(sd - margins[None, :]).min(axis=1) < 1e-9
+    assert np.array_equal(expected[~boundary], got[~boundary])
+    assert set(inflated.source.tolist()) == {0, 1, 2}
+
+
+def test_inflate_zero_margin_keeps_primitives():
+    prims = Primitives(SQUARE, CIRCLE)
+    inflated = inflate(prims, 0.0)
+    assert inflated.primitives == prims
+
+
+def test_frames_round_trip_and_axes():
+    pose = np.array([1.0, 2.0, math.pi / 2])
+    # Forward (+x robot) is world +y when yaw = 90 deg; left (+y robot) is world -x.
+    assert to_world_frame(pose, [1.0, 0.0]) == pytest.approx([1.0, 3.0])
+    assert to_world_frame(pose, [0.0, 1.0]) == pytest.approx([0.0, 2.0])
+    points = np.random.default_rng(1).normal(size=(10, 2))
+    assert to_robot_frame(pose, to_world_frame(pose, points)) == pytest.approx(points)
+
+
+def test_within_distance_matches_brute_force():
+    prims = Primitives(np.array([[1.0, 1.0, 0.8, 0.1, 0.4]]), np.array([[3.0, 2.0, 0.3]]))
+    grid = Grid.covering((0.0, 0.0, 4.0, 3.0), 0.1)
+    mask = within_distance(grid, prims, 0.25)
+    brute = (clearance(grid.centres(), prims) < 0.25).reshape(grid.nx, grid.ny)
+    assert np.array_equal(mask, brute)
+
+
+def test_connected_to_respects_walls():
+    free = np.ones((5, 7), dtype=bool)
+    free[:, 3] = False  # a full wall splits the grid
+    seeds = np.zeros_like(free)
+    seeds[0, 0] = True
+    region = connected_to(free, seeds)
+    assert region[:, :3].all() and not region[:, 3:].any()
+
+
+def test_compiled_kernel_matches_numpy_reference():
+    pytest.importorskip("numba")
+    from lidar_nav_envs.sensor import LidarConfig
+    from lidar_nav_envs.sim.analytic import AnalyticBackend
+    from lidar_nav_envs.worlds import ClutteredRoomConfig
+
+    directions = LidarConfig().beam_directions
+    compiled, reference = AnalyticBackend(use_numba=True), AnalyticBackend(use_numba=False)
+    rng = np.random.default_rng(0)
+    for seed in range(10):
+        world = ClutteredRoomConfig().generate(np.random.default_rng(seed))
+        space = inflate(world.obstacles, 0.18).primitives
+        for backend in (compiled, reference):
+            backend.load(world.obstacles, space)
+        assert compiled.compiled and not reference.compiled
+        origin = rng.uniform(0.5, 4.5, size=2)
+        a = compiled.cast_scan(origin, directions, 10.0)
+        b = reference.cast_scan(origin, directions, 10.0)
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+        end = origin + rng.uniform(-2, 2, size=2)
+        assert compiled.cast_path(origin, end) == pytest.approx(reference.cast_path(origin, end))
