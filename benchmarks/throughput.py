@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import datetime as dt
-import json
 import os
 import platform
 import shlex
@@ -119,23 +118,42 @@ def main() -> int:
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     cases = []
-    for env_id in ("SimpleRoom-v0", "ClutteredRoom-v0"):
-        for backend in ("pybullet", "analytic"):
-            default = 300 if backend == "pybullet" else 3000
-            steps = args.steps or (default // 10 if args.quick else default)
-            case = measure(env_id, backend, "scan", steps)
-            print(f"{env_id:18s} {backend:9s} scan  {case.steps_per_second:9,.0f} steps/s  "
-                  f"step {case.step_us:7,.0f} us  reset {case.reset_ms:6.2f} ms", flush=True)
-            cases.append(case)
-    command = "python " + " ".join(shlex.quote(a) for a in [os.path.relpath(__file__, ROOT),
-                                                              *sys.argv[1:]])
+    plan = [
+        (env_id, backend, "scan")
+        for env_id in ("SimpleRoom-v0", "ClutteredRoom-v0")
+        for backend in ("pybullet", "analytic")
+    ]
+    plan += [
+        (env_id, "analytic", obs)
+        for env_id in ("SimpleRoom-v0", "ClutteredRoom-v0")
+        for obs in ("ranges", "image")
+    ]
+    for env_id, backend, observation in plan:
+        default = 300 if backend == "pybullet" else 3000
+        steps = args.steps or (default // 10 if args.quick else default)
+        case = measure(env_id, backend, observation, steps)
+        print(
+            f"{env_id:18s} {backend:9s} {observation:6s} {case.steps_per_second:9,.0f} "
+            f"steps/s  step {case.step_us:7,.0f} us  reset {case.reset_ms:6.2f} ms",
+            flush=True,
+        )
+        cases.append(case)
+    command = "python " + " ".join(
+        shlex.quote(a) for a in [os.path.relpath(__file__, ROOT), *sys.argv[1:]]
+    )
     table = markdown(cases, command)
     print("\n" + table)
     if not args.quick:
         write_text(Path(args.output).with_suffix(".md"), table)
-        write_json(Path(args.output).with_suffix(".json"),
-                   {"date": dt.date.today().isoformat(), "machine": machine(),
-                    "command": command, "cases": [asdict(c) for c in cases]})
+        write_json(
+            Path(args.output).with_suffix(".json"),
+            {
+                "date": dt.date.today().isoformat(),
+                "machine": machine(),
+                "command": command,
+                "cases": [asdict(c) for c in cases],
+            },
+        )
         print(f"written to {args.output}.md and .json")
     return 0
 

@@ -22,25 +22,29 @@ def _rollout(args: argparse.Namespace) -> int:
     events: Counter[str] = Counter()
     frames: list[np.ndarray] = []
     for episode in range(args.episodes):
-        obs, info = env.reset(seed=args.seed + episode)
+        _, info = env.reset(seed=args.seed + episode)
         if episode == 0:
             frames.append(env.render())
         done = False
         steps = 0
         while not done:
-            obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+            _obs, _reward, terminated, truncated, info = env.step(env.action_space.sample())
             steps += 1
             done = terminated or truncated
             if episode == 0:
                 frames.append(env.render())
         outcome = info["event"] if terminated else "timeout"
         events[outcome] += 1
-        print(f"episode {episode:3d}: {outcome:9s} after {steps:2d} targets "
-              f"(room {env.unwrapped.world.size[0]:.1f} m x {env.unwrapped.world.size[1]:.1f} m)")
+        print(
+            f"episode {episode:3d}: {outcome:9s} after {steps:2d} targets "
+            f"(room {env.unwrapped.world.size[0]:.1f} m x {env.unwrapped.world.size[1]:.1f} m)"
+        )
     env.close()
     total = sum(events.values())
-    print(f"\nrandom policy on {args.env} ({args.backend}), {total} episodes: "
-          + ", ".join(f"{k} {v / total:.0%}" for k, v in sorted(events.items())))
+    print(
+        f"\nrandom policy on {args.env} ({args.backend}), {total} episodes: "
+        + ", ".join(f"{k} {v / total:.0%}" for k, v in sorted(events.items()))
+    )
     path = write_gif(Path(args.output), frames, fps=2)
     print(f"first episode rendered to {path}")
     return 0

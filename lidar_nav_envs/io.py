@@ -1,4 +1,4 @@
-"""Atomic file writing: a reader never sees a half-written file, a failed write keeps the old one."""
+"""Atomic file writing: readers never see half-written files; a failed write keeps the old one."""
 
 from __future__ import annotations
 
@@ -59,8 +59,14 @@ def write_gif(path: str | os.PathLike, frames: Sequence[np.ndarray], fps: float 
         raise ValueError("write_gif needs at least one frame")
     images = [Image.fromarray(np.asarray(frame, dtype=np.uint8)) for frame in frames]
     buffer = io.BytesIO()
-    images[0].save(buffer, format="GIF", save_all=True, append_images=images[1:],
-                   duration=int(1000 / fps), loop=0)
+    images[0].save(
+        buffer,
+        format="GIF",
+        save_all=True,
+        append_images=images[1:],
+        duration=int(1000 / fps),
+        loop=0,
+    )
     with atomic_write(path) as handle:
         handle.write(buffer.getvalue())
     return Path(path)

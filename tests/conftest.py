@@ -42,4 +42,6 @@ def _quiet_box_warning():
     # The paper's action box is [-2, 2] m; checkers recommend [-1, 1]. That advice is expected.
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*symmetric and normalized.*")
+        # Checking a wrapped env on purpose (the wrappers are what is under test).
+        warnings.filterwarnings("ignore", message=".*different from the unwrapped version.*")
         yield

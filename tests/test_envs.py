@@ -9,12 +9,12 @@ import sys
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import NOISELESS
 from gymnasium.utils.env_checker import check_env as gym_check_env
 from gymnasium.utils.env_checker import data_equivalence
 
 import lidar_nav_envs
 from lidar_nav_envs import ENV_IDS
-from conftest import NOISELESS
 
 ALL_IDS = [*ENV_IDS, *(f"{lidar_nav_envs.NAMESPACE}/{i}" for i in ENV_IDS)]
 
@@ -98,7 +98,7 @@ def test_make_vec(mode):
     obs, _ = envs.reset(seed=0)
     assert obs.shape == (2, 1080)
     for _ in range(10):
-        obs, rewards, terminated, truncated, infos = envs.step(envs.action_space.sample())
+        obs, rewards, _terminated, _truncated, infos = envs.step(envs.action_space.sample())
     assert obs.shape == (2, 1080) and rewards.shape == (2,)
     assert set(infos["event"]) <= {"none", "reached", "collision"}
     envs.close()
@@ -106,7 +106,9 @@ def test_make_vec(mode):
 
 def test_async_vector_env_pybullet_in_subprocesses():
     envs = gym.make_vec(
-        "lidar_nav_envs:SimpleRoom-v0", num_envs=2, vectorization_mode="async",
+        "lidar_nav_envs:SimpleRoom-v0",
+        num_envs=2,
+        vectorization_mode="async",
         vector_kwargs={"context": "spawn"},
     )
     obs, _ = envs.reset(seed=1)
@@ -223,7 +225,7 @@ def test_bad_constructor_arguments_name_the_problem():
         gym.make("SimpleRoom-v0", backend="bullet")
     with pytest.raises(TypeError, match="num_beam"):
         gym.make("SimpleRoom-v0", lidar={"num_beam": 10})
-    with pytest.raises(ValueError, match="LidarConfig.num_beams"):
+    with pytest.raises(ValueError, match=r"LidarConfig\.num_beams"):
         gym.make("SimpleRoom-v0", lidar={"num_beams": 0})
     with pytest.raises(ValueError, match="render_mode"):
         gym.make("SimpleRoom-v0", render_mode="human3d")

@@ -28,8 +28,9 @@ CIRCLE = np.array([[0.0, 0.0, 0.5]])
 
 
 def cast_one(origin, angle, primitives, max_distance=100.0):
-    d, i = ray_cast(np.array(origin), np.array([[math.cos(angle), math.sin(angle)]]), primitives,
-                    max_distance)
+    d, i = ray_cast(
+        np.array(origin), np.array([[math.cos(angle), math.sin(angle)]]), primitives, max_distance
+    )
     return d[0], i[0]
 
 
@@ -75,7 +76,7 @@ def test_first_hit_is_nearest_primitive_with_index():
 
 
 def test_signed_distances_box_and_circle():
-    prims = Primitives(SQUARE, CIRCLE + [[5.0, 0.0, 0.0]])
+    prims = Primitives(SQUARE, np.array([[5.0, 0.0, 0.5]]))
     sd = signed_distances(np.array([[2.0, 0.0], [0.0, 0.0], [2.0, 1.5], [5.0, 2.0]]), prims)
     assert sd[0, 0] == pytest.approx(1.0)
     assert sd[1, 0] == pytest.approx(-0.5)  # inside: distance to the nearest face

@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 import pytest
-
 from conftest import NOISELESS, env_in, room_world
+
 from lidar_nav_envs.geometry import Primitives, ray_cast, rotate
 from lidar_nav_envs.sensor import INVALID_RANGE, LidarConfig
 
@@ -29,8 +29,12 @@ def test_ranges_equal_exact_distances_at_known_beams(backend):
     env = env_in(scan_world(), (1.0, 2.0, 0.0), backend)
     scan = env._observe()
     angles = env.lidar.beam_angles
-    expected = {0.0: 3.0 - 0.1 - 1.0, math.pi / 2: 3.2 - 0.2 * math.sqrt(2) - 2.0,
-                -math.pi / 2: 2.0, -math.pi: 1.0}
+    expected = {
+        0.0: 3.0 - 0.1 - 1.0,
+        math.pi / 2: 3.2 - 0.2 * math.sqrt(2) - 2.0,
+        -math.pi / 2: 2.0,
+        -math.pi: 1.0,
+    }
     for angle, distance in expected.items():
         beam = int(np.argmin(np.abs(angles - angle)))
         assert scan[beam] == pytest.approx(distance, abs=2e-3), angle
@@ -69,8 +73,12 @@ def scan_only_env(world, pose, backend):
     from lidar_nav_envs.envs import ClutteredRoomEnv
 
     # A larger room than SimpleRoom's goal bound allows: use the scan-only cluttered env.
-    env = ClutteredRoomEnv(backend=backend, lidar=NOISELESS, goal_in_observation=False,
-                           room={"size_range": (5.0, 40.0)})
+    env = ClutteredRoomEnv(
+        backend=backend,
+        lidar=NOISELESS,
+        goal_in_observation=False,
+        room={"size_range": (5.0, 40.0)},
+    )
     env.reset(seed=0, options={"world": world, "robot_pose": pose})
     return env
 
@@ -104,8 +112,9 @@ def test_noiseless_measure_is_exact_float32():
 
 
 def test_mounted_sensor_origin_and_yaw(backend):
-    lidar = LidarConfig(num_beams=4, mount_x=0.5, mount_yaw_deg=90.0, range_noise_std=0.0,
-                        dropout_probability=0.0)
+    lidar = LidarConfig(
+        num_beams=4, mount_x=0.5, mount_yaw_deg=90.0, range_noise_std=0.0, dropout_probability=0.0
+    )
     env = env_in(scan_world(), (1.0, 2.0, 0.0), backend, lidar=lidar)
     scan = env._observe()
     # Beams at -180, -90, 0, 90 deg plus the 90 deg mount: -90 (down), 0 (fwd), 90, 180.

@@ -10,7 +10,6 @@ import math
 
 import numpy as np
 import pytest
-
 from conftest import env_in, room_world
 
 R = 0.18
@@ -119,8 +118,9 @@ def test_other_poles_are_obstacles(backend):
 
 
 def test_truncation_after_max_targets(backend):
-    env = env_in(room_world(circles=[(5.5, 3.5, 0.1)]), (2.0, 2.0, 0.0), backend,
-                 task={"max_targets": 3})
+    env = env_in(
+        room_world(circles=[(5.5, 3.5, 0.1)]), (2.0, 2.0, 0.0), backend, task={"max_targets": 3}
+    )
     results = [step(env, (0.1, 0.0)) for _ in range(3)]
     assert [r[2] for r in results] == [False, False, True]
     assert not any(r[1] for r in results)

@@ -40,8 +40,9 @@ def test_cluttered_rooms_follow_the_paper():
         boxes = world.obstacles.num_boxes
         squares += int(np.sum(poles < boxes))
         rounds += int(np.sum(poles >= boxes))
-        sizes = np.concatenate([world.obstacles.boxes[poles[poles < boxes], 2] * 2,
-                                world.obstacles.circles[:, 2] * 2])
+        sizes = np.concatenate(
+            [world.obstacles.boxes[poles[poles < boxes], 2] * 2, world.obstacles.circles[:, 2] * 2]
+        )
         assert sizes.min() >= 0.1 - 1e-9 and sizes.max() <= 0.4 + 1e-9
         # Poles do not overlap each other or walls.
         for p in poles:
@@ -64,8 +65,9 @@ def test_cluttered_poles_prefer_corners_and_clusters():
         for seed in range(60):
             world = cfg.generate(np.random.default_rng(seed))
             for p in np.flatnonzero(~world.is_wall):
-                others = np.delete(signed_distances(world.obstacles.centre(p),
-                                                    world.obstacles)[0], p)
+                others = np.delete(
+                    signed_distances(world.obstacles.centre(p), world.obstacles)[0], p
+                )
                 near += others.min() < 0.5
                 total += 1
         return near / total
@@ -107,7 +109,11 @@ def test_bad_room_configs_name_the_field(config, kwargs, field):
 
 
 def test_impossible_pole_density_fails_clearly():
-    config = ClutteredRoomConfig(size_range=(5.0, 5.0), pole_density_range=(2.0, 2.0),
-                                 pole_diameter_range=(0.4, 0.4), max_attempts=20)
+    config = ClutteredRoomConfig(
+        size_range=(5.0, 5.0),
+        pole_density_range=(2.0, 2.0),
+        pole_diameter_range=(0.4, 0.4),
+        max_attempts=20,
+    )
     with pytest.raises(WorldGenerationError, match="could not place pole"):
         config.generate(np.random.default_rng(0))

@@ -1,21 +1,61 @@
-"""Observation wrappers (importable as ``lidar_nav_envs.wrappers``)."""
+"""Observation wrappers (importable as ``lidar_nav_envs.wrappers``).
+
+| wrapper | observation | Dict key |
+|---|---|---|
+| (none: ``observation="scan"``) | ranges in metres, 0.0 = invalid | ``scan`` |
+| :class:`RawRangesObservation` (``"ranges"``) | ranges / max_range, invalid filled | ``scan`` |
+| :class:`OccupancyImageObservation` (``"image"``) | ``(1, 320, 320)`` uint8 image | ``image`` |
+| :class:`LatentObservation` (``"latent"``) | a frozen encoder's latent | ``latent`` |
+
+Every wrapper takes the env's own scan (or ``Dict(scan, goal)``) observation and passes
+``goal`` through. torch is imported only when an encoder needs it.
+"""
 
 from __future__ import annotations
 
 from typing import Any
 
 import gymnasium as gym
+from lidar_nav_envs.wrappers.latent import (
+    LatentObservation,
+    LatentPipeline,
+    LatentVectorObservation,
+)
+from lidar_nav_envs.wrappers.occupancy_image import OccupancyImageObservation
+from lidar_nav_envs.wrappers.raw_ranges import RawRangesObservation
 
-OBSERVATIONS = ("scan",)
+OBSERVATIONS = ("scan", "ranges", "image", "latent")
 
 
 def wrap_observation(env: gym.Env, observation: str = "scan", *, encoder: Any = None) -> gym.Env:
-    """Wrap ``env`` so that it observes ``observation`` (``"scan"``: the env's own output)."""
+    """Wrap ``env`` to observe ``observation`` (one of :data:`OBSERVATIONS`).
+
+    ``encoder`` is required for (and only used with) ``"latent"``.
+    """
     if observation not in OBSERVATIONS:
         raise ValueError(f"unknown observation {observation!r}; choose one of {OBSERVATIONS}")
+    if observation == "latent":
+        if encoder is None:
+            raise ValueError(
+                "observation='latent' needs encoder=: a bundled name "
+                "(lidar_nav_envs.pretrained.list_models()), 'module:attribute' or an object"
+            )
+        return LatentObservation(env, encoder=encoder)
     if encoder is not None:
-        raise ValueError("encoder= is only used with observation='latent'")
+        raise ValueError(f"encoder= is only used with observation='latent', not {observation!r}")
+    if observation == "ranges":
+        return RawRangesObservation(env)
+    if observation == "image":
+        return OccupancyImageObservation(env)
     return env
 
 
-__all__ = ["OBSERVATIONS", "wrap_observation"]
+__all__ = [
+    "OBSERVATIONS",
+    "LatentObservation",
+    "LatentPipeline",
+    "LatentVectorObservation",
+    "OccupancyImageObservation",
+    "RawRangesObservation",
+    "wrap_observation",
+]

@@ -1,0 +1,148 @@
+"""LatentObservation: a frozen encoder's latent of the scan, for one env or a vector env."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector.utils import batch_space
+from lidar_nav_envs.wrappers._scan import ScanObservationWrapper, env_lidar, split_scan_space
+
+from lidar_nav_envs.encoders import encode_checked, resolve_encoder
+from lidar_nav_envs.preprocessing import OccupancyImageConfig, occupancy_images
+from lidar_nav_envs.sensor import LidarConfig
+
+LatentOutput = Literal["mean", "sample", "mean_std"]
+LATENT_OUTPUTS = ("mean", "sample", "mean_std")
+
+
+class LatentPipeline:
+    """Scans -> encoder input -> latent: the one implementation both wrappers use.
+
+    Args:
+        encoder: a bundled model name, ``"module:attribute"``, a protocol object or a torch
+            module (see :mod:`lidar_nav_envs.encoders`).
+        lidar: the sensor that made the scans.
+        output: ``"mean"`` (the posterior mean, default), ``"sample"`` (mean + std * N(0, 1),
+            drawn from the given generator) or ``"mean_std"`` (both, concatenated).
+    """
+
+    def __init__(self, encoder: Any, lidar: LidarConfig, output: LatentOutput = "mean") -> None:
+        if output not in LATENT_OUTPUTS:
+            raise ValueError(f"output must be one of {LATENT_OUTPUTS}, got {output!r}")
+        self.encoder = resolve_encoder(encoder)
+        self.lidar = lidar
+        self.output = output
+        self.image_config: OccupancyImageConfig | None = None
+        name = type(self.encoder).__name__
+        if self.encoder.input_kind == "image":
+            self.image_config = getattr(self.encoder, "image_config", None) or (
+                OccupancyImageConfig()
+            )
+        else:
+            beams = getattr(self.encoder, "num_beams", None)
+            if beams is not None and beams != lidar.num_beams:
+                raise ValueError(
+                    f"encoder {name} takes scans of {beams} beams but the env's lidar has "
+                    f"{lidar.num_beams}"
+                )
+        k = int(self.encoder.latent_dim)
+        size = 2 * k if output == "mean_std" else k
+        self.space = spaces.Box(-np.inf, np.inf, shape=(size,), dtype=np.float32)
+
+    def inputs(self, scans: np.ndarray) -> np.ndarray:
+        """What the encoder takes, for a batch of scans ``(N, num_beams)``."""
+        if self.image_config is not None:
+            return occupancy_images(scans, self.lidar, self.image_config)
+        return np.asarray(scans, dtype=np.float32)
+
+    def __call__(self, scans: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        mean, std = encode_checked(self.encoder, self.inputs(scans))
+        if self.output == "mean":
+            return mean
+        if self.output == "sample":
+            return mean + std * rng.standard_normal(mean.shape, dtype=np.float32)
+        return np.concatenate([mean, std], axis=1)
+
+
+class LatentObservation(ScanObservationWrapper):
+    """The latent of a frozen encoder instead of the scan.
+
+    The encoder runs in inference mode without gradients; image encoders get the occupancy
+    image the wrapper draws from the scan, range encoders the scan itself.
+
+    Args:
+        env: an env whose observation is a scan (``Box``) or ``Dict(scan=..., ...)``.
+        encoder: a bundled model name (``lidar_nav_envs.pretrained.list_models()``),
+            ``"module:attribute"``, an object following :mod:`lidar_nav_envs.encoders`, or a
+            torch module with that protocol.
+        output: ``"mean"`` (default), ``"sample"`` (drawn from the env's ``np_random``) or
+            ``"mean_std"``.
+        lidar: the sensor (default: the env's ``lidar`` attribute).
+
+    Observation: ``Box(-inf, inf, (k,) or (2k,), float32)``; in a ``Dict`` the key becomes
+    ``"latent"``. For vector envs use :class:`LatentVectorObservation`, which encodes all
+    sub-envs in one batch.
+    """
+
+    output_key = "latent"
+
+    def __init__(
+        self,
+        env: gym.Env,
+        *,
+        encoder: Any,
+        output: LatentOutput = "mean",
+        lidar: LidarConfig | None = None,
+    ) -> None:
+        super().__init__(env)
+        self.pipeline = LatentPipeline(
+            encoder, lidar or env_lidar(env, type(self).__name__), output
+        )
+        self._set_output_space(self.pipeline.space)
+
+    def transform_scans(self, scans: np.ndarray) -> np.ndarray:
+        return self.pipeline(scans, self.np_random)
+
+
+class LatentVectorObservation(gym.vector.VectorObservationWrapper):
+    """:class:`LatentObservation` for a gymnasium vector env: one encoder call per step.
+
+    Args:
+        env: a vector env of scan (or ``Dict(scan=...)``) observations.
+        encoder, output: as :class:`LatentObservation`.
+        lidar: the sensor (default: read from the sub-envs' ``lidar`` attribute).
+    """
+
+    def __init__(
+        self,
+        env: gym.vector.VectorEnv,
+        *,
+        encoder: Any,
+        output: LatentOutput = "mean",
+        lidar: LidarConfig | None = None,
+    ) -> None:
+        super().__init__(env)
+        name = type(self).__name__
+        _, others = split_scan_space(env.single_observation_space, name)
+        self._is_dict = isinstance(env.single_observation_space, spaces.Dict)
+        if lidar is None:
+            try:
+                lidar = env.get_attr("lidar")[0]
+            except AttributeError as error:
+                raise TypeError(f"{name}: the sub-envs have no `lidar`; pass lidar=") from error
+        self.pipeline = LatentPipeline(encoder, lidar, output)
+        if self._is_dict:
+            self.single_observation_space = spaces.Dict({"latent": self.pipeline.space, **others})
+        else:
+            self.single_observation_space = self.pipeline.space
+        self.observation_space = batch_space(self.single_observation_space, env.num_envs)
+
+    def observations(self, observations: Any) -> Any:
+        if not self._is_dict:
+            return self.pipeline(observations, self.np_random)
+        out = {k: v for k, v in observations.items() if k != "scan"}
+        out["latent"] = self.pipeline(observations["scan"], self.np_random)
+        return out

@@ -1,0 +1,47 @@
+"""OccupancyImageObservation: the paper's local binary occupancy image."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from lidar_nav_envs.wrappers._scan import ScanObservationWrapper, env_lidar
+
+from lidar_nav_envs.preprocessing import OccupancyImageConfig, occupancy_images
+from lidar_nav_envs.sensor import LidarConfig
+
+
+class OccupancyImageObservation(ScanObservationWrapper):
+    """The scan drawn into an egocentric occupancy image (see :mod:`lidar_nav_envs.preprocessing`).
+
+    Args:
+        env: an env whose observation is a scan (``Box``) or ``Dict(scan=..., ...)``.
+        config: image size, extent and range (default: the paper's 320 x 320 px over
+            20 m x 20 m, 6.25 cm per pixel, 10 m range).
+        lidar: the sensor (default: the env's ``lidar`` attribute).
+
+    Observation: ``Box(0, 255, (1, size, size), uint8)``, channel-first, 255 = occupied, robot at
+    the centre facing up (row 0), its left towards column 0: what stable-baselines3's
+    ``CnnPolicy`` takes as it is. In a ``Dict`` the key becomes ``"image"``.
+    """
+
+    output_key = "image"
+
+    def __init__(
+        self,
+        env: gym.Env,
+        *,
+        config: OccupancyImageConfig | None = None,
+        lidar: LidarConfig | None = None,
+    ) -> None:
+        super().__init__(env)
+        self.config = config or OccupancyImageConfig()
+        if not isinstance(self.config, OccupancyImageConfig):
+            raise TypeError(f"config must be an OccupancyImageConfig, got {type(config).__name__}")
+        self.lidar = lidar or env_lidar(env, type(self).__name__)
+        size = self.config.size
+        self._set_output_space(spaces.Box(0, 255, shape=(1, size, size), dtype=np.uint8))
+
+    def transform_scans(self, scans: np.ndarray) -> np.ndarray:
+        images = occupancy_images(scans, self.lidar, self.config)
+        return (images.view(np.uint8) * np.uint8(255))[:, None]
