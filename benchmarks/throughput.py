@@ -90,6 +90,55 @@ def measure(env_id: str, backend: str, observation: str, steps: int) -> Case:
     )
 
 
+def raytest_alone_us(env_id: str, repeats: int) -> float:
+    """Median time of the bare ``rayTestBatch`` call for one scan in the env's pybullet scene."""
+    from lidar_nav_envs.geometry import rotate
+    from lidar_nav_envs.sim.pybullet_backend import RAY_HEIGHT
+
+    env = gym.make(env_id, backend="pybullet").unwrapped
+    env.reset(seed=1)
+    scene = env.backend._scene
+    x, y, yaw = env.robot_pose
+    directions = rotate(env.lidar.beam_directions, yaw)
+    starts = np.column_stack(
+        [
+            np.full(len(directions), x),
+            np.full(len(directions), y),
+            np.full(len(directions), RAY_HEIGHT),
+        ]
+    )
+    ends = starts.copy()
+    ends[:, :2] += directions * env.lidar.max_range
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        scene.client.rayTestBatch(starts, ends, numThreads=scene.num_threads)
+        times.append(time.perf_counter() - t0)
+    env.close()
+    return float(np.median(times) * 1e6)
+
+
+def ratios(cases: list[Case], raytest: dict[str, float]) -> list[str]:
+    by = {(c.env_id, c.backend, c.observation): c for c in cases}
+    lines = ["", "| ratio | value | goal |", "|---|---:|---|"]
+    for env_id in ("SimpleRoom-v0", "ClutteredRoom-v0"):
+        fast, slow = by[(env_id, "analytic", "scan")], by[(env_id, "pybullet", "scan")]
+        lines.append(
+            f"| {env_id}: analytic / pybullet steps/s | "
+            f"{fast.steps_per_second / slow.steps_per_second:.1f}x | >= 10x |"
+        )
+        lines.append(
+            f"| {env_id}: pybullet step / bare rayTestBatch | "
+            f"{slow.step_us / raytest[env_id]:.2f} | <= 1.3 |"
+        )
+        image = by[(env_id, "analytic", "image")]
+        lines.append(
+            f"| {env_id}: image step / scan step (analytic) | "
+            f"{image.step_us / fast.step_us:.2f} | <= 1.10 |"
+        )
+    return lines
+
+
 def markdown(cases: list[Case], command: str) -> str:
     lines = [
         "# Env throughput (single process, one core)",
@@ -141,7 +190,17 @@ def main() -> int:
     command = "python " + " ".join(
         shlex.quote(a) for a in [os.path.relpath(__file__, ROOT), *sys.argv[1:]]
     )
-    table = markdown(cases, command)
+    raytest = {
+        env_id: raytest_alone_us(env_id, 50 if args.quick else 300)
+        for env_id in ("SimpleRoom-v0", "ClutteredRoom-v0")
+    }
+    table = markdown(cases, command) + "\n".join(ratios(cases, raytest)) + "\n"
+    table += (
+        "".join(
+            f"\nBare rayTestBatch, {k}: {v:,.0f} us per 1080-beam scan." for k, v in raytest.items()
+        )
+        + "\n"
+    )
     print("\n" + table)
     if not args.quick:
         write_text(Path(args.output).with_suffix(".md"), table)

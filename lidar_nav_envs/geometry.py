@@ -38,6 +38,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from lidar_nav_envs._optional import compiled_kernels
+
 NO_HIT = -1
 """Primitive index reported for a ray that hits nothing within its maximum distance."""
 
@@ -188,10 +190,18 @@ def signed_distances(points: ArrayLike, primitives: Primitives) -> FloatArray:
 
 def clearance(points: ArrayLike, primitives: Primitives) -> FloatArray:
     """Signed distance from each point to the nearest primitive, shape ``(P,)``; ``inf`` if none."""
-    sd = signed_distances(points, primitives)
-    if sd.shape[1] == 0:
-        return np.full(sd.shape[0], np.inf)
-    return sd.min(axis=1)
+    return clearance_arrays(points, primitives.boxes, primitives.circles)
+
+
+def clearance_arrays(points: ArrayLike, boxes: FloatArray, circles: FloatArray) -> FloatArray:
+    """:func:`clearance` on raw ``(N, 5)`` box and ``(M, 3)`` circle arrays (unchecked)."""
+    pts = np.atleast_2d(np.asarray(points, dtype=np.float64))
+    out = np.full(pts.shape[0], np.inf)
+    if len(boxes):
+        out = np.minimum(out, _box_signed_distances(pts, boxes).min(axis=1))
+    if len(circles):
+        out = np.minimum(out, _circle_signed_distances(pts, circles).min(axis=1))
+    return out
 
 
 def signed_distance_to(point: FloatArray, primitives: Primitives, index: int) -> float:
@@ -243,9 +253,25 @@ def within_distance(grid: Grid, primitives: Primitives, distance: float) -> NDAr
     """``(nx, ny)`` mask of cells whose centre lies within ``distance`` of any primitive.
 
     Each primitive only visits the cells of its own bounding window, so the cost grows with the
-    primitives' areas rather than with cells x primitives.
+    primitives' areas rather than with cells x primitives (compiled with numba where installed;
+    the two agree up to rounding for centres exactly at ``distance``).
     """
     mask = np.zeros((grid.nx, grid.ny), dtype=bool)
+    kernels = compiled_kernels()
+    if kernels is not None:
+        boxes = primitives.boxes
+        kernels.mark_within(
+            grid.x_min,
+            grid.y_min,
+            grid.cell,
+            boxes,
+            np.cos(boxes[:, 4]),
+            np.sin(boxes[:, 4]),
+            primitives.circles,
+            float(distance),
+            mask,
+        )
+        return mask
     h = grid.cell
     for index in range(len(primitives)):
         if index < primitives.num_boxes:

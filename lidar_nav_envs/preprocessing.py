@@ -51,6 +51,7 @@ from functools import lru_cache
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from lidar_nav_envs._optional import compiled_kernels
 from lidar_nav_envs._validation import check_integer, check_number
 from lidar_nav_envs.sensor import LidarConfig
 
@@ -60,6 +61,7 @@ BoolArray = NDArray[np.bool_]
 __all__ = [
     "DEFAULT_IMAGE_CONFIG",
     "INVALID_FILLS",
+    "ImageDrawer",
     "OccupancyImageConfig",
     "fill_invalid_ranges",
     "occupancy_image_of_sensors",
@@ -214,8 +216,9 @@ def occupancy_images(
         lidar: the sensor that took the scan: beam angles (robot frame, mount yaw included) and
             mounting offset ``(mount_x, mount_y)``.
         config: the image geometry (size, extent, max_range).
-        out: optional bool array of shape ``ranges.shape[:-1] + (size, size)``; the end points
-            are OR-ed into it (nothing is cleared) and it is returned. This is how several
+        out: optional bool or uint8 array of shape ``ranges.shape[:-1] + (size, size)``; the
+            end points are set in it (True, or 255 for uint8; nothing is cleared) and it is
+            returned. This is how several
             sensors (any beam counts, fields of view and mounting poses) draw into one image.
 
     Returns:
@@ -226,7 +229,7 @@ def occupancy_images(
     Raises:
         ValueError: ``ranges`` does not have ``lidar.num_beams`` beams, or ``out`` has the wrong
             shape.
-        TypeError: ``ranges`` is not numeric, or ``out`` is not a bool numpy array.
+        TypeError: ``ranges`` is not numeric, or ``out`` is not a bool or uint8 numpy array.
     """
     r = _as_ranges(ranges, lidar)
     size = config.size
@@ -234,16 +237,54 @@ def occupancy_images(
     if out is None:
         out = np.zeros(shape, dtype=np.bool_)
     else:
-        if not isinstance(out, np.ndarray) or out.dtype != np.bool_:
+        if not isinstance(out, np.ndarray) or out.dtype not in (np.bool_, np.uint8):
             got = f"dtype {out.dtype}" if isinstance(out, np.ndarray) else type(out).__name__
-            raise TypeError(f"out must be a numpy bool array, got {got}")
+            raise TypeError(f"out must be a numpy bool or uint8 array, got {got}")
         if out.shape != shape:
             raise ValueError(
                 f"out has shape {out.shape}, but ranges of shape {r.shape} need {shape}"
             )
     scans = r.reshape(-1, lidar.num_beams)
-    num_scans = scans.shape[0]
+    target = out[None] if out.ndim == 2 else out if out.ndim == 3 else None
+    drawer = ImageDrawer(lidar, config)
+    if target is not None:
+        drawer(scans, target)
+    else:
+        _draw_with_numpy(scans, lidar, config, out)
+    return out
 
+
+class ImageDrawer:
+    """The pixel step of :func:`occupancy_images` for one sensor and image config, prepared once.
+
+    ``drawer(scans, out)`` sets the pixels of ``scans`` ``(N, num_beams)`` (float, metres) in
+    ``out`` ``(N, size, size)`` (bool or uint8: True or 255) without re-checking its arguments:
+    the hot-path form that wrappers call every step. Compiled with numba where installed.
+    """
+
+    def __init__(self, lidar: LidarConfig, config: OccupancyImageConfig = DEFAULT_IMAGE_CONFIG):
+        self.lidar = lidar
+        self.config = config
+        self._tables = _pixel_tables(lidar, config)
+        self._kernels = compiled_kernels()
+
+    def __call__(self, scans: np.ndarray, out: np.ndarray) -> np.ndarray:
+        if self._kernels is None:
+            _draw_with_numpy(scans, self.lidar, self.config, out)
+            return out
+        value = out.dtype.type(True if out.dtype == np.bool_ else 255)
+        self._kernels.draw_pixels(
+            scans, *self._tables, float(self.config.max_range), self.config.size, out, value
+        )
+        return out
+
+
+def _draw_with_numpy(
+    scans: NDArray[np.floating], lidar: LidarConfig, config: OccupancyImageConfig, out: np.ndarray
+) -> None:
+    """The reference pixel step (the compiled ``draw_pixels`` mirrors it exactly)."""
+    size = config.size
+    num_scans = scans.shape[0]
     valid = scans > 0.0  # False for NaN
     valid &= scans <= config.max_range  # False for NaN and +inf
     pixels = _affine_end_points(np.where(valid, scans, 0.0), *_pixel_tables(lidar, config))
@@ -260,11 +301,11 @@ def occupancy_images(
     flat *= size
     flat += pixels[1]
     index = flat.ravel().take(np.flatnonzero(valid)).astype(np.intp)
+    occupied = True if out.dtype == np.bool_ else 255
     if out.flags.c_contiguous:
-        out.reshape(-1)[index] = True
+        out.reshape(-1)[index] = occupied
     else:
-        out.flat[index] = True
-    return out
+        out.flat[index] = occupied
 
 
 def occupancy_image_of_sensors(
@@ -325,6 +366,11 @@ def fill_invalid_ranges(
         return np.where(valid, scans, np.float32(0.0)).reshape(r.shape)
     if fill == "max_range":
         return np.where(valid, scans, np.float32(lidar.max_range)).reshape(r.shape)
+    kernels = compiled_kernels()
+    if kernels is not None:
+        out = np.empty_like(scans)
+        kernels.fill_interpolate(scans, np.float32(lidar.max_range), lidar.full_circle, out)
+        return out.reshape(r.shape)
     beams = lidar.num_beams
     index = np.arange(beams)
     before = np.maximum.accumulate(np.where(valid, index, -1), axis=1)

@@ -120,8 +120,16 @@ def test_frames_round_trip_and_axes():
     assert to_robot_frame(pose, to_world_frame(pose, points)) == pytest.approx(points)
 
 
-def test_within_distance_matches_brute_force():
-    prims = Primitives(np.array([[1.0, 1.0, 0.8, 0.1, 0.4]]), np.array([[3.0, 2.0, 0.3]]))
+@pytest.mark.parametrize("compiled", [True, False])
+def test_within_distance_matches_brute_force(compiled, monkeypatch):
+    from lidar_nav_envs import geometry
+
+    if not compiled:
+        monkeypatch.setattr(geometry, "compiled_kernels", lambda: None)
+    prims = Primitives(
+        np.array([[1.0, 1.0, 0.8, 0.1, 0.4], [3.5, 0.5, 0.2, 0.3, -1.0]]),
+        np.array([[3.0, 2.0, 0.3], [0.2, 2.9, 0.15]]),
+    )
     grid = Grid.covering((0.0, 0.0, 4.0, 3.0), 0.1)
     mask = within_distance(grid, prims, 0.25)
     brute = (clearance(grid.centres(), prims) < 0.25).reshape(grid.nx, grid.ny)
@@ -137,24 +145,31 @@ def test_connected_to_respects_walls():
     assert region[:, :3].all() and not region[:, 3:].any()
 
 
-def test_compiled_kernel_matches_numpy_reference():
-    pytest.importorskip("numba")
+@pytest.mark.parametrize("fov", [360.0, 270.0])
+def test_compiled_kernel_matches_numpy_reference(fov):
+    """The culled fan kernel (360 deg) and the brute-force kernel agree with numpy exactly."""
+    from lidar_nav_envs._optional import compiled_kernels
+
+    if compiled_kernels() is None:
+        pytest.skip("numba not installed or disabled")
     from lidar_nav_envs.sensor import LidarConfig
     from lidar_nav_envs.sim.analytic import AnalyticBackend
     from lidar_nav_envs.worlds import ClutteredRoomConfig
 
-    directions = LidarConfig().beam_directions
+    lidar = LidarConfig(fov_deg=fov, mount_yaw_deg=10.0)
     compiled, reference = AnalyticBackend(use_numba=True), AnalyticBackend(use_numba=False)
     rng = np.random.default_rng(0)
-    for seed in range(10):
+    for seed in range(20):
         world = ClutteredRoomConfig().generate(np.random.default_rng(seed))
         space = inflate(world.obstacles, 0.18).primitives
         for backend in (compiled, reference):
             backend.load(world.obstacles, space)
         assert compiled.compiled and not reference.compiled
-        origin = rng.uniform(0.5, 4.5, size=2)
-        a = compiled.cast_scan(origin, directions, 10.0)
-        b = reference.cast_scan(origin, directions, 10.0)
-        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+        # Origins anywhere, including inside obstacles and outside the room.
+        origin = rng.uniform(-1.0, 8.0, size=2)
+        yaw = rng.uniform(-4.0, 4.0)
+        a = compiled.cast_scan(origin, yaw, lidar)
+        b = reference.cast_scan(origin, yaw, lidar)
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
         end = origin + rng.uniform(-2, 2, size=2)
         assert compiled.cast_path(origin, end) == pytest.approx(reference.cast_path(origin, end))

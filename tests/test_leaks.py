@@ -8,6 +8,7 @@ import resource
 import numpy as np
 
 from lidar_nav_envs.envs import ClutteredRoomEnv, SimpleRoomEnv
+from lidar_nav_envs.sim.pybullet_backend import PyBulletBackend
 
 
 def rss_mb() -> float:
@@ -27,20 +28,28 @@ def test_thousand_reset_step_cycles_do_not_grow():
             counts.append(env.backend.stats["bodies"])
             memory.append(rss_mb())
     # SimpleRoom uses a handful of shape keys (two tile lengths, two widths, three radii): the
-    # pools fill early and then stay put; nothing is created per reset.
-    assert counts[-1] == counts[1] and counts[-1] <= 100
+    # pools stay small and almost nothing is created per reset (a rarely used tile length may
+    # be dropped after KEEP_ONE_OFF_LOADS loads and made again later).
+    assert max(counts) <= 100
+    assert env.backend.stats["shapes_created"] <= 200  # ~40 per client, plus re-creations
     assert env.backend.stats["rebuilds"] == 0
     assert memory[-1] - memory[0] < 10
     env.close()
 
 
 def test_cluttered_rooms_keep_body_count_bounded():
-    env = ClutteredRoomEnv()
+    """Random pole sizes bring new shapes every room: their bodies are dropped when stale."""
+    from lidar_nav_envs.sim.pybullet_backend import KEEP_ONE_OFF_LOADS
+
+    env = ClutteredRoomEnv(backend=PyBulletBackend(max_shapes=2000))
     env.reset(seed=0)
-    limit = env.backend.max_bodies * 2  # two clients
-    for _ in range(150):
+    counts = []
+    for _ in range(300):
         env.reset()
-        assert env.backend.stats["bodies"] <= limit
+        counts.append(env.backend.stats["bodies"])
+    per_room = max(counts[:5])
+    assert max(counts) <= per_room * (KEEP_ONE_OFF_LOADS + 2)
+    assert env.backend.stats["rebuilds"] >= 1  # 300 rooms x ~60 new shapes > 2000
     env.close()
 
 

@@ -317,7 +317,14 @@ def test_bad_out_is_rejected():
     with pytest.raises(ValueError, match=r"\(2, 320, 320\)"):
         occupancy_images(np.ones((2, 4)), FOUR, out=np.zeros((320, 320), dtype=bool))
     with pytest.raises(TypeError, match="uint8"):
-        occupancy_images(np.ones(4), FOUR, out=np.zeros((320, 320), dtype=np.uint8))
+        occupancy_images(np.ones(4), FOUR, out=np.zeros((320, 320), dtype=np.float32))
+
+
+def test_uint8_out_gets_255():
+    ranges = np.array([2.0, 0.0, 0.0, 0.0])  # the first beam points backwards (-pi)
+    image = occupancy_images(ranges, FOUR, out=np.zeros((320, 320), dtype=np.uint8))
+    assert image.dtype == np.uint8 and set(np.unique(image)) == {0, 255}
+    np.testing.assert_array_equal(image == 255, occupancy_images(ranges, FOUR))
 
 
 def test_batched_equals_unbatched_stacked():
@@ -396,7 +403,11 @@ def test_module_imports_only_numpy_and_the_core():
     }
     imported |= {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
     internal = {name for name in imported if name and name.startswith("lidar_nav_envs")}
-    assert internal == {"lidar_nav_envs._validation", "lidar_nav_envs.sensor"}
+    assert internal == {
+        "lidar_nav_envs._optional",
+        "lidar_nav_envs._validation",
+        "lidar_nav_envs.sensor",
+    }
     assert not {"torch", "pybullet"} & {name.split(".")[0] for name in imported if name}
 
 
@@ -409,3 +420,35 @@ def test_import_pulls_in_neither_torch_nor_pybullet():
         [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=60
     )
     assert result.stdout.strip() == "[]"
+
+
+def test_compiled_drawing_equals_numpy_reference():
+    pytest.importorskip("numba")
+    from lidar_nav_envs.preprocessing import _draw_with_numpy
+
+    sensor = lidar(1080)
+    rng = np.random.default_rng(5)
+    scans = rng.uniform(-1.0, 11.0, size=(6, 1080)).astype(np.float32)
+    scans[rng.random(scans.shape) < 0.05] = np.nan
+    compiled = occupancy_images(scans, sensor)  # numba is installed: the compiled path
+    reference = np.zeros_like(compiled)
+    _draw_with_numpy(scans, sensor, OccupancyImageConfig(), reference)
+    np.testing.assert_array_equal(compiled, reference)
+
+
+@pytest.mark.parametrize("fov", [360.0, 180.0])
+def test_compiled_fill_equals_numpy_reference(fov, monkeypatch):
+    pytest.importorskip("numba")
+    from lidar_nav_envs import preprocessing as module
+
+    sensor = LidarConfig(num_beams=200, fov_deg=fov)
+    rng = np.random.default_rng(9)
+    scans = rng.uniform(0.1, 9.0, size=(30, 200)).astype(np.float32)
+    scans[rng.random(scans.shape) < 0.4] = 0.0
+    scans[3] = 0.0  # no valid beam at all
+    scans[4, :-1] = 0.0  # a single valid beam at the end (wraps around for 360 deg)
+    scans[5, rng.random(200) < 0.1] = np.nan
+    compiled = module.fill_invalid_ranges(scans, sensor)
+    monkeypatch.setattr(module, "compiled_kernels", lambda: None)
+    reference = module.fill_invalid_ranges(scans, sensor)
+    np.testing.assert_array_equal(compiled, reference)

@@ -7,7 +7,7 @@ import numpy as np
 from gymnasium import spaces
 from lidar_nav_envs.wrappers._scan import ScanObservationWrapper, env_lidar
 
-from lidar_nav_envs.preprocessing import OccupancyImageConfig, occupancy_images
+from lidar_nav_envs.preprocessing import ImageDrawer, OccupancyImageConfig
 from lidar_nav_envs.sensor import LidarConfig
 
 
@@ -40,8 +40,13 @@ class OccupancyImageObservation(ScanObservationWrapper):
             raise TypeError(f"config must be an OccupancyImageConfig, got {type(config).__name__}")
         self.lidar = lidar or env_lidar(env, type(self).__name__)
         size = self.config.size
+        self._draw = ImageDrawer(self.lidar, self.config)
         self._set_output_space(spaces.Box(0, 255, shape=(1, size, size), dtype=np.uint8))
 
     def transform_scans(self, scans: np.ndarray) -> np.ndarray:
-        images = occupancy_images(scans, self.lidar, self.config)
-        return (images.view(np.uint8) * np.uint8(255))[:, None]
+        if scans.shape[1:] != (self.lidar.num_beams,):
+            raise ValueError(f"expected scans of {self.lidar.num_beams} beams, got {scans.shape}")
+        size = self.config.size
+        images = np.zeros((len(scans), 1, size, size), dtype=np.uint8)
+        self._draw(scans, images[:, 0])
+        return images

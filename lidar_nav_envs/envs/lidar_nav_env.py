@@ -224,8 +224,7 @@ class LidarNavEnv(gym.Env):
     def _observe(self):
         pose = self._pose
         origin = pose[:2] + rotate(self._mount, pose[2])
-        directions = rotate(self.lidar.beam_directions, pose[2])
-        distances = self.backend.cast_scan(origin, directions, self.lidar.max_range)
+        distances = self.backend.cast_scan(origin, float(pose[2]), self.lidar)
         scan = self.lidar.measure(distances, self.np_random)
         self._last_scan = scan
         if not self.goal_in_observation:

@@ -1,30 +1,26 @@
 """The analytic backend: exact 2D ray casting against the world description, no simulator.
 
-Compiled with numba where it is installed (the ``[fast]`` extra); otherwise the pure-numpy
+Compiled with numba where it is installed (the ``[fast]`` extra): a full-circle scan then tests
+each primitive only against the beams inside its angular span. Without numba the pure-numpy
 :func:`lidar_nav_envs.geometry.ray_cast` gives the same results, more slowly.
 """
 
 from __future__ import annotations
 
 import importlib.util
+import os
+from types import ModuleType
 
 import numpy as np
 
-from lidar_nav_envs.geometry import NO_HIT, FloatArray, Primitives, ray_cast
+from lidar_nav_envs._optional import DISABLE_NUMBA_VARIABLE, compiled_kernels
+from lidar_nav_envs.geometry import NO_HIT, FloatArray, Primitives, ray_cast, rotate
+from lidar_nav_envs.sensor import LidarConfig
 from lidar_nav_envs.sim.base import segment_direction
 
 
-def _load_kernels():
-    try:
-        from lidar_nav_envs.sim import _kernels
-    except ImportError:
-        return None
-    _kernels.warm_up()
-    return _kernels
-
-
-class _CompiledPrimitives:
-    """Primitives laid out for the compiled kernel (yaw cosines and sines precomputed)."""
+class _Layout:
+    """Primitives laid out for the compiled kernels (yaw cosines and sines precomputed)."""
 
     def __init__(self, primitives: Primitives) -> None:
         self.primitives = primitives
@@ -33,13 +29,17 @@ class _CompiledPrimitives:
         self.box_sin = np.sin(self.boxes[:, 4])
         self.circles = np.ascontiguousarray(primitives.circles)
 
+    def args(self) -> tuple[np.ndarray, ...]:
+        return self.boxes, self.box_cos, self.box_sin, self.circles
+
 
 class AnalyticBackend:
     """Exact ray casts in the world description.
 
     Args:
-        use_numba: ``None`` (default) compiles with numba where it is installed; ``False`` forces
-            the numpy implementation; ``True`` requires numba.
+        use_numba: ``None`` (default) compiles with numba where it is installed (and
+            ``LIDAR_NAV_NO_NUMBA`` is unset); ``False`` forces the numpy implementation; ``True``
+            requires numba.
     """
 
     name = "analytic"
@@ -47,18 +47,20 @@ class AnalyticBackend:
     def __init__(self, *, use_numba: bool | None = None) -> None:
         if use_numba not in (None, True, False):
             raise TypeError(f"use_numba must be None, True or False, got {use_numba!r}")
-        if use_numba is True and importlib.util.find_spec("numba") is None:
+        if use_numba is True and (
+            importlib.util.find_spec("numba") is None or os.environ.get(DISABLE_NUMBA_VARIABLE)
+        ):
             raise ImportError(
                 "AnalyticBackend(use_numba=True) needs numba: pip install 'lidar-nav-envs[fast]'"
             )
         self.use_numba = use_numba
-        self._kernels = None  # compiled (or loaded from numba's cache) on the first load()
+        self._kernels: ModuleType | None = None  # resolved on the first load()
         self._kernels_resolved = False
-        self._scene: _CompiledPrimitives | None = None
-        self._space: _CompiledPrimitives | None = None
-        self._path_direction = np.zeros((1, 2))
-        self._path_distance = np.zeros(1)
-        self._path_index = np.zeros(1, dtype=np.int64)
+        self._scene: _Layout | None = None
+        self._space: _Layout | None = None
+        self._ray = np.zeros((1, 2))
+        self._ray_distance = np.zeros(1)
+        self._ray_index = np.zeros(1, dtype=np.int64)
 
     @property
     def compiled(self) -> bool:
@@ -78,47 +80,64 @@ class AnalyticBackend:
 
     def load(self, scene: Primitives, configuration_space: Primitives) -> None:
         if not self._kernels_resolved:
-            self._kernels = _load_kernels() if self.use_numba is not False else None
+            self._kernels = compiled_kernels() if self.use_numba is not False else None
             self._kernels_resolved = True
-        self._scene = _CompiledPrimitives(scene)
-        self._space = _CompiledPrimitives(configuration_space)
+        self._scene = _Layout(scene)
+        self._space = _Layout(configuration_space)
 
-    def _cast(
-        self, target: _CompiledPrimitives | None, origin, directions, max_distance, out_d, out_i
-    ) -> None:
-        if target is None:
+    def _loaded(self) -> tuple[_Layout, _Layout]:
+        if self._scene is None or self._space is None:
             raise RuntimeError("the backend has no world loaded: call load() (env.reset()) first")
-        if self._kernels is None:
-            out_d[:], out_i[:] = ray_cast(origin, directions, target.primitives, max_distance)
-            return
-        self._kernels.cast_rays(
-            float(origin[0]),
-            float(origin[1]),
-            directions,
-            target.boxes,
-            target.box_cos,
-            target.box_sin,
-            target.circles,
-            float(max_distance),
-            out_d,
-            out_i,
-        )
+        return self._scene, self._space
 
-    def cast_scan(self, origin: FloatArray, directions: FloatArray, max_range: float) -> FloatArray:
-        directions = np.ascontiguousarray(directions, dtype=np.float64)
-        distances = np.empty(directions.shape[0])
-        indices = np.empty(directions.shape[0], dtype=np.int64)
-        self._cast(self._scene, origin, directions, max_range, distances, indices)
+    def cast_scan(self, origin: FloatArray, yaw: float, lidar: LidarConfig) -> FloatArray:
+        scene, _ = self._loaded()
+        if self._kernels is None:
+            directions = rotate(lidar.beam_directions, yaw)
+            return ray_cast(origin, directions, scene.primitives, lidar.max_range)[0]
+        distances = np.empty(lidar.num_beams)
+        indices = np.empty(lidar.num_beams, dtype=np.int64)
+        x, y = float(origin[0]), float(origin[1])
+        if lidar.full_circle:
+            first = lidar.angle_min + np.radians(lidar.mount_yaw_deg)
+            self._kernels.cast_fan(
+                x,
+                y,
+                yaw,
+                lidar.beam_directions,
+                first,
+                lidar.angle_increment,
+                *scene.args(),
+                lidar.max_range,
+                distances,
+                indices,
+            )
+        else:
+            directions = rotate(lidar.beam_directions, yaw)
+            self._kernels.cast_rays(
+                x, y, directions, *scene.args(), lidar.max_range, distances, indices
+            )
         return distances
 
     def cast_path(self, start: FloatArray, end: FloatArray) -> tuple[float, int]:
+        _, space = self._loaded()
         direction, length = segment_direction(start, end)
-        self._path_direction[0] = direction
-        self._cast(
-            self._space, start, self._path_direction, length, self._path_distance, self._path_index
-        )
-        index = int(self._path_index[0])
-        return (float(self._path_distance[0]), index) if index != NO_HIT else (np.inf, NO_HIT)
+        if self._kernels is None:
+            distance, index = ray_cast(start, direction[None, :], space.primitives, length)
+            distance, index = float(distance[0]), int(index[0])
+        else:
+            self._ray[0] = direction
+            self._kernels.cast_rays(
+                float(start[0]),
+                float(start[1]),
+                self._ray,
+                *space.args(),
+                length,
+                self._ray_distance,
+                self._ray_index,
+            )
+            distance, index = float(self._ray_distance[0]), int(self._ray_index[0])
+        return (distance, index) if index != NO_HIT else (np.inf, NO_HIT)
 
     def close(self) -> None:
         self._scene = None

@@ -8,6 +8,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from lidar_nav_envs.geometry import FloatArray, Primitives
+from lidar_nav_envs.sensor import LidarConfig
 
 
 @runtime_checkable
@@ -27,9 +28,11 @@ class LidarBackend(Protocol):
         """Replace the loaded world (called on every reset)."""
         ...
 
-    def cast_scan(self, origin: FloatArray, directions: FloatArray, max_range: float) -> FloatArray:
-        """Distance (metres) from ``origin`` along each unit direction ``(B, 2)`` to the first
-        scene hit; ``inf`` where nothing is hit within ``max_range``."""
+    def cast_scan(self, origin: FloatArray, yaw: float, lidar: LidarConfig) -> FloatArray:
+        """One scan: distance (metres) from the sensor at ``origin`` (world frame) along each of
+        ``lidar``'s beams, turned by the robot's yaw ``yaw`` (the mounting yaw is part of the
+        beam angles), to the first scene hit; ``inf`` where nothing is hit within
+        ``lidar.max_range``."""
         ...
 
     def cast_path(self, start: FloatArray, end: FloatArray) -> tuple[float, int]:

@@ -12,9 +12,11 @@ pybullet 3.2). A box is split along its long axis into at most two overlapping *
 length comes from a fixed ladder (0.125 m, 0.25 m, ... doubling), so walls of random length reuse
 the same few shapes; their union is exactly the box. Circles reuse shapes of equal radius. On
 reset, pooled bodies are moved into place (``resetBasePositionAndOrientation``, about 1 us) and
-unused ones are parked far below the ray plane. Shapes of new dimensions are created on demand;
-once a client holds more than ``max_bodies`` bodies it is reset once and rebuilt, which bounds
-its memory.
+unused ones are parked far below the ray plane. Shapes of new dimensions (e.g. the random pole
+sizes of cluttered rooms) are created on demand. Shapes that recur stay pooled; the bodies of a
+shape used in one load only are removed ``KEEP_ONE_OFF_LOADS`` loads later (so parked bodies do
+not slow the ray tests down), and once a client has created ``max_shapes`` shapes it is reset
+and rebuilt, which frees them.
 
 Precision: pybullet's ray test has about 1 mm tolerance, so a ray grazing an edge can hit or miss
 where exact geometry says otherwise, and a ray that starts within about 1 mm outside a body may
@@ -32,12 +34,15 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from lidar_nav_envs.geometry import NO_HIT, FloatArray, Primitives
+from lidar_nav_envs.geometry import NO_HIT, FloatArray, Primitives, rotate
+from lidar_nav_envs.sensor import LidarConfig
 from lidar_nav_envs.sim.base import segment_direction
 
 BODY_HEIGHT = 1.0
 RAY_HEIGHT = 0.5
 PARKING_Z = -10.0
+KEEP_ONE_OFF_LOADS = 4
+"""Loads after which the bodies of a shape used in a single load are removed from a client."""
 MAX_RAYS_PER_BATCH = 16384
 TILE_LADDER = tuple(0.125 * 2**k for k in range(10))
 """Tile lengths (metres) that boxes are split into: 0.125 m to 64 m."""
@@ -97,19 +102,23 @@ def box_tiles(box: FloatArray) -> list[tuple[float, float, float, float, float]]
 class _PooledWorld:
     """One DIRECT pybullet client holding primitives as pooled static bodies."""
 
-    def __init__(self, num_threads: int, max_bodies: int) -> None:
+    def __init__(self, num_threads: int, max_shapes: int) -> None:
         pybullet, bullet_client = _pybullet()
         self._p = pybullet
         with _quiet_stdout():
             self.client = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
         self.num_threads = num_threads
-        self.max_bodies = max_bodies
+        self.max_shapes = max_shapes
         self.shapes_created = 0
         self.rebuilds = 0
         self._clear()
 
     def _clear(self) -> None:
         self._pool: dict[tuple, list[int]] = {}
+        self._last_used: dict[tuple, int] = {}
+        self._loads_used: dict[tuple, int] = {}
+        self._loads = 0
+        self._shapes_since_rebuild = 0
         self._owner = np.full(0, NO_HIT, dtype=np.int64)  # body id -> primitive index
         self._active: list[int] = []
 
@@ -124,6 +133,7 @@ class _PooledWorld:
                 p.GEOM_BOX, halfExtents=[key[1] / 2, key[2] / 2, BODY_HEIGHT / 2]
             )
         self.shapes_created += 1
+        self._shapes_since_rebuild += 1
         body = self.client.createMultiBody(0, shape, -1, [0.0, 0.0, PARKING_Z])
         if body >= len(self._owner):
             self._owner = np.concatenate(
@@ -151,10 +161,11 @@ class _PooledWorld:
 
     def load(self, primitives: Primitives) -> None:
         pieces = self._pieces(primitives)
-        if self.num_bodies + len(pieces) > self.max_bodies:
+        if self._shapes_since_rebuild + len(pieces) > self.max_shapes:
             self.client.resetSimulation()
             self.rebuilds += 1
             self._clear()
+        self._loads += 1
         reset_pose = self.client.resetBasePositionAndOrientation
         used: dict[tuple, int] = {}
         placed: list[int] = []
@@ -165,6 +176,9 @@ class _PooledWorld:
                 bodies.append(self._new_body(key))
             body = bodies[n]
             used[key] = n + 1
+            if self._last_used.get(key) != self._loads:
+                self._last_used[key] = self._loads
+                self._loads_used[key] = self._loads_used.get(key, 0) + 1
             half = yaw / 2
             reset_pose(body, [x, y, BODY_HEIGHT / 2], [0.0, 0.0, math.sin(half), math.cos(half)])
             self._owner[body] = index
@@ -175,6 +189,14 @@ class _PooledWorld:
                 reset_pose(body, [0.0, 0.0, PARKING_Z], [0.0, 0.0, 0.0, 1.0])
                 self._owner[body] = NO_HIT
         self._active = placed
+        oldest = self._loads - KEEP_ONE_OFF_LOADS
+        stale = [
+            k for k, last in self._last_used.items() if last < oldest and self._loads_used[k] == 1
+        ]
+        for key in stale:
+            for body in self._pool.pop(key):
+                self.client.removeBody(body)
+            del self._last_used[key], self._loads_used[key]
 
     def cast(
         self, origin: FloatArray, directions: FloatArray, max_distance: float
@@ -193,8 +215,9 @@ class _PooledWorld:
             results = self.client.rayTestBatch(
                 starts[first:last], ends[first:last], numThreads=self.num_threads
             )
-            bodies[first:last] = [hit[0] for hit in results]
-            fractions[first:last] = [hit[2] for hit in results]
+            count = last - first
+            bodies[first:last] = np.fromiter((hit[0] for hit in results), np.int64, count)
+            fractions[first:last] = np.fromiter((hit[2] for hit in results), np.float64, count)
         hit = bodies >= 0
         distances = np.where(hit, fractions * max_distance, np.inf)
         indices = np.where(hit, self._owner[np.where(hit, bodies, 0)], NO_HIT)
@@ -211,19 +234,19 @@ class PyBulletBackend:
     Args:
         num_threads: threads for ``rayTestBatch`` (1 suits vector envs with one process per
             env; 0 lets pybullet use all cores).
-        max_bodies: bodies per client before it is reset and rebuilt (bounds memory when rooms
-            keep bringing shapes of new dimensions).
+        max_shapes: collision shapes a client may create before it is reset and rebuilt
+            (bounds memory when rooms keep bringing shapes of new dimensions).
     """
 
     name = "pybullet"
 
-    def __init__(self, *, num_threads: int = 1, max_bodies: int = 4096) -> None:
+    def __init__(self, *, num_threads: int = 1, max_shapes: int = 4096) -> None:
         if not isinstance(num_threads, int) or num_threads < 0:
             raise ValueError(f"num_threads must be a non-negative integer, got {num_threads!r}")
-        if not isinstance(max_bodies, int) or max_bodies < 64:
-            raise ValueError(f"max_bodies must be an integer >= 64, got {max_bodies!r}")
+        if not isinstance(max_shapes, int) or max_shapes < 256:
+            raise ValueError(f"max_shapes must be an integer >= 256, got {max_shapes!r}")
         self.num_threads = num_threads
-        self.max_bodies = max_bodies
+        self.max_shapes = max_shapes
         self._scene: _PooledWorld | None = None
         self._space: _PooledWorld | None = None
 
@@ -231,15 +254,15 @@ class PyBulletBackend:
         """Pickle the settings only: the owner reloads the world after unpickling."""
         return {
             "num_threads": self.num_threads,
-            "max_bodies": self.max_bodies,
+            "max_shapes": self.max_shapes,
             "_scene": None,
             "_space": None,
         }
 
     def load(self, scene: Primitives, configuration_space: Primitives) -> None:
         if self._scene is None or self._space is None:
-            self._scene = _PooledWorld(self.num_threads, self.max_bodies)
-            self._space = _PooledWorld(self.num_threads, self.max_bodies)
+            self._scene = _PooledWorld(self.num_threads, self.max_shapes)
+            self._space = _PooledWorld(self.num_threads, self.max_shapes)
         self._scene.load(scene)
         self._space.load(configuration_space)
 
@@ -248,9 +271,9 @@ class PyBulletBackend:
             raise RuntimeError("the backend has no world loaded: call load() (env.reset()) first")
         return self._scene, self._space
 
-    def cast_scan(self, origin: FloatArray, directions: FloatArray, max_range: float) -> FloatArray:
+    def cast_scan(self, origin: FloatArray, yaw: float, lidar: LidarConfig) -> FloatArray:
         scene, _ = self._loaded()
-        return scene.cast(origin, directions, max_range)[0]
+        return scene.cast(origin, rotate(lidar.beam_directions, yaw), lidar.max_range)[0]
 
     def cast_path(self, start: FloatArray, end: FloatArray) -> tuple[float, int]:
         _, space = self._loaded()

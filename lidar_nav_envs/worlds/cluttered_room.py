@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lidar_nav_envs._validation import check_integer, check_interval, check_number
-from lidar_nav_envs.geometry import Primitives, clearance
+from lidar_nav_envs.geometry import clearance_arrays
 from lidar_nav_envs.worlds.world import World, WorldGenerationError, make_world, rectangular_walls
 
 
@@ -157,17 +157,18 @@ class ClutteredRoomConfig:
             square = rng.random() < self.square_pole_fraction
             half = diameter / 2
             bounding = half * np.sqrt(2.0) if square else half
-            obstacles = Primitives(
-                np.concatenate([walls, np.array(placed_boxes).reshape(-1, 5)]),
-                np.array(placed_circles).reshape(-1, 3),
-            )
+            boxes = np.concatenate([walls, np.array(placed_boxes).reshape(-1, 5)])
+            circles = np.array(placed_circles).reshape(-1, 3)
             for _attempt in range(self.max_attempts):
                 centre = self._propose_centre(rng, bounds, bounding, corners, placed)
                 inside = (
                     bounding <= centre[0] <= width - bounding
                     and bounding <= centre[1] <= depth - bounding
                 )
-                if inside and clearance(centre, obstacles)[0] >= bounding + self.min_gap:
+                if (
+                    inside
+                    and clearance_arrays(centre, boxes, circles)[0] >= bounding + self.min_gap
+                ):
                     break
             else:
                 raise WorldGenerationError(

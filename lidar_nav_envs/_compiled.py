@@ -1,0 +1,325 @@
+"""Optional numba kernels (the ``[fast]`` extra); each mirrors a pure-numpy reference.
+
+- :func:`cast_rays` and :func:`cast_fan` mirror :func:`lidar_nav_envs.geometry.ray_cast`
+  (same arithmetic per ray and primitive, ties to the lower primitive index);
+- :func:`draw_pixels` mirrors the pixel step of
+  :func:`lidar_nav_envs.preprocessing.occupancy_images`;
+- :func:`mark_within` mirrors :func:`lidar_nav_envs.geometry.within_distance`;
+- :func:`fill_interpolate` mirrors :func:`lidar_nav_envs.preprocessing.fill_invalid_ranges`.
+
+Importing this module imports numba; callers import it lazily and fall back to numpy.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _slab(origin, direction, half):
+    """Interval of t where ``|origin + t * direction| <= half``; empty (inf, -inf) if none."""
+    if direction != 0.0:
+        inverse = 1.0 / direction
+        t_a = (-half - origin) * inverse
+        t_b = (half - origin) * inverse
+        return min(t_a, t_b), max(t_a, t_b)
+    if abs(origin) <= half:
+        return -math.inf, math.inf
+    return math.inf, -math.inf
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _hit_box(ox, oy, dx, dy, boxes, box_cos, box_sin, j):
+    c = box_cos[j]
+    s = box_sin[j]
+    rel_x = ox - boxes[j, 0]
+    rel_y = oy - boxes[j, 1]
+    low_x, high_x = _slab(rel_x * c + rel_y * s, dx * c + dy * s, boxes[j, 2])
+    low_y, high_y = _slab(-rel_x * s + rel_y * c, -dx * s + dy * c, boxes[j, 3])
+    t_enter = max(low_x, low_y)
+    t_exit = min(high_x, high_y)
+    if t_exit >= t_enter and t_exit >= 0.0:
+        return max(t_enter, 0.0)
+    return math.inf
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _hit_circle(ox, oy, dx, dy, circles, j):
+    rel_x = ox - circles[j, 0]
+    rel_y = oy - circles[j, 1]
+    b = rel_x * dx + rel_y * dy
+    c = rel_x * rel_x + rel_y * rel_y - circles[j, 2] * circles[j, 2]
+    disc = b * b - c
+    if disc < 0.0:
+        return math.inf
+    root = math.sqrt(disc)
+    if -b + root < 0.0:
+        return math.inf
+    return max(-b - root, 0.0)
+
+
+@numba.njit(cache=True, nogil=True)
+def _finish(out_d, out_i, max_distance):
+    for k in range(out_d.shape[0]):
+        if out_d[k] > max_distance:
+            out_d[k] = math.inf
+            out_i[k] = -1
+
+
+@numba.njit(cache=True, nogil=True)
+def cast_rays(ox, oy, directions, boxes, box_cos, box_sin, circles, max_distance, out_d, out_i):
+    """First hit of each ray ``(ox, oy) + t * directions[k]`` (world frame), brute force.
+
+    ``boxes`` is ``(N, 5)`` as in :mod:`lidar_nav_envs.geometry` with precomputed ``box_cos``
+    and ``box_sin`` of the yaw; misses give ``inf`` and ``-1``.
+    """
+    num_boxes = boxes.shape[0]
+    for k in range(directions.shape[0]):
+        dx = directions[k, 0]
+        dy = directions[k, 1]
+        best = math.inf
+        best_index = -1
+        for j in range(num_boxes):
+            t = _hit_box(ox, oy, dx, dy, boxes, box_cos, box_sin, j)
+            if t < best:
+                best = t
+                best_index = j
+        for j in range(circles.shape[0]):
+            t = _hit_circle(ox, oy, dx, dy, circles, j)
+            if t < best:
+                best = t
+                best_index = num_boxes + j
+        out_d[k] = best
+        out_i[k] = best_index
+    _finish(out_d, out_i, max_distance)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _wrap(angle):
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@numba.njit(cache=True, nogil=True)
+def cast_fan(
+    ox,
+    oy,
+    yaw,
+    beam_directions,
+    first_angle,
+    increment,
+    boxes,
+    box_cos,
+    box_sin,
+    circles,
+    max_distance,
+    out_d,
+    out_i,
+):
+    """:func:`cast_rays` for a full-circle fan of evenly spaced beams, with angular culling.
+
+    Beam ``k`` points at world angle ``yaw + first_angle + k * increment`` (``increment`` =
+    2 pi / B); ``beam_directions`` holds the beams' unit vectors in the robot frame. Each
+    primitive is tested only against the beams within its angular span (plus one beam each
+    side); per ray and primitive the arithmetic is :func:`cast_rays`'s, so results are equal.
+    """
+    num_beams = beam_directions.shape[0]
+    num_boxes = boxes.shape[0]
+    c = math.cos(yaw)
+    s = math.sin(yaw)
+    world = np.empty((num_beams, 2))
+    for k in range(num_beams):
+        bx = beam_directions[k, 0]
+        by = beam_directions[k, 1]
+        world[k, 0] = bx * c - by * s
+        world[k, 1] = bx * s + by * c
+        out_d[k] = math.inf
+        out_i[k] = -1
+    phi0 = yaw + first_angle
+    for j in range(num_boxes + circles.shape[0]):
+        everywhere = False
+        if j < num_boxes:
+            cx, cy = boxes[j, 0], boxes[j, 1]
+            bc, bs = box_cos[j], box_sin[j]
+            lx = (ox - cx) * bc + (oy - cy) * bs
+            ly = -(ox - cx) * bs + (oy - cy) * bc
+            qx = abs(lx) - boxes[j, 2]
+            qy = abs(ly) - boxes[j, 3]
+            if qx <= 0.0 and qy <= 0.0:
+                everywhere = True
+            elif math.hypot(max(qx, 0.0), max(qy, 0.0)) > max_distance:
+                continue
+            centre = math.atan2(cy - oy, cx - ox)
+            low = math.inf
+            high = -math.inf
+            for sx in (-1.0, 1.0):
+                for sy in (-1.0, 1.0):
+                    px = cx + sx * boxes[j, 2] * bc - sy * boxes[j, 3] * bs
+                    py = cy + sx * boxes[j, 2] * bs + sy * boxes[j, 3] * bc
+                    rel = _wrap(math.atan2(py - oy, px - ox) - centre)
+                    low = min(low, rel)
+                    high = max(high, rel)
+        else:
+            m = j - num_boxes
+            cx, cy, radius = circles[m, 0], circles[m, 1], circles[m, 2]
+            distance = math.hypot(cx - ox, cy - oy)
+            if distance <= radius:
+                everywhere = True
+            elif distance - radius > max_distance:
+                continue
+            centre = math.atan2(cy - oy, cx - ox)
+            half = math.asin(min(1.0, radius / distance)) if not everywhere else math.pi
+            low = -half
+            high = half
+        if everywhere or high - low >= math.pi:
+            first, last = 0, num_beams - 1
+        else:
+            start = _wrap(centre + low - phi0)
+            first = math.floor(start / increment) - 1
+            last = math.ceil((start + high - low) / increment) + 1
+            if last - first + 1 > num_beams:
+                first, last = 0, num_beams - 1
+        for step in range(first, last + 1):
+            k = step % num_beams
+            if j < num_boxes:
+                t = _hit_box(ox, oy, world[k, 0], world[k, 1], boxes, box_cos, box_sin, j)
+            else:
+                t = _hit_circle(ox, oy, world[k, 0], world[k, 1], circles, j - num_boxes)
+            if t < out_d[k]:
+                out_d[k] = t
+                out_i[k] = j
+    _finish(out_d, out_i, max_distance)
+
+
+@numba.njit(cache=True, nogil=True)
+def draw_pixels(scans, coef, offset, max_range, size, out, value):
+    """Set ``out[n, row, col] = value`` for every valid beam end point of ``scans`` ``(N, B)``.
+
+    ``coef`` ``(2, 1, B)`` and ``offset`` ``(2, 1, 1)`` map a range to fractional ``(row, col)``
+    exactly as :func:`lidar_nav_envs.preprocessing.occupancy_images` does; ``out`` is
+    ``(N, size, size)``.
+    """
+    for n in range(scans.shape[0]):
+        for k in range(scans.shape[1]):
+            r = np.float64(scans[n, k])
+            if not (r > 0.0 and r <= max_range):
+                continue
+            row = math.floor(r * coef[0, 0, k] + offset[0, 0, 0])
+            col = math.floor(r * coef[1, 0, k] + offset[1, 0, 0])
+            if 0 <= row < size and 0 <= col < size:
+                out[n, int(row), int(col)] = value
+
+
+@numba.njit(cache=True, nogil=True)
+def fill_interpolate(scans, max_range, circular, out):
+    """Invalid beams of float32 ``scans`` ``(N, B)`` -> mean of the nearest valid neighbours.
+
+    Mirrors ``fill_invalid_ranges(..., fill="interpolate")`` in float32, step for step.
+    """
+    beams = scans.shape[1]
+    before = np.empty(beams, dtype=np.int64)
+    for n in range(scans.shape[0]):
+        first = -1
+        last = -1
+        for k in range(beams):
+            x = scans[n, k]
+            if x > 0.0 and x <= max_range:
+                if first < 0:
+                    first = k
+                last = k
+        if first < 0:
+            for k in range(beams):
+                out[n, k] = max_range
+            continue
+        previous = last if circular else -1
+        for k in range(beams):
+            x = scans[n, k]
+            if x > 0.0 and x <= max_range:
+                previous = k
+            before[k] = previous
+        following = first if circular else beams
+        for k in range(beams - 1, -1, -1):
+            x = scans[n, k]
+            if x > 0.0 and x <= max_range:
+                following = k
+                out[n, k] = x
+                continue
+            total = np.float32(0.0)
+            count = np.float32(0.0)
+            if before[k] >= 0:
+                total += scans[n, before[k]]
+                count += np.float32(1.0)
+            if following < beams:
+                total += scans[n, following]
+                count += np.float32(1.0)
+            out[n, k] = total / count
+
+
+@numba.njit(cache=True, nogil=True)
+def mark_within(x_min, y_min, cell, boxes, box_cos, box_sin, circles, distance, mask):
+    """Set ``mask[i, j]`` where cell centre ``(i, j)`` lies within ``distance`` of a primitive.
+
+    Mirrors :func:`lidar_nav_envs.geometry.within_distance` (each primitive visits only its
+    bounding window of cells).
+    """
+    nx, ny = mask.shape
+    for j in range(boxes.shape[0] + circles.shape[0]):
+        if j < boxes.shape[0]:
+            cx, cy, hx, hy = boxes[j, 0], boxes[j, 1], boxes[j, 2], boxes[j, 3]
+            reach = math.hypot(hx, hy) + distance
+        else:
+            m = j - boxes.shape[0]
+            cx, cy, radius = circles[m, 0], circles[m, 1], circles[m, 2]
+            reach = radius + distance
+        i0 = max(0, math.floor((cx - reach - x_min) / cell))
+        i1 = min(nx, math.ceil((cx + reach - x_min) / cell) + 1)
+        j0 = max(0, math.floor((cy - reach - y_min) / cell))
+        j1 = min(ny, math.ceil((cy + reach - y_min) / cell) + 1)
+        for i in range(i0, i1):
+            px = x_min + (i + 0.5) * cell
+            for k in range(j0, j1):
+                if mask[i, k]:
+                    continue
+                py = y_min + (k + 0.5) * cell
+                if j < boxes.shape[0]:
+                    rel_x = px - cx
+                    rel_y = py - cy
+                    qx = abs(rel_x * box_cos[j] + rel_y * box_sin[j]) - hx
+                    qy = abs(-rel_x * box_sin[j] + rel_y * box_cos[j]) - hy
+                    sd = math.hypot(max(qx, 0.0), max(qy, 0.0)) + min(max(qx, qy), 0.0)
+                else:
+                    sd = math.hypot(px - cx, py - cy) - radius
+                if sd < distance:
+                    mask[i, k] = True
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's on-disk cache) every kernel."""
+    d = np.empty(4)
+    i = np.empty(4, dtype=np.int64)
+    boxes = np.array([[2.0, 0.0, 0.5, 0.5, 0.0]])
+    circles = np.array([[0.0, 3.0, 0.5]])
+    angles = -math.pi + np.arange(4) * (math.pi / 2)
+    directions = np.column_stack([np.cos(angles), np.sin(angles)])
+    args = (boxes, np.ones(1), np.zeros(1), circles, 10.0, d, i)
+    cast_rays(0.0, 0.0, directions, *args)
+    cast_fan(0.0, 0.0, 0.1, directions, -math.pi, math.pi / 2, *args)
+    fill_interpolate(
+        np.ones((1, 4), dtype=np.float32),
+        np.float32(10.0),
+        True,
+        np.empty((1, 4), dtype=np.float32),
+    )
+    for dtype in (np.float32, np.float64):
+        for out_dtype, value in ((np.bool_, True), (np.uint8, 255)):
+            draw_pixels(
+                np.ones((1, 4), dtype=dtype),
+                np.ones((2, 1, 4)),
+                np.zeros((2, 1, 1)),
+                10.0,
+                4,
+                np.zeros((1, 4, 4), dtype=out_dtype),
+                out_dtype(value),
+            )
