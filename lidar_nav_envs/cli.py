@@ -50,6 +50,107 @@ def _rollout(args: argparse.Namespace) -> int:
     return 0
 
 
+def _progress_bar(description: str):
+    """A tqdm progress bar factory ``(total, initial) -> bar``, or None without tqdm."""
+    try:
+        from tqdm.auto import tqdm
+    except ImportError:
+        return None
+    return lambda total, initial=0: tqdm(
+        total=total, initial=initial, desc=description, dynamic_ncols=True
+    )
+
+
+def _collect(args: argparse.Namespace) -> int:
+    from lidar_nav_envs.datasets import collect, preset, read_manifest
+
+    overrides = {
+        key: value
+        for key, value in {
+            "rooms": args.rooms,
+            "trajectories_per_room": args.trajectories,
+            "max_steps": args.max_steps,
+            "seed": args.seed,
+            "backend": args.backend,
+        }.items()
+        if value is not None
+    }
+    config = preset(args.preset, **overrides)
+    bar_factory = _progress_bar(f"collect {args.preset}")
+
+    def progress(results, total):
+        if bar_factory is None:
+            return results
+        bar = bar_factory(total)
+
+        def stream():
+            try:
+                for item in results:
+                    bar.update(1)
+                    yield item
+            finally:
+                bar.close()
+
+        return stream()
+
+    manifest_path = collect(config, args.out, workers=args.workers, progress=progress)
+    manifest = read_manifest(args.out)
+    print(
+        f"{manifest['num_scans']} scans from {config.rooms} rooms in {args.out} "
+        f"(splits by room: "
+        + ", ".join(f"{k} {len(v)}" for k, v in manifest["splits"].items())
+        + f"); {manifest_path}"
+    )
+    return 0
+
+
+def _train_vae(args: argparse.Namespace) -> int:
+    from lidar_nav_envs._runtime import enable_huge_pages, reexec_with_fast_allocator
+
+    if not args.no_fast_cpu:
+        reexec_with_fast_allocator("lidar_nav_envs.cli", sys.argv[1:])
+        enable_huge_pages()
+    import torch
+
+    from lidar_nav_envs.vae_training import TrainingConfig, train_vae
+
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    config = TrainingConfig(
+        model=args.model,
+        latent_dim=args.latent,
+        beta=args.beta,
+        epochs=args.epochs,
+        max_images=args.max_images,
+        batch_size=args.batch_size,
+        learning_rate=args.lr,
+        seed=args.seed,
+        precision=args.precision,
+    )
+    result = train_vae(
+        config,
+        args.data,
+        args.run_dir,
+        resume=args.resume,
+        progress=_progress_bar(f"train {args.model} VAE"),
+    )
+    print(
+        f"{result.images_seen} images seen, {result.epochs_done} epochs; final train loss "
+        f"{result.final_train_loss:.1f}, validation loss {result.final_validation_loss:.1f} "
+        f"(nats per scan); {result.images_per_second:.1f} images/s; run in {result.run_dir}"
+    )
+    return 0
+
+
+def _export_vae(args: argparse.Namespace) -> int:
+    from lidar_nav_envs.vae_training import export_pretrained
+
+    command = "lidar-nav " + " ".join(sys.argv[1:])
+    path = export_pretrained(args.run_dir, args.name, args.out, command=command, notes=args.notes)
+    print(f"exported {args.name} to {path} and its weights beside it")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="lidar-nav", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True)
@@ -63,6 +164,45 @@ def build_parser() -> argparse.ArgumentParser:
     rollout.add_argument("--seed", type=int, default=0)
     rollout.add_argument("--output", default="outputs/rollout.gif")
     rollout.set_defaults(run=_rollout)
+
+    collect = commands.add_parser(
+        "collect", help="record a scan dataset by random driving (resumable, parallel)"
+    )
+    collect.add_argument("--preset", default="simple", choices=["simple", "cluttered"])
+    collect.add_argument("--out", required=True, help="dataset folder (created or resumed)")
+    collect.add_argument("--rooms", type=int)
+    collect.add_argument("--trajectories", type=int, help="trajectories per room")
+    collect.add_argument("--max-steps", type=int, help="scans per trajectory at most")
+    collect.add_argument("--seed", type=int)
+    collect.add_argument("--backend", choices=["analytic", "pybullet"])
+    collect.add_argument("--workers", type=int, default=1)
+    collect.set_defaults(run=_collect)
+
+    train_vae = commands.add_parser("train-vae", help="train an image or raw-range VAE")
+    train_vae.add_argument("--model", default="image", choices=["image", "raw"])
+    train_vae.add_argument("--data", required=True, help="a folder made by lidar-nav collect")
+    train_vae.add_argument("--run-dir", required=True)
+    train_vae.add_argument("--latent", type=int, default=16)
+    train_vae.add_argument("--beta", type=float, default=1.0)
+    train_vae.add_argument("--epochs", type=int, default=10)
+    train_vae.add_argument("--max-images", type=int)
+    train_vae.add_argument("--batch-size", type=int, default=32)
+    train_vae.add_argument("--lr", type=float, default=1e-3)
+    train_vae.add_argument("--seed", type=int, default=0)
+    train_vae.add_argument("--precision", default="bf16", choices=["bf16", "fp32"])
+    train_vae.add_argument("--threads", type=int, help="torch threads (default: torch's choice)")
+    train_vae.add_argument("--resume", action="store_true", help="continue the run in --run-dir")
+    train_vae.add_argument(
+        "--no-fast-cpu", action="store_true", help="no jemalloc restart and no huge pages"
+    )
+    train_vae.set_defaults(run=_train_vae)
+
+    export = commands.add_parser("export-vae", help="write a run as a bundled model")
+    export.add_argument("--run-dir", required=True)
+    export.add_argument("--name", required=True)
+    export.add_argument("--out", default="pretrained")
+    export.add_argument("--notes", default="")
+    export.set_defaults(run=_export_vae)
     return parser
 
 

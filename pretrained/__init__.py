@@ -1,48 +1,112 @@
 """Bundled pretrained encoders (importable as ``lidar_nav_envs.pretrained``).
 
-Each model is a weight file with a JSON sidecar of the same name in this package's folder;
-:func:`list_models` reads the sidecars, :func:`load` builds the model they describe.
+Each model is ``<name>.safetensors`` (float16 weights) with a sidecar ``<name>.json`` in this
+package's folder. The sidecar records the architecture and its parameters, the latent size and
+beta, the dataset (env, rooms, trajectories, seed, split sizes), the training budget (images
+seen, epochs, precision), the final train and validation losses, and the sha256 of the weights.
+:func:`list_models` reads the sidecars; :func:`load` checks the weights' sha256, builds the
+architecture and loads the weights (as float32) without unpickling anything.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 from importlib import resources
 from typing import Any
 
+SIDECAR_SUFFIX = ".json"
+WEIGHTS_SUFFIX = ".safetensors"
 
-def _sidecars() -> dict[str, Any]:
-    folder = resources.files(__name__)
-    found = {}
-    for entry in folder.iterdir():
-        if entry.name.endswith(".json"):
-            found[entry.name.removesuffix(".json")] = entry
-    return found
+
+class PretrainedError(ValueError):
+    """A bundled model's files are missing, damaged or inconsistent (the message names them)."""
+
+
+def _folder():
+    return resources.files(__name__)
 
 
 def list_models() -> list[str]:
     """Names of the bundled models, sorted."""
-    return sorted(_sidecars())
-
-
-def metadata(name: str) -> dict[str, Any]:
-    """The sidecar of a bundled model (architecture, latent size, training data and budget)."""
-    sidecars = _sidecars()
-    if name not in sidecars:
-        known = ", ".join(sorted(sidecars)) or "none yet"
-        raise KeyError(f"unknown pretrained model {name!r}; bundled models: {known}")
-    return json.loads(sidecars[name].read_text())
-
-
-def load(name: str) -> Any:
-    """Load a bundled model by name, ready for :class:`~lidar_nav_envs.wrappers.LatentObservation`.
-
-    Raises ``KeyError`` naming the known models for an unknown name.
-    """
-    meta = metadata(name)
-    raise NotImplementedError(
-        f"{name!r} is listed ({meta.get('architecture')}) but this version cannot build it"
+    return sorted(
+        entry.name.removesuffix(SIDECAR_SUFFIX)
+        for entry in _folder().iterdir()
+        if entry.name.endswith(SIDECAR_SUFFIX)
     )
 
 
-__all__ = ["list_models", "load", "metadata"]
+def metadata(name: str) -> dict[str, Any]:
+    """The sidecar of a bundled model; ``KeyError`` naming the known models if unknown."""
+    if not isinstance(name, str) or name not in list_models():
+        known = ", ".join(list_models()) or "none"
+        raise KeyError(f"unknown pretrained model {name!r}; bundled models: {known}")
+    path = _folder() / f"{name}{SIDECAR_SUFFIX}"
+    try:
+        return json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise PretrainedError(f"the sidecar of {name!r} ({path}) is not valid JSON") from error
+
+
+def load_weights_file(path, expected_sha256: str | None = None) -> dict[str, Any]:
+    """Tensors of a ``.safetensors`` file, after checking its sha256 where one is given."""
+    from safetensors import SafetensorError
+    from safetensors.torch import load as load_safetensors
+
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError as error:
+        raise PretrainedError(f"weights file {path} is missing") from error
+    if expected_sha256 is not None and hashlib.sha256(data).hexdigest() != expected_sha256:
+        raise PretrainedError(
+            f"{path} does not match the sha256 in its sidecar: the file is damaged or truncated"
+        )
+    try:
+        return load_safetensors(data)
+    except (SafetensorError, ValueError, OSError) as error:
+        raise PretrainedError(f"{path} is not a readable safetensors file: {error}") from error
+
+
+def load(name: str):
+    """A bundled model by name: a float32 torch module in eval mode, with ``.metadata``.
+
+    It follows the encoder protocol, so ``LatentObservation(env, encoder=name)`` runs it.
+    Raises ``KeyError`` (unknown name, listing the known ones) or :class:`PretrainedError`
+    (damaged or truncated files, weights that do not fit the architecture).
+    """
+    meta = metadata(name)
+    try:
+        import torch  # noqa: F401
+    except ImportError as error:
+        from gymnasium.error import DependencyNotInstalled
+
+        raise DependencyNotInstalled(
+            f"loading {name!r} needs torch: pip install torch, then 'lidar-nav-envs[torch]'"
+        ) from error
+    from lidar_nav_envs.models import build_model
+
+    weights = meta["weights"]
+    tensors = load_weights_file(_folder() / weights["file"], weights["sha256"])
+    model = build_model(meta["architecture"], **meta["params"])
+    reference = model.state_dict()
+    missing, unexpected = (
+        sorted(set(reference) - set(tensors)),
+        sorted(set(tensors) - set(reference)),
+    )
+    if missing or unexpected:
+        raise PretrainedError(
+            f"the weights of {name!r} do not fit {meta['architecture']} "
+            f"{meta['params']}: missing {missing}, unexpected {unexpected}"
+        )
+    try:
+        model.load_state_dict({key: tensors[key].to(reference[key].dtype) for key in reference})
+    except RuntimeError as error:  # shapes differ
+        raise PretrainedError(
+            f"the weights of {name!r} do not fit {meta['architecture']} {meta['params']}: {error}"
+        ) from error
+    model.eval()
+    model.metadata = meta
+    return model
+
+
+__all__ = ["PretrainedError", "list_models", "load", "load_weights_file", "metadata"]

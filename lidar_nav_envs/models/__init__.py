@@ -1,4 +1,4 @@
-"""torch models (imports torch): encoder adapters and, later, the VAE architectures."""
+"""torch models (imports torch): the VAE architectures, their loss, and the encoder adapter."""
 
 from __future__ import annotations
 
@@ -12,5 +12,21 @@ except ImportError as error:  # pragma: no cover - depends on the installation
     ) from error
 
 from lidar_nav_envs.models.torch_encoder import TorchEncoder
+from lidar_nav_envs.models.vae import (
+    ELBOParts,
+    ImageVAE,
+    RangeVAE,
+    VAEOutput,
+    build_model,
+    negative_elbo,
+)
 
-__all__ = ["TorchEncoder"]
+__all__ = [
+    "ELBOParts",
+    "ImageVAE",
+    "RangeVAE",
+    "TorchEncoder",
+    "VAEOutput",
+    "build_model",
+    "negative_elbo",
+]

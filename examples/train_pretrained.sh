@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# Reproduce the bundled encoders in pretrained/ (CPU; the budgets are those recorded in each
+# model's sidecar). Every step resumes where it stopped when re-run.
+set -euo pipefail
+DATA=${DATA:-data}
+RUNS=${RUNS:-runs}
+IMAGE_IMAGES=${IMAGE_IMAGES:-64000}   # image VAEs: images seen in training
+RAW_EPOCHS=${RAW_EPOCHS:-10}
+lidar-nav collect --preset simple --rooms 250 --trajectories 10 --max-steps 20 --out "$DATA/simple" --workers 2
+lidar-nav collect --preset cluttered --rooms 100 --trajectories 25 --max-steps 20 --out "$DATA/cluttered" --workers 2
+
+train() {  # name, then train-vae arguments
+  local name=$1; shift
+  local resume=()
+  [ -f "$RUNS/$name/config.json" ] && resume=(--resume)
+  lidar-nav train-vae --run-dir "$RUNS/$name" "${resume[@]}" "$@"
+  lidar-nav export-vae --run-dir "$RUNS/$name" --name "$name" --out pretrained
+}
+train image-vae-simple-k16 --model image --data "$DATA/simple" --latent 16 --epochs 100 --max-images "$IMAGE_IMAGES"
+train raw-vae-simple-k16 --model raw --data "$DATA/simple" --latent 16 --epochs "$RAW_EPOCHS"
+train image-vae-simple-k16-beta3 --model image --data "$DATA/simple" --latent 16 --beta 3 --epochs 100 --max-images "$IMAGE_IMAGES"
+train image-vae-cluttered-k32 --model image --data "$DATA/cluttered" --latent 32 --epochs 100 --max-images "$IMAGE_IMAGES"
+train raw-vae-cluttered-k32 --model raw --data "$DATA/cluttered" --latent 32 --epochs "$RAW_EPOCHS"

@@ -1,0 +1,424 @@
+"""Scan datasets for training encoders: collection by random driving, storage, splits.
+
+Collection follows the paper ("VAE Datasets"): in each room the robot is placed at random poses
+and drives randomly at 5 Hz in small steps until it collides or a step limit is reached. Every
+step's scan is recorded with the env's own noise.
+
+Storage (readable without this package)
+---------------------------------------
+A dataset is a folder::
+
+    manifest.json          # what was collected and how; splits; the shard list with checksums
+    rooms/room-00000.npz   # one compressed shard per room
+
+Each shard holds ``ranges_mm`` (uint16, ``(n, num_beams)``: ranges in millimetres, 0 = no valid
+return, so 1 mm resolution), ``poses`` (float32 ``(n, 3)``: x, y, yaw in the room's world frame),
+``trajectory`` and ``step`` (int32 ``(n,)``), ``room_seed`` (int64 scalar; rebuilds the room with
+``env.reset(options={"room_seed": ...})``) and ``target_relative`` (float32 ``(n, 2)``: the target
+pole's centre in the robot frame, for probes). Shards are written atomically and checked against
+the manifest's sha256 on load, so an interrupted collection resumes at the first missing room
+and a damaged shard is reported by name.
+
+Splits are by room (train, validation and test rooms never share a room), drawn from the
+collection seed, so the test split is the same for everyone who collects with that seed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import math
+import os
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lidar_nav_envs._validation import check_integer, check_number
+from lidar_nav_envs.io import atomic_write, write_json
+
+SPLITS = ("train", "validation", "test")
+FORMAT_VERSION = 1
+MM = 1000.0
+
+
+class DatasetError(ValueError):
+    """A dataset folder or shard is missing, damaged or inconsistent (the message names it)."""
+
+
+@dataclass(frozen=True)
+class CollectionConfig:
+    """How a dataset is collected.
+
+    Attributes:
+        env_id: the registered env to drive in (its room generator, lidar and noise).
+        rooms: number of rooms.
+        trajectories_per_room: random-driving trajectories per room (each from a new pose).
+        max_steps: scans per trajectory at most (a collision or reaching the pole ends it early).
+        speed: driving speed in m/s; at 5 Hz each step moves ``speed / 5`` metres.
+        turn_std_deg: standard deviation of the heading change per step (degrees).
+        split_fractions: fractions of rooms for train, validation and test.
+        seed: fixes rooms, poses, driving, noise and the split.
+        backend: the lidar backend (``"analytic"`` is exact and fast; ``"pybullet"`` works too).
+    """
+
+    env_id: str = "SimpleRoom-v0"
+    rooms: int = 250
+    trajectories_per_room: int = 10
+    max_steps: int = 50
+    speed: float = 0.5
+    turn_std_deg: float = 20.0
+    split_fractions: tuple[float, float, float] = (0.8, 0.1, 0.1)
+    seed: int = 0
+    backend: str = "analytic"
+
+    def __post_init__(self) -> None:
+        name = type(self).__name__
+        check_integer(name, "rooms", self.rooms, low=1, high=10**7)
+        check_integer(name, "trajectories_per_room", self.trajectories_per_room, low=1, high=10**6)
+        check_integer(name, "max_steps", self.max_steps, low=1, high=10**6)
+        check_number(name, "speed", self.speed, low=0.0, high=10.0, low_inclusive=False)
+        check_number(name, "turn_std_deg", self.turn_std_deg, low=0.0, high=180.0)
+        check_integer(name, "seed", self.seed, low=0, high=2**63 - 1)
+        fractions = tuple(self.split_fractions)
+        if (
+            len(fractions) != 3
+            or any(f < 0 for f in fractions)
+            or not math.isclose(sum(fractions), 1.0)
+        ):
+            raise ValueError(
+                f"{name}.split_fractions must be three non-negative fractions summing to 1, "
+                f"got {self.split_fractions!r}"
+            )
+        object.__setattr__(self, "split_fractions", fractions)
+
+    def room_splits(self) -> dict[str, list[int]]:
+        """Room indices per split: a seeded permutation cut by ``split_fractions``.
+
+        A split with a non-zero fraction gets at least one room (where there are enough rooms),
+        so small datasets still have validation and test rooms.
+        """
+        order = np.random.default_rng([self.seed, 0xD5]).permutation(self.rooms)
+        _, val_fraction, test_fraction = self.split_fractions
+        n_val = round(val_fraction * self.rooms)
+        n_test = round(test_fraction * self.rooms)
+        if self.rooms >= 3:
+            n_val = max(n_val, 1 if val_fraction > 0 else 0)
+            n_test = max(n_test, 1 if test_fraction > 0 else 0)
+        n_train = self.rooms - n_val - n_test
+        parts = (order[:n_train], order[n_train : n_train + n_val], order[n_train + n_val :])
+        return {
+            split: sorted(int(i) for i in part) for split, part in zip(SPLITS, parts, strict=True)
+        }
+
+
+PRESETS: dict[str, CollectionConfig] = {
+    "simple": CollectionConfig(env_id="SimpleRoom-v0", rooms=250, trajectories_per_room=10),
+    "cluttered": CollectionConfig(env_id="ClutteredRoom-v0", rooms=100, trajectories_per_room=250),
+}
+"""The paper's datasets: 250 simple rooms x 10 trajectories; 100 cluttered rooms x 250."""
+
+
+def preset(name: str, **overrides: Any) -> CollectionConfig:
+    """A preset with some fields replaced, e.g. ``preset("simple", rooms=20)``."""
+    if name not in PRESETS:
+        raise ValueError(f"unknown dataset preset {name!r}; presets: {sorted(PRESETS)}")
+    return replace(PRESETS[name], **overrides)
+
+
+def _room_rng_seed(config: CollectionConfig, room: int) -> list[int]:
+    return [config.seed, 0xC011EC7, room]
+
+
+def collect_room(config: CollectionConfig, room: int) -> dict[str, np.ndarray]:
+    """Drive every trajectory of one room; returns the shard's arrays."""
+    import gymnasium as gym
+
+    import lidar_nav_envs  # noqa: F401  (registers the ids)
+
+    rng = np.random.default_rng(_room_rng_seed(config, room))
+    env = gym.make(
+        config.env_id,
+        backend=config.backend,
+        goal_in_observation=False,
+        task={"max_targets": config.max_steps},
+    ).unwrapped
+    room_seed = _usable_room_seed(env, rng)
+    step_length = config.speed / 5.0
+    turn_std = math.radians(config.turn_std_deg)
+    ranges, poses, targets, trajectory, step = [], [], [], [], []
+    try:
+        for t in range(config.trajectories_per_room):
+            scan, info = env.reset(
+                seed=int(rng.integers(0, 2**31 - 1)), options={"room_seed": room_seed}
+            )
+            for k in range(config.max_steps):
+                ranges.append(scan)
+                poses.append(info["robot_pose"])
+                targets.append(info["target_relative"])
+                trajectory.append(t)
+                step.append(k)
+                if k == config.max_steps - 1:
+                    break
+                turn = rng.normal(0.0, turn_std)
+                action = np.array(
+                    [step_length * math.cos(turn), step_length * math.sin(turn)], dtype=np.float32
+                )
+                scan, _, terminated, truncated, info = env.step(action)
+                if terminated or truncated:
+                    break
+    finally:
+        env.close()
+    return {
+        "ranges_mm": np.round(np.stack(ranges) * MM).astype(np.uint16),
+        "poses": np.stack(poses).astype(np.float32),
+        "target_relative": np.stack(targets).astype(np.float32),
+        "trajectory": np.array(trajectory, dtype=np.int32),
+        "step": np.array(step, dtype=np.int32),
+        "room_seed": np.array(room_seed, dtype=np.int64),
+    }
+
+
+ROOM_ATTEMPTS = 20
+"""Rooms drawn for one room index before collection gives up (a room is unusable when no start
+pose can reach its target)."""
+
+
+def _usable_room_seed(env, rng: np.random.Generator) -> int:
+    from lidar_nav_envs.worlds import WorldGenerationError
+
+    for _ in range(ROOM_ATTEMPTS):
+        room_seed = int(rng.integers(0, 2**63 - 1))
+        try:
+            env.reset(seed=0, options={"room_seed": room_seed})
+        except WorldGenerationError:
+            continue
+        return room_seed
+    raise WorldGenerationError(f"no usable room in {ROOM_ATTEMPTS} attempts")
+
+
+def _shard_path(folder: Path, room: int) -> Path:
+    return folder / "rooms" / f"room-{room:05d}.npz"
+
+
+def _write_shard(path: Path, arrays: dict[str, np.ndarray]) -> str:
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **arrays)
+    data = buffer.getvalue()
+    with atomic_write(path) as handle:
+        handle.write(data)
+    return hashlib.sha256(data).hexdigest()
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _collect_and_write(args: tuple[CollectionConfig, str, int]) -> tuple[int, str, int]:
+    config, folder, room = args
+    arrays = collect_room(config, room)
+    digest = _write_shard(_shard_path(Path(folder), room), arrays)
+    return room, digest, len(arrays["step"])
+
+
+def _lidar_config(env_id: str) -> dict[str, Any]:
+    import gymnasium as gym
+
+    import lidar_nav_envs  # noqa: F401
+
+    env = gym.make(env_id, backend="analytic").unwrapped
+    lidar = asdict(env.lidar)
+    env.close()
+    return lidar
+
+
+def collect(
+    config: CollectionConfig,
+    folder: str | os.PathLike,
+    *,
+    workers: int = 1,
+    progress: Callable[[Iterable[Any], int], Iterable[Any]] | None = None,
+) -> Path:
+    """Collect (or resume collecting) a dataset into ``folder``; returns the manifest path.
+
+    Rooms whose shard already exists with the checksum recorded in the manifest are kept; the
+    others are (re)collected, in ``workers`` processes. Re-running after an interruption thus
+    finishes the job, and the result equals an uninterrupted run (collection is deterministic).
+    ``progress(iterable, total)`` wraps the stream of finished rooms (e.g. a tqdm bar).
+    """
+    folder = Path(folder)
+    manifest_path = folder / "manifest.json"
+    shards: dict[str, dict[str, Any]] = {}
+    if manifest_path.exists():
+        existing = read_manifest(folder)
+        if existing["collection"] != _as_json(asdict(config)):
+            raise DatasetError(
+                f"{manifest_path} was collected with another configuration; choose a new folder "
+                f"or the same settings (recorded: {existing['collection']})"
+            )
+        shards = existing["shards"]
+    todo = []
+    for room in range(config.rooms):
+        entry = shards.get(str(room))
+        path = _shard_path(folder, room)
+        if entry is not None and path.exists() and _sha256(path) == entry["sha256"]:
+            continue
+        shards.pop(str(room), None)
+        todo.append(room)
+
+    manifest = {
+        "format_version": FORMAT_VERSION,
+        "collection": asdict(config),
+        "lidar": _lidar_config(config.env_id),
+        "splits": config.room_splits(),
+        "shards": shards,
+    }
+
+    def save() -> None:
+        manifest["complete"] = len(shards) == config.rooms
+        manifest["num_scans"] = sum(entry["scans"] for entry in shards.values())
+        write_json(manifest_path, manifest)
+
+    save()
+    jobs = [(config, str(folder), room) for room in todo]
+    if workers > 1 and len(jobs) > 1:
+        executor = ProcessPoolExecutor(max_workers=workers)
+        results = executor.map(_collect_and_write, jobs)
+    else:
+        executor = None
+        results = map(_collect_and_write, jobs)
+    if progress is not None:
+        results = progress(results, len(jobs))
+    try:
+        for count, (room, digest, scans) in enumerate(results, start=1):
+            shards[str(room)] = {
+                "file": f"rooms/room-{room:05d}.npz",
+                "sha256": digest,
+                "scans": scans,
+            }
+            if count % 10 == 0 or count == len(jobs):
+                save()
+    finally:
+        save()
+        if executor is not None:
+            executor.shutdown(cancel_futures=True)
+    return manifest_path
+
+
+def _as_json(value: Any) -> Any:
+    """``value`` as it reads back from JSON (tuples become lists)."""
+    return json.loads(json.dumps(value))
+
+
+def read_manifest(folder: str | os.PathLike) -> dict[str, Any]:
+    """The manifest of a dataset folder (checked for the fields this module writes)."""
+    path = Path(folder) / "manifest.json"
+    if not path.exists():
+        raise DatasetError(f"{path} not found: is {folder} a dataset folder (lidar-nav collect)?")
+    try:
+        manifest = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise DatasetError(f"{path} is not valid JSON: {error}") from error
+    missing = {"format_version", "collection", "lidar", "splits", "shards"} - set(manifest)
+    if missing:
+        raise DatasetError(f"{path} lacks {sorted(missing)}: not a dataset manifest")
+    if manifest["format_version"] != FORMAT_VERSION:
+        raise DatasetError(
+            f"{path} has format version {manifest['format_version']}, "
+            f"this package reads {FORMAT_VERSION}"
+        )
+    return manifest
+
+
+@dataclass(frozen=True, eq=False)
+class ScanDataset:
+    """Scans of one split, in memory.
+
+    Attributes:
+        ranges: float32 ``(n, num_beams)`` in metres, 0.0 = no valid return.
+        poses: float32 ``(n, 3)``; target_relative: float32 ``(n, 2)`` (robot frame).
+        room: int ``(n,)`` room index; trajectory, step: int ``(n,)``.
+        lidar: the sensor's configuration (a dict of :class:`~lidar_nav_envs.sensor.LidarConfig`
+            fields); collection: the collection's configuration; split: its name.
+    """
+
+    ranges: np.ndarray
+    poses: np.ndarray
+    target_relative: np.ndarray
+    room: np.ndarray
+    trajectory: np.ndarray
+    step: np.ndarray
+    lidar: dict[str, Any] = field(default_factory=dict)
+    collection: dict[str, Any] = field(default_factory=dict)
+    split: str = "train"
+
+    def __len__(self) -> int:
+        return len(self.ranges)
+
+    def lidar_config(self):
+        from lidar_nav_envs.sensor import LidarConfig
+
+        return LidarConfig(**self.lidar)
+
+
+SHARD_ARRAYS = ("ranges_mm", "poses", "target_relative", "trajectory", "step", "room_seed")
+
+
+def _read_shard(path: Path, sha256: str) -> dict[str, np.ndarray]:
+    if not path.exists():
+        raise DatasetError(f"{path} is missing; resume the collection to restore it")
+    data = path.read_bytes()
+    if hashlib.sha256(data).hexdigest() != sha256:
+        raise DatasetError(
+            f"{path} does not match its checksum in the manifest (damaged or "
+            "truncated); delete it and resume the collection"
+        )
+    try:
+        with np.load(io.BytesIO(data), allow_pickle=False) as shard:
+            arrays = {name: shard[name] for name in SHARD_ARRAYS}
+    except (ValueError, KeyError, OSError) as error:
+        raise DatasetError(f"{path} is not a readable shard: {error}") from error
+    return arrays
+
+
+def load_split(folder: str | os.PathLike, split: str = "train") -> ScanDataset:
+    """Load one split of a collected dataset; fails clearly on missing or damaged shards."""
+    if split not in SPLITS:
+        raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
+    folder = Path(folder)
+    manifest = read_manifest(folder)
+    rooms: Sequence[int] = manifest["splits"].get(split, [])
+    if not rooms:
+        raise DatasetError(f"{folder} has no rooms in its {split!r} split")
+    parts: dict[str, list[np.ndarray]] = {
+        k: [] for k in ("ranges", "poses", "target", "room", "traj", "step")
+    }
+    for room in rooms:
+        entry = manifest["shards"].get(str(room))
+        if entry is None:
+            raise DatasetError(
+                f"{folder}: room {room} of the {split!r} split was not collected "
+                "yet; resume the collection (lidar-nav collect ... same folder)"
+            )
+        shard = _read_shard(folder / entry["file"], entry["sha256"])
+        parts["ranges"].append(shard["ranges_mm"].astype(np.float32) / np.float32(MM))
+        parts["poses"].append(shard["poses"])
+        parts["target"].append(shard["target_relative"])
+        parts["room"].append(np.full(len(shard["step"]), room, dtype=np.int64))
+        parts["traj"].append(shard["trajectory"])
+        parts["step"].append(shard["step"])
+    return ScanDataset(
+        ranges=np.concatenate(parts["ranges"]),
+        poses=np.concatenate(parts["poses"]),
+        target_relative=np.concatenate(parts["target"]),
+        room=np.concatenate(parts["room"]),
+        trajectory=np.concatenate(parts["traj"]),
+        step=np.concatenate(parts["step"]),
+        lidar=manifest["lidar"],
+        collection=manifest["collection"],
+        split=split,
+    )

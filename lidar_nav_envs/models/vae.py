@@ -1,0 +1,654 @@
+"""The paper's variational autoencoders: the occupancy-image VAE and the raw-range baseline.
+
+Both encode into a diagonal Gaussian posterior ``q(z|x) = N(mean, diag(std^2))`` over a
+``latent_dim = k`` dimensional latent with a standard normal prior, and follow the encoder
+protocol of :mod:`lidar_nav_envs.encoders` (``input_kind``, ``latent_dim``,
+``encode(x) -> (mean, std)``), so :class:`~lidar_nav_envs.wrappers.LatentObservation` takes them
+directly.
+
+- :class:`ImageVAE`: the paper's Table "Network architecture": a 2D CNN over the binary
+  ``320 x 320`` local occupancy image, an independent Bernoulli per pixel as the decoder.
+- :class:`RangeVAE`: the raw-range baseline (section "Reconstruction Error", after Pfeiffer et
+  al. 2017): 1D convolutions with circular padding over the normalised range vector, invalid
+  beams replaced by the average of their nearest valid neighbours, an independent Gaussian per
+  beam as the decoder.
+
+Training minimises :func:`negative_elbo`, the paper's Eq. 1 negated (with Higgins et al.'s
+``beta``). :func:`build_model` rebuilds a model from the ``architecture`` name and the params
+:meth:`VAE.config` returns (the JSON sidecar of a bundled model).
+
+Posterior parametrisation: the encoder's last dense layer has ``2k`` outputs; the first ``k``
+are the mean, the next ``k`` pass through ``softplus`` and get :data:`POSTERIOR_MIN_STD`
+(``1e-4``) added, so ``std > 0`` always and ``log(std)`` in the KL term stays finite.
+
+Mixed precision and memory format: both models run under
+``torch.autocast(device_type, dtype=torch.bfloat16)`` and (the image VAE) with
+``model.to(memory_format=torch.channels_last)`` and a channels-last input. The posterior's
+mean and std, the decoder's distribution parameters and every loss term are computed in
+float32 whatever the autocast state.
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+from collections.abc import Mapping
+from dataclasses import asdict
+from typing import Any, ClassVar, NamedTuple
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from lidar_nav_envs._validation import check_integer, check_number, coerce_config
+from lidar_nav_envs.preprocessing import OccupancyImageConfig
+
+__all__ = [
+    "ARCHITECTURES",
+    "BEAM_COUNT_MULTIPLE",
+    "BEAM_MIN_STD",
+    "IMAGE_SIZE_MULTIPLE",
+    "POSTERIOR_MIN_STD",
+    "VAE",
+    "ELBOParts",
+    "ImageVAE",
+    "RangeVAE",
+    "VAEOutput",
+    "build_model",
+    "fill_invalid_ranges_torch",
+    "gaussian_kl",
+    "negative_elbo",
+    "reparameterize",
+]
+
+POSTERIOR_MIN_STD = 1e-4
+"""Added to ``softplus(.)`` of the encoder's std outputs: the posterior std is at least this."""
+
+BEAM_MIN_STD = 1e-3
+"""Added to ``softplus(.)`` of :class:`RangeVAE`'s per-beam std (normalised range units)."""
+
+IMAGE_SIZE_MULTIPLE = 64
+""":class:`ImageVAE` halves the image six times: its side must be a multiple of 64."""
+
+BEAM_COUNT_MULTIPLE = 72
+""":class:`RangeVAE` downsamples the scan by 3 * 2 * 2 * 2 * 3: its beams must be a multiple."""
+
+_LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
+
+
+class VAEOutput(NamedTuple):
+    """What a VAE's ``forward`` returns (``N`` inputs, ``k`` latent dimensions).
+
+    Attributes:
+        recon: the decoder's distribution parameters for ``z``: ``(logits,)`` for
+            :class:`ImageVAE` (Bernoulli logits, ``(N, 1, H, W)``), ``(beam_mean, beam_std)``
+            for :class:`RangeVAE` (Gaussian per beam over the normalised range, each
+            ``(N, num_beams)``). float32.
+        target: what the reconstruction likelihood is evaluated on: the input image as float
+            ``(N, 1, H, W)``, or the normalised, filled ranges ``(N, num_beams)`` in ``[0, 1]``.
+        mean: posterior mean, float32 ``(N, k)``.
+        std: posterior standard deviation, float32 ``(N, k)``, ``> 0``.
+        z: the one reparameterised sample ``mean + std * eps`` that was decoded, ``(N, k)``.
+    """
+
+    recon: tuple[Tensor, ...]
+    target: Tensor
+    mean: Tensor
+    std: Tensor
+    z: Tensor
+
+
+class ELBOParts(NamedTuple):
+    """The two terms of :func:`negative_elbo`, each a detached float32 0-d tensor.
+
+    Attributes:
+        reconstruction: batch mean of ``-log p(x|z)`` (nats per input, summed over pixels or
+            beams).
+        kl: batch mean of ``KL(q(z|x) || N(0, I))`` (nats per input, summed over latent dims).
+    """
+
+    reconstruction: Tensor
+    kl: Tensor
+
+
+def gaussian_kl(mean: Tensor, std: Tensor) -> Tensor:
+    """``KL(N(mean, diag(std^2)) || N(0, I))`` in closed form, summed over the last dim.
+
+    ``0.5 * (mean^2 + std^2 - 1) - log(std)`` per dimension. Shapes ``(N, k) -> (N,)``.
+    """
+    return (0.5 * (mean.square() + std.square() - 1.0) - std.log()).sum(dim=-1)
+
+
+def reparameterize(mean: Tensor, std: Tensor, generator: torch.Generator | None = None) -> Tensor:
+    """One sample ``mean + std * eps``, ``eps ~ N(0, I)``; differentiable in ``mean`` and ``std``.
+
+    ``eps`` is drawn on ``generator``'s device (so a CPU generator works for a GPU model and a
+    seed gives the same noise on any device) and moved to ``mean``'s; without a generator, from
+    the global RNG of ``mean``'s device. Same shape as ``mean``.
+    """
+    device = mean.device if generator is None else generator.device
+    eps = torch.randn(mean.shape, generator=generator, dtype=mean.dtype, device=device)
+    return mean + std * eps.to(mean.device)
+
+
+def fill_invalid_ranges_torch(ranges: Tensor, max_range: float, full_circle: bool) -> Tensor:
+    """Torch twin of :func:`lidar_nav_envs.preprocessing.fill_invalid_ranges` (``"interpolate"``).
+
+    A beam is invalid when its range is not finite, ``<= 0`` (``INVALID_RANGE``) or above
+    ``max_range``; it becomes the average of the nearest valid beam before and after it (around
+    the circle when ``full_circle``; at the ends of a partial field of view the one valid
+    neighbour). A scan without any valid beam becomes ``max_range`` everywhere.
+
+    Args:
+        ranges: ``(N, num_beams)`` ranges in metres (any float dtype, any device).
+        max_range: the longest valid range (metres).
+        full_circle: whether the last beam neighbours the first.
+
+    Returns:
+        Tensor of the input's shape and dtype, in metres.
+    """
+    beams = ranges.shape[-1]
+    valid = (ranges > 0.0) & (ranges <= max_range)  # False for NaN; +inf is above max_range
+    index = torch.arange(beams, device=ranges.device).expand_as(ranges)
+    before = torch.where(valid, index, -1).cummax(dim=-1).values
+    after = torch.where(valid, index, beams).flip(-1).cummin(dim=-1).values.flip(-1)
+    if full_circle:  # wrap: the last valid beam precedes the first ones, and vice versa
+        before = torch.where(before < 0, before[..., -1:], before)
+        after = torch.where(after >= beams, after[..., :1], after)
+    has_before, has_after = before >= 0, after < beams
+    zero = ranges.new_zeros(())
+    value_before = ranges.gather(-1, before.clamp(0, beams - 1))
+    value_after = ranges.gather(-1, after.clamp(0, beams - 1))
+    total = torch.where(has_before, value_before, zero) + torch.where(has_after, value_after, zero)
+    count = has_before.to(ranges.dtype) + has_after.to(ranges.dtype)
+    neighbours = torch.where(
+        count > 0, total / count.clamp(min=1.0), ranges.new_full((), max_range)
+    )
+    return torch.where(valid, ranges, neighbours)
+
+
+class VAE(nn.Module):
+    """Shared machinery of :class:`ImageVAE` and :class:`RangeVAE` (not used on its own).
+
+    A subclass sets ``architecture`` and ``input_kind``, builds ``self.encoder`` (input ->
+    ``2k`` posterior parameters) and ``self.decoder`` (``z`` -> raw decoder output), and
+    implements :meth:`prepare`, :meth:`decoder_params`, :meth:`reconstruction_log_likelihood`
+    and :meth:`config`.
+    """
+
+    architecture: ClassVar[str]
+    input_kind: ClassVar[str]
+    latent_dim: int
+    encoder: nn.Sequential
+    decoder: nn.Sequential
+
+    def _float_dtype(self) -> torch.dtype:
+        return next(self.parameters()).dtype
+
+    def prepare(self, x: Tensor) -> Tensor:
+        """Check ``x`` and turn it into the likelihood's target (see :attr:`VAEOutput.target`)."""
+        raise NotImplementedError
+
+    def encoder_input(self, target: Tensor) -> Tensor:
+        """The encoder network's input for a prepared ``target`` (default: the target)."""
+        return target
+
+    def decoder_params(self, z: Tensor) -> tuple[Tensor, ...]:
+        """The decoder's distribution parameters for latents ``z`` (``(N, k)``), float32."""
+        raise NotImplementedError
+
+    def reconstruction_log_likelihood(self, recon: tuple[Tensor, ...], target: Tensor) -> Tensor:
+        """``log p(target | z)`` per input, summed over pixels or beams: shape ``(N,)``."""
+        raise NotImplementedError
+
+    def config(self) -> dict[str, Any]:
+        """JSON-able constructor params: ``build_model(m.architecture, **m.config())`` rebuilds."""
+        raise NotImplementedError
+
+    def posterior(self, target: Tensor) -> tuple[Tensor, Tensor]:
+        """``(mean, std)`` of ``q(z|x)`` for a prepared target, each float32 ``(N, k)``."""
+        head = self.encoder(self.encoder_input(target)).float()
+        mean, raw_std = head.split(self.latent_dim, dim=1)
+        return mean, F.softplus(raw_std) + POSTERIOR_MIN_STD
+
+    def encode(self, x: Tensor) -> tuple[Tensor, Tensor]:
+        """The posterior's ``(mean, std)``, each float32 ``(N, latent_dim)``, ``std > 0``."""
+        return self.posterior(self.prepare(x))
+
+    def forward(self, x: Tensor, generator: torch.Generator | None = None) -> VAEOutput:
+        """Encode, draw one latent sample (``eps`` from ``generator``) and decode it."""
+        target = self.prepare(x)
+        mean, std = self.posterior(target)
+        z = reparameterize(mean, std, generator)
+        return VAEOutput(self.decoder_params(z), target, mean, std, z)
+
+    def extra_repr(self) -> str:
+        return ", ".join(f"{key}={value!r}" for key, value in self.config().items())
+
+
+class ImageVAE(VAE):
+    """The paper's VAE over the binary local occupancy image (Table "Network architecture").
+
+    Every convolution the table marks with *BN* has a batch normalisation on its INPUT (the
+    paper: "a preceding batch normalization layer"); all five encoder convolutions are marked.
+    Convolutions use ``padding=1`` ('same'-style), transposed convolutions ``padding=1,
+    output_padding=1`` (exactly doubling). Shapes for the paper's ``320 x 320`` image, ``k =
+    latent_dim`` (C x H x W):
+
+    ========================================================  =============
+    Encoder layer                                             output
+    ========================================================  =============
+    input: local image, float in {0, 1}                       1 x 320 x 320
+    BatchNorm2d(1), Conv2d(1->32, 3x3, stride 2), ReLU        32 x 160 x 160
+    MaxPool2d(2)                                              32 x 80 x 80
+    BatchNorm2d(32), Conv2d(32->32, 3x3, stride 2), ReLU      32 x 40 x 40
+    BatchNorm2d(32), Conv2d(32->64, 3x3, stride 1), ReLU      64 x 40 x 40
+    AvgPool2d(2)                                              64 x 20 x 20
+    BatchNorm2d(64), Conv2d(64->128, 3x3, stride 2), ReLU     128 x 10 x 10
+    BatchNorm2d(128), Conv2d(128->128, 3x3, stride 2), ReLU   128 x 5 x 5
+    Flatten                                                   3200
+    Linear(3200->256), ReLU                                   256
+    Linear(256->2k): mean, softplus(.) + 1e-4 = std           2k
+    ========================================================  =============
+
+    ========================================================  =============
+    Decoder layer                                             output
+    ========================================================  =============
+    input: latent sample z                                    k
+    Linear(k->256), ReLU                                      256
+    Linear(256->3200), ReLU, reshape                          128 x 5 x 5
+    ConvTranspose2d(128->128, 3x3, stride 2), ReLU            128 x 10 x 10
+    ConvTranspose2d(128->64, 3x3, stride 2), ReLU             64 x 20 x 20
+    ConvTranspose2d(64->64, 3x3, stride 2), ReLU              64 x 40 x 40
+    ConvTranspose2d(64->32, 3x3, stride 2), ReLU              32 x 80 x 80
+    ConvTranspose2d(32->32, 3x3, stride 2), ReLU              32 x 160 x 160
+    ConvTranspose2d(32->32, 3x3, stride 2), ReLU              32 x 320 x 320
+    Conv2d(32->1, 3x3, stride 1): Bernoulli logits            1 x 320 x 320
+    ========================================================  =============
+
+    Parameters for ``k = 16``: encoder 1,077,698 (convolutions 249,504, batch norms 514, dense
+    819,456 + 8,224), decoder 1,122,305 (dense 4,352 + 822,400, convolutions 295,553), total
+    2,200,003. With the batch norms
+    placed AFTER each convolution instead (on 32, 32, 64, 128, 128 channels: 768 parameters
+    instead of 1 + 32 + 32 + 64 + 128 channels: 514) the encoder has 1,077,952 and the total is
+    2,200,257, the figure in ``FACTS.md``. Batch-norm running statistics are buffers, not
+    parameters.
+
+    Other image sizes: any multiple of 64 runs the same layers (the spatial size after the
+    encoder is ``size / 64``; the dense layers next to it grow or shrink with it); the paper
+    only used 320.
+
+    Args:
+        latent_dim: ``k``, the latent size (the paper leaves it open; 16 here by default).
+        image_config: the occupancy image the model takes (an
+            :class:`~lidar_nav_envs.preprocessing.OccupancyImageConfig` or a mapping of its
+            fields); only ``size`` shapes the network, ``extent`` and ``max_range`` tell
+            :class:`~lidar_nav_envs.wrappers.LatentObservation` how to draw the image.
+
+    Raises:
+        ValueError: ``image_config.size`` is not a positive multiple of 64, or ``latent_dim``
+            is not positive.
+    """
+
+    architecture: ClassVar[str] = "image-vae"
+    input_kind: ClassVar[str] = "image"
+
+    def __init__(
+        self,
+        latent_dim: int = 16,
+        image_config: OccupancyImageConfig | Mapping[str, Any] = OccupancyImageConfig(),  # noqa: B008 - frozen
+    ) -> None:
+        super().__init__()
+        name = type(self).__name__
+        check_integer(name, "latent_dim", latent_dim, low=1, high=65536)
+        config = coerce_config(OccupancyImageConfig, image_config, f"{name}.image_config")
+        if config.size % IMAGE_SIZE_MULTIPLE:
+            raise ValueError(
+                f"{name}: image_config.size must be a multiple of {IMAGE_SIZE_MULTIPLE} (the "
+                f"encoder halves it six times; the paper uses 320), got {config.size}"
+            )
+        self.latent_dim = int(latent_dim)
+        self.image_config = config
+        cells = config.size // IMAGE_SIZE_MULTIPLE  # 5 for 320
+        flat = 128 * cells * cells
+
+        def conv(c_in: int, c_out: int, stride: int) -> list[nn.Module]:
+            return [
+                nn.BatchNorm2d(c_in),
+                nn.Conv2d(c_in, c_out, 3, stride=stride, padding=1),
+                nn.ReLU(),
+            ]
+
+        def up(c_in: int, c_out: int) -> list[nn.Module]:
+            return [
+                nn.ConvTranspose2d(c_in, c_out, 3, stride=2, padding=1, output_padding=1),
+                nn.ReLU(),
+            ]
+
+        self.encoder = nn.Sequential(
+            *conv(1, 32, 2),
+            nn.MaxPool2d(2),
+            *conv(32, 32, 2),
+            *conv(32, 64, 1),
+            nn.AvgPool2d(2),
+            *conv(64, 128, 2),
+            *conv(128, 128, 2),
+            nn.Flatten(),
+            nn.Linear(flat, 256),
+            nn.ReLU(),
+            nn.Linear(256, 2 * self.latent_dim),
+        )
+        self.decoder = nn.Sequential(
+            nn.Linear(self.latent_dim, 256),
+            nn.ReLU(),
+            nn.Linear(256, flat),
+            nn.ReLU(),
+            nn.Unflatten(1, (128, cells, cells)),
+            *up(128, 128),
+            *up(128, 64),
+            *up(64, 64),
+            *up(64, 32),
+            *up(32, 32),
+            *up(32, 32),
+            nn.Conv2d(32, 1, 3, stride=1, padding=1),
+        )
+
+    def prepare(self, x: Tensor) -> Tensor:
+        """``x``: ``(N, 1, size, size)`` images, 1 = occupied (bool or float), any memory format.
+
+        Returns ``x`` as the model's float dtype (memory format kept).
+        """
+        size = self.image_config.size
+        if x.ndim != 4 or tuple(x.shape[1:]) != (1, size, size):
+            raise ValueError(
+                f"{type(self).__name__} takes images of shape (N, 1, {size}, {size}), got "
+                f"{tuple(x.shape)}"
+            )
+        return x.to(self._float_dtype())
+
+    def decode(self, z: Tensor) -> Tensor:
+        """Bernoulli logits ``(N, 1, size, size)`` of every pixel being occupied, for ``z (N, k)``.
+
+        The dtype is autocast's (bfloat16 under CPU autocast); :meth:`decoder_params` gives float32.
+        """
+        return self.decoder(z)
+
+    def decoder_params(self, z: Tensor) -> tuple[Tensor, ...]:
+        return (self.decode(z).float(),)
+
+    def reconstruction_probabilities(self, z: Tensor) -> Tensor:
+        """Per-pixel occupancy probabilities ``sigmoid(logits)``: float32 ``(N, 1, size, size)``.
+
+        The decoder's expectation, which the paper's MSE metric uses.
+        """
+        return torch.sigmoid(self.decode(z).float())
+
+    def reconstruction_log_likelihood(self, recon: tuple[Tensor, ...], target: Tensor) -> Tensor:
+        """Bernoulli ``log p(image | z)`` summed over the pixels of each image: ``(N,)`` nats."""
+        (logits,) = recon
+        bce = F.binary_cross_entropy_with_logits(logits.float(), target.float(), reduction="none")
+        return -bce.sum(dim=(1, 2, 3))
+
+    def config(self) -> dict[str, Any]:
+        return {"latent_dim": self.latent_dim, "image_config": asdict(self.image_config)}
+
+
+class RangeVAE(VAE):
+    """The raw-range baseline VAE: 1D convolutions over the scan, after Pfeiffer et al. 2017.
+
+    The paper's section "Reconstruction Error": the encoder of Pfeiffer et al. ("From
+    perception to decision", 1D convolutions over the range vector) extended by a generative
+    model giving a Gaussian per beam, the layout of the image VAE with filter numbers, kernel
+    sizes and strides adapted to the 1D scan, CIRCULAR padding in the convolutions, the scan
+    normalised by ``max_range`` and invalid beams replaced by the average of their valid
+    neighbours. The exact layers are this project's choice (the paper gives none):
+
+    Input: ``(N, num_beams)`` raw ranges in metres, ``0.0`` = no return, as the env emits. In
+    :meth:`prepare`, invalid beams (``<= 0``, not finite, above ``max_range``) are filled by
+    :func:`fill_invalid_ranges_torch` (equal to
+    :func:`~lidar_nav_envs.preprocessing.fill_invalid_ranges`) and the scan divided by
+    ``max_range`` into ``[0, 1]``.
+
+    Every encoder convolution has a batch normalisation on its input, as in the image VAE.
+    Padding is 'same'-style (``(kernel - 1) / 2``) and circular when ``full_circle`` (the last
+    beam neighbours the first), else replicated. Lengths for ``num_beams = 1080``, ``k =
+    latent_dim`` (channels x beams):
+
+    ==========================================================  ========
+    Encoder layer                                               output
+    ==========================================================  ========
+    input: normalised, filled scan                              1 x 1080
+    BatchNorm1d(1), Conv1d(1->32, kernel 7, stride 3), ReLU     32 x 360
+    MaxPool1d(2)                                                32 x 180
+    BatchNorm1d(32), Conv1d(32->32, kernel 5, stride 2), ReLU   32 x 90
+    BatchNorm1d(32), Conv1d(32->64, kernel 3, stride 1), ReLU   64 x 90
+    AvgPool1d(2)                                                64 x 45
+    BatchNorm1d(64), Conv1d(64->128, kernel 3, stride 3), ReLU  128 x 15
+    BatchNorm1d(128), Conv1d(128->128, kernel 3), ReLU          128 x 15
+    Flatten                                                     1920
+    Linear(1920->256), ReLU                                     256
+    Linear(256->2k): mean, softplus(.) + 1e-4 = std             2k
+    ==========================================================  ========
+
+    The decoder mirrors it with nearest-neighbour upsampling by each downsampling factor
+    followed by a circular convolution ("resize-convolution"): ``ConvTranspose1d`` has no
+    circular padding in torch, and this keeps the decoder equivariant to rotating the scan
+    (up to the upsampling factor) as the encoder is.
+
+    ==========================================================  ========
+    Decoder layer                                               output
+    ==========================================================  ========
+    input: latent sample z                                      k
+    Linear(k->256), ReLU                                        256
+    Linear(256->1920), ReLU, reshape                            128 x 15
+    Upsample(x3), Conv1d(128->128, kernel 3), ReLU              128 x 45
+    Upsample(x2), Conv1d(128->64, kernel 3), ReLU               64 x 90
+    Upsample(x2), Conv1d(64->32, kernel 5), ReLU                32 x 180
+    Upsample(x2), Conv1d(32->32, kernel 3), ReLU                32 x 360
+    Upsample(x3), Conv1d(32->32, kernel 7), ReLU                32 x 1080
+    Conv1d(32->2, kernel 3): per beam mean and std parameters   2 x 1080
+    ==========================================================  ========
+
+    Per beam, the decoder's Gaussian over the NORMALISED range has mean ``sigmoid(channel 0)``
+    (in ``(0, 1)``, as the filled targets are) and std ``softplus(channel 1) + 1e-3``.
+
+    Parameters for ``k = 16``, 1080 beams: encoder 586,114 (convolutions 85,600, batch norms
+    514, dense 491,776 + 8,224), decoder 592,482 (dense 4,352 + 493,440, convolutions 94,690),
+    total 1,178,596.
+
+    Args:
+        latent_dim: ``k``, the latent size.
+        num_beams: beams per scan; a positive multiple of 72 (the encoder downsamples by
+            ``3 * 2 * 2 * 2 * 3``; 360, 720, 1080 and 1440 work, the dense layers scale with it).
+        max_range: metres; longer ranges are invalid, and ranges are divided by it.
+        full_circle: whether the scan covers 360 degrees (circular padding and wrap-around
+            filling), else replicate padding and one-sided filling at the ends.
+
+    Raises:
+        ValueError: ``num_beams`` is not a positive multiple of 72, or another argument is out
+            of range.
+    """
+
+    architecture: ClassVar[str] = "range-vae"
+    input_kind: ClassVar[str] = "ranges"
+
+    def __init__(
+        self,
+        latent_dim: int = 16,
+        num_beams: int = 1080,
+        max_range: float = 10.0,
+        full_circle: bool = True,
+    ) -> None:
+        super().__init__()
+        name = type(self).__name__
+        check_integer(name, "latent_dim", latent_dim, low=1, high=65536)
+        check_integer(name, "num_beams", num_beams, low=1, high=16384)
+        check_number(name, "max_range", max_range, low=0.0, high=1000.0, low_inclusive=False)
+        if not isinstance(full_circle, bool):
+            raise TypeError(f"{name}.full_circle must be a bool, got {full_circle!r}")
+        if num_beams % BEAM_COUNT_MULTIPLE:
+            raise ValueError(
+                f"{name}: num_beams must be a multiple of {BEAM_COUNT_MULTIPLE} (the encoder "
+                f"downsamples by 3*2*2*2*3), got {num_beams}"
+            )
+        self.latent_dim = int(latent_dim)
+        self.num_beams = int(num_beams)
+        self.max_range = float(max_range)
+        self.full_circle = full_circle
+        cells = num_beams // BEAM_COUNT_MULTIPLE  # 15 for 1080
+        flat = 128 * cells
+        mode = "circular" if full_circle else "replicate"
+
+        def conv(c_in: int, c_out: int, kernel: int, stride: int = 1) -> nn.Conv1d:
+            return nn.Conv1d(
+                c_in, c_out, kernel, stride=stride, padding=kernel // 2, padding_mode=mode
+            )
+
+        def down(c_in: int, c_out: int, kernel: int, stride: int) -> list[nn.Module]:
+            return [nn.BatchNorm1d(c_in), conv(c_in, c_out, kernel, stride), nn.ReLU()]
+
+        def up(factor: int, c_in: int, c_out: int, kernel: int) -> list[nn.Module]:
+            return [nn.Upsample(scale_factor=factor, mode="nearest"), conv(c_in, c_out, kernel)]
+
+        self.encoder = nn.Sequential(
+            *down(1, 32, 7, 3),
+            nn.MaxPool1d(2),
+            *down(32, 32, 5, 2),
+            *down(32, 64, 3, 1),
+            nn.AvgPool1d(2),
+            *down(64, 128, 3, 3),
+            *down(128, 128, 3, 1),
+            nn.Flatten(),
+            nn.Linear(flat, 256),
+            nn.ReLU(),
+            nn.Linear(256, 2 * self.latent_dim),
+        )
+        self.decoder = nn.Sequential(
+            nn.Linear(self.latent_dim, 256),
+            nn.ReLU(),
+            nn.Linear(256, flat),
+            nn.ReLU(),
+            nn.Unflatten(1, (128, cells)),
+            *up(3, 128, 128, 3),
+            nn.ReLU(),
+            *up(2, 128, 64, 3),
+            nn.ReLU(),
+            *up(2, 64, 32, 5),
+            nn.ReLU(),
+            *up(2, 32, 32, 3),
+            nn.ReLU(),
+            *up(3, 32, 32, 7),
+            nn.ReLU(),
+            conv(32, 2, 3),
+        )
+
+    def prepare(self, x: Tensor) -> Tensor:
+        """``x``: ``(N, num_beams)`` ranges in metres -> filled, normalised ``(N, num_beams)``."""
+        if x.ndim != 2 or x.shape[1] != self.num_beams:
+            raise ValueError(
+                f"{type(self).__name__} takes scans of shape (N, {self.num_beams}), got "
+                f"{tuple(x.shape)}"
+            )
+        filled = fill_invalid_ranges_torch(
+            x.to(self._float_dtype()), self.max_range, self.full_circle
+        )
+        return filled / self.max_range
+
+    def encoder_input(self, target: Tensor) -> Tensor:
+        return target.unsqueeze(1)
+
+    def decode(self, z: Tensor) -> tuple[Tensor, Tensor]:
+        """Per-beam Gaussian ``(beam_mean, beam_std)`` over the NORMALISED range, for ``z (N, k)``.
+
+        Each float32 ``(N, num_beams)``: ``beam_mean`` in ``(0, 1)``, ``beam_std >= 1e-3``.
+        Multiply by ``max_range`` for metres.
+        """
+        out = self.decoder(z).float()
+        return torch.sigmoid(out[:, 0]), F.softplus(out[:, 1]) + BEAM_MIN_STD
+
+    def decoder_params(self, z: Tensor) -> tuple[Tensor, ...]:
+        return self.decode(z)
+
+    def reconstruct_ranges(
+        self, z: Tensor, sample: bool = False, generator: torch.Generator | None = None
+    ) -> Tensor:
+        """Reconstructed scans in metres, float32 ``(N, num_beams)``.
+
+        ``sample=False``: the decoder's mean. ``sample=True``: one draw per beam (``eps`` from
+        ``generator``), not clipped: a value ``<= 0`` or above ``max_range`` is an invalid beam
+        to :func:`~lidar_nav_envs.preprocessing.occupancy_images`, as for a real scan.
+        """
+        beam_mean, beam_std = self.decode(z)
+        ranges = reparameterize(beam_mean, beam_std, generator) if sample else beam_mean
+        return ranges * self.max_range
+
+    def reconstruction_log_likelihood(self, recon: tuple[Tensor, ...], target: Tensor) -> Tensor:
+        """Gaussian ``log p(scan | z)`` over normalised ranges, summed over beams: ``(N,)`` nats."""
+        beam_mean, beam_std = (part.float() for part in recon)
+        z_score = (target.float() - beam_mean) / beam_std
+        return (-0.5 * z_score.square() - beam_std.log() - _LOG_SQRT_2PI).sum(dim=-1)
+
+    def config(self) -> dict[str, Any]:
+        return {
+            "latent_dim": self.latent_dim,
+            "num_beams": self.num_beams,
+            "max_range": self.max_range,
+            "full_circle": self.full_circle,
+        }
+
+
+def negative_elbo(
+    model: VAE, x: Tensor, beta: float = 1.0, *, generator: torch.Generator | None = None
+) -> tuple[Tensor, ELBOParts]:
+    """The paper's Eq. 1 negated: ``-E_q[log p(x|z)] + beta * KL(q(z|x) || N(0, I))``.
+
+    One reparameterised latent sample per input (``eps`` from ``generator`` if given); the
+    reconstruction term is the model's log-likelihood summed over pixels (Bernoulli, via
+    ``binary_cross_entropy_with_logits``) or beams (Gaussian over normalised ranges), the KL in
+    closed form summed over latent dims; both averaged over the batch. Computed in float32
+    with autocast off, whatever the model ran in.
+
+    Args:
+        model: an :class:`ImageVAE` or :class:`RangeVAE` (train or eval mode as you set it).
+        x: a batch the model's ``encode`` takes.
+        beta: the KL weight (Higgins et al.; 1 = the plain VAE; the paper tried up to 5).
+
+    Returns:
+        ``(loss, parts)``: the 0-d loss to minimise (nats per input) and the detached
+        :class:`ELBOParts`.
+    """
+    check_number("negative_elbo", "beta", beta, low=0.0, high=1e6)
+    output = model(x, generator=generator)
+    with torch.autocast(device_type=output.mean.device.type, enabled=False):
+        reconstruction = -model.reconstruction_log_likelihood(output.recon, output.target).mean()
+        kl = gaussian_kl(output.mean.float(), output.std.float()).mean()
+        loss = reconstruction + beta * kl
+    return loss, ELBOParts(reconstruction.detach(), kl.detach())
+
+
+ARCHITECTURES: dict[str, type[VAE]] = {
+    ImageVAE.architecture: ImageVAE,
+    RangeVAE.architecture: RangeVAE,
+}
+"""Architecture name (as in a model's JSON sidecar) -> class."""
+
+
+def build_model(architecture: str, **params: Any) -> VAE:
+    """A fresh model from its architecture name and constructor params (a sidecar's fields).
+
+    ``build_model(model.architecture, **model.config())`` rebuilds ``model``'s architecture
+    (the weights are loaded separately).
+
+    Raises:
+        ValueError: unknown ``architecture`` (the known names are listed).
+        TypeError: a param the architecture does not take (the known ones are listed), or one
+            of the wrong type.
+    """
+    cls = ARCHITECTURES.get(architecture) if isinstance(architecture, str) else None
+    if cls is None:
+        raise ValueError(f"unknown architecture {architecture!r}; known: {sorted(ARCHITECTURES)}")
+    known = list(inspect.signature(cls).parameters)
+    unknown = sorted(set(params) - set(known))
+    if unknown:
+        raise TypeError(f"{architecture}: unknown param(s) {unknown}; known params: {known}")
+    return cls(**params)

@@ -1,0 +1,147 @@
+"""VAE training: logs, exact resume, clear errors, export to bundled form."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from lidar_nav_envs.datasets import collect, preset  # noqa: E402
+from lidar_nav_envs.vae_training import (  # noqa: E402
+    RunError,
+    TrainingConfig,
+    export_pretrained,
+    train_vae,
+    trained_model,
+)
+
+RAW = TrainingConfig(
+    model="raw",
+    latent_dim=4,
+    epochs=2,
+    batch_size=8,
+    precision="fp32",
+    validation_scans=16,
+    checkpoint_every=1,
+)
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("data")
+    collect(preset("simple", rooms=5, trajectories_per_room=2, max_steps=6, seed=0), folder)
+    return folder
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+class Stop(Exception):
+    pass
+
+
+def stopping_bar(after):
+    class Bar:
+        def __init__(self, total, done):
+            self.count = 0
+
+        def update(self, n):
+            self.count += n
+            if self.count == after:
+                raise Stop
+
+        def set_postfix(self, **values):
+            pass
+
+        def close(self):
+            pass
+
+    return Bar
+
+
+def test_training_logs_each_epoch_and_loss_falls(dataset, tmp_path):
+    result = train_vae(RAW, dataset, tmp_path / "run")
+    rows = (tmp_path / "run" / "log.csv").read_text().splitlines()
+    assert len(rows) == 3 and rows[0].startswith("epoch,images_seen,train_loss")
+    first, last = (float(r.split(",")[2]) for r in (rows[1], rows[2]))
+    assert last < first
+    assert result.epochs_done == 2 and np.isfinite(result.final_validation_loss)
+
+
+def test_resume_equals_an_uninterrupted_run(dataset, tmp_path):
+    train_vae(RAW, dataset, tmp_path / "whole")
+    with pytest.raises(Stop):
+        train_vae(RAW, dataset, tmp_path / "parts", progress=stopping_bar(5))
+    train_vae(RAW, dataset, tmp_path / "parts", resume=True)
+    whole, _, _ = trained_model(tmp_path / "whole")
+    parts, _, position = trained_model(tmp_path / "parts")
+    assert position["epoch"] == 2
+    for (name, a), (_, b) in zip(
+        whole.state_dict().items(), parts.state_dict().items(), strict=True
+    ):
+        assert torch.equal(a, b), name
+
+    def losses(run):  # every column but the last (images/s, a timing)
+        lines = (tmp_path / run / "log.csv").read_text().splitlines()
+        return [line.rsplit(",", 1)[0] for line in lines]
+
+    assert losses("whole") == losses("parts")
+
+
+def test_image_budget_stops_within_an_epoch(dataset, tmp_path):
+    config = TrainingConfig(
+        model="image", latent_dim=4, epochs=3, max_images=4, batch_size=2, validation_scans=2
+    )
+    result = train_vae(config, dataset, tmp_path / "run")
+    assert result.images_seen == 4 and result.epochs_done == 0
+
+
+def test_run_folder_errors_are_clear(dataset, tmp_path):
+    train_vae(RAW, dataset, tmp_path / "run")
+    with pytest.raises(RunError, match="not empty"):
+        train_vae(RAW, dataset, tmp_path / "run")
+    with pytest.raises(RunError, match="another configuration"):
+        train_vae(
+            TrainingConfig(model="raw", latent_dim=8, epochs=1, precision="fp32"),
+            dataset,
+            tmp_path / "run",
+            resume=True,
+        )
+    with pytest.raises(RunError, match="nothing to resume"):
+        train_vae(RAW, dataset, tmp_path / "new", resume=True)
+    (tmp_path / "run" / "checkpoint.pt").write_bytes(b"garbage")
+    with pytest.raises(RunError, match=r"checkpoint\.pt"):
+        train_vae(RAW, dataset, tmp_path / "run", resume=True)
+
+
+def test_bad_training_config_names_the_field():
+    with pytest.raises(ValueError, match="model"):
+        TrainingConfig(model="resnet")
+    with pytest.raises(ValueError, match=r"TrainingConfig\.batch_size"):
+        TrainingConfig(batch_size=0)
+
+
+def test_export_round_trip_float16_latents_match_float32(dataset, tmp_path, monkeypatch):
+    import lidar_nav_envs.pretrained as pretrained
+
+    train_vae(RAW, dataset, tmp_path / "run")
+    export_pretrained(tmp_path / "run", "tiny-raw", tmp_path / "bundle")
+    monkeypatch.setattr(pretrained, "_folder", lambda: tmp_path / "bundle")
+    assert pretrained.list_models() == ["tiny-raw"]
+    meta = pretrained.metadata("tiny-raw")
+    assert meta["training"]["images_seen"] > 0 and meta["weights"]["dtype"] == "float16"
+    loaded = pretrained.load("tiny-raw")
+    original, _, _ = trained_model(tmp_path / "run")
+    scans = torch.from_numpy(
+        np.random.default_rng(0).uniform(0.3, 9.0, (5, 1080)).astype(np.float32)
+    )
+    with torch.no_grad():
+        a, _ = original.encode(scans)
+        b, _ = loaded.encode(scans)
+    np.testing.assert_allclose(a.numpy(), b.numpy(), atol=2e-2, rtol=2e-2)
