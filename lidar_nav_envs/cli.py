@@ -151,6 +151,79 @@ def _export_vae(args: argparse.Namespace) -> int:
     return 0
 
 
+def _train(args: argparse.Namespace) -> int:
+    from lidar_nav_envs._runtime import enable_huge_pages
+
+    enable_huge_pages()
+    import torch
+
+    from lidar_nav_envs.rl import AgentConfig, summarize, train_agent
+
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    encoder = args.encoder if args.obs == "latent" else None
+    config = AgentConfig(
+        env_id=args.env,
+        observation=args.obs,
+        encoder=encoder,
+        total_steps=args.steps,
+        epoch_steps=args.epoch_steps,
+        eval_episodes=args.eval_episodes,
+        num_envs=args.envs,
+        seed=args.seed,
+        backend=args.backend,
+    )
+    run_dir = args.run_dir or f"runs/td3-{args.env.split('-')[0].lower()}-{args.obs}-s{args.seed}"
+    print(
+        f"training TD3 on {args.env} with {args.obs} observations"
+        + (f" from {encoder}" if encoder else "")
+        + f" for {args.steps} steps "
+        f"({args.envs} envs, evaluation every {args.epoch_steps} steps on "
+        f"{args.eval_episodes} seeded episodes); run folder {run_dir}",
+        flush=True,
+    )
+    result = train_agent(config, run_dir, resume=args.resume)
+    print(summarize(result))
+    curve = result.run_dir / "learning_curve.png"
+    if curve.exists():
+        print(f"learning curve: {curve}")
+    return 0
+
+
+def _experiment(args: argparse.Namespace) -> int:
+    from lidar_nav_envs.experiment import PAPER_SETUPS, run_experiment
+    from lidar_nav_envs.rl import AgentConfig
+
+    names = args.setups.split(",") if args.setups else list(PAPER_SETUPS)
+    unknown = sorted(set(names) - set(PAPER_SETUPS))
+    if unknown:
+        raise SystemExit(f"unknown setup(s) {unknown}; choose from {sorted(PAPER_SETUPS)}")
+    base = AgentConfig(
+        env_id=args.env,
+        total_steps=args.steps,
+        epoch_steps=args.epoch_steps,
+        eval_episodes=args.eval_episodes,
+        num_envs=args.envs,
+    )
+    seeds = list(range(args.seeds))
+    print(
+        f"{len(names)} setups x {len(seeds)} seeds, {args.steps} steps each, "
+        f"{args.workers} workers; results in {args.out}",
+        flush=True,
+    )
+    summary = run_experiment(
+        args.out,
+        setups={n: PAPER_SETUPS[n] for n in names},
+        seeds=seeds,
+        base=base,
+        workers=args.workers,
+        ray_address=args.ray_address,
+    )
+    print((Path(args.out) / "summary.md").read_text())
+    print(f"figure: {Path(args.out) / 'curves.png'}; {len(summary)} setups")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="lidar-nav", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True)
@@ -196,6 +269,44 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-fast-cpu", action="store_true", help="no jemalloc restart and no huge pages"
     )
     train_vae.set_defaults(run=_train_vae)
+
+    train = commands.add_parser("train", help="train a TD3 agent (the paper's RL setup)")
+    train.add_argument("--env", default="SimpleRoom-v0")
+    train.add_argument(
+        "--obs", default="latent", choices=["latent", "raw", "image", "oracle", "ranges"]
+    )
+    train.add_argument(
+        "--encoder",
+        default="image-vae-simple-k16",
+        help="bundled model name or module:attribute (with --obs latent)",
+    )
+    train.add_argument("--steps", type=int, default=30_000, help="environment steps")
+    train.add_argument(
+        "--epoch-steps", type=int, default=2_000, help="environment steps between evaluations"
+    )
+    train.add_argument("--eval-episodes", type=int, default=20)
+    train.add_argument("--envs", type=int, default=4, help="vector envs")
+    train.add_argument("--seed", type=int, default=0)
+    train.add_argument("--backend", default="analytic", choices=["analytic", "pybullet"])
+    train.add_argument("--threads", type=int, default=1, help="torch threads")
+    train.add_argument("--run-dir")
+    train.add_argument("--resume", action="store_true")
+    train.set_defaults(run=_train)
+
+    experiment = commands.add_parser(
+        "experiment", help="the paper's RL experiment: setups x seeds, curves and summary"
+    )
+    experiment.add_argument("--out", default="runs/experiment")
+    experiment.add_argument("--env", default="SimpleRoom-v0")
+    experiment.add_argument("--setups", help="comma-separated subset of the paper's setups")
+    experiment.add_argument("--seeds", type=int, default=3)
+    experiment.add_argument("--steps", type=int, default=30_000)
+    experiment.add_argument("--epoch-steps", type=int, default=2_000)
+    experiment.add_argument("--eval-episodes", type=int, default=20)
+    experiment.add_argument("--envs", type=int, default=4)
+    experiment.add_argument("--workers", type=int, default=2)
+    experiment.add_argument("--ray-address", help="run the seeds as tasks on this Ray cluster")
+    experiment.set_defaults(run=_experiment)
 
     export = commands.add_parser("export-vae", help="write a run as a bundled model")
     export.add_argument("--run-dir", required=True)

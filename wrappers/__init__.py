@@ -6,6 +6,7 @@
 | :class:`RawRangesObservation` (``"ranges"``) | ranges / max_range, invalid filled | ``scan`` |
 | :class:`OccupancyImageObservation` (``"image"``) | ``(1, 320, 320)`` uint8 image | ``image`` |
 | :class:`LatentObservation` (``"latent"``) | a frozen encoder's latent | ``latent`` |
+| :class:`OracleObservation` (``"oracle"``) | privileged: target + 8 free distances | (Box) |
 
 Every wrapper takes the env's own scan (or ``Dict(scan, goal)``) observation and passes
 ``goal`` through. torch is imported only when an encoder needs it.
@@ -22,9 +23,10 @@ from lidar_nav_envs.wrappers.latent import (
     LatentVectorObservation,
 )
 from lidar_nav_envs.wrappers.occupancy_image import OccupancyImageObservation
+from lidar_nav_envs.wrappers.oracle import OracleObservation
 from lidar_nav_envs.wrappers.raw_ranges import RawRangesObservation
 
-OBSERVATIONS = ("scan", "ranges", "image", "latent")
+OBSERVATIONS = ("scan", "ranges", "image", "latent", "oracle")
 
 
 def wrap_observation(env: gym.Env, observation: str = "scan", *, encoder: Any = None) -> gym.Env:
@@ -47,6 +49,8 @@ def wrap_observation(env: gym.Env, observation: str = "scan", *, encoder: Any = 
         return RawRangesObservation(env)
     if observation == "image":
         return OccupancyImageObservation(env)
+    if observation == "oracle":
+        return OracleObservation(env)
     return env
 
 
@@ -56,6 +60,7 @@ __all__ = [
     "LatentPipeline",
     "LatentVectorObservation",
     "OccupancyImageObservation",
+    "OracleObservation",
     "RawRangesObservation",
     "wrap_observation",
 ]

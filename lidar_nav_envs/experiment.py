@@ -1,0 +1,347 @@
+"""The paper's reinforcement-learning experiment: several setups x seeds, one figure.
+
+Each setup is an :class:`~lidar_nav_envs.rl.AgentConfig` template; every (setup, seed) pair
+trains in its own run folder (``<out>/<setup>/seed-<k>``), so an interrupted experiment resumes
+per seed. Pairs run in parallel worker processes on one machine, or as Ray tasks when a Ray
+address is given (the optional ``ray`` package; the same task function either way).
+
+Outputs in ``<out>``: ``curves.csv`` (setup, seed, epoch, steps, reward, success), ``curves.png``
+(mean reward per epoch with the min-max band across seeds, as the paper's figure, and the
+reference agents' levels), ``summary.md`` / ``summary.json`` (per setup: epochs until solved,
+final reward, forgetting drops after first solving), ``experiment.json`` (what was run).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lidar_nav_envs.io import atomic_write, write_json, write_text
+from lidar_nav_envs.rl import AgentConfig
+
+SOLVED_SUCCESS = 0.9
+"""An epoch counts as solved when the evaluation success rate reaches this."""
+
+PAPER_SETUPS: dict[str, dict[str, Any]] = {
+    "no-pretraining": {"observation": "raw", "encoder": None},
+    "raw-vae": {"observation": "latent", "encoder": "raw-vae-simple-k16"},
+    "image-vae": {"observation": "latent", "encoder": "image-vae-simple-k16"},
+    "image-beta-vae": {"observation": "latent", "encoder": "image-vae-simple-k16-beta3"},
+    "oracle-observation": {"observation": "oracle", "encoder": None},
+}
+"""The paper's four setups plus the privileged-state ceiling."""
+
+
+@dataclass(frozen=True)
+class Task:
+    setup: str
+    seed: int
+    config: AgentConfig
+    run_dir: str
+
+
+def _run_task(task: Task) -> dict[str, Any]:
+    """Train one (setup, seed) pair (resuming its folder); runs in a worker."""
+    import torch
+
+    from lidar_nav_envs.rl import train_agent
+
+    torch.set_num_threads(1)
+    run_dir = Path(task.run_dir)
+    resume = (run_dir / "config.json").exists()
+    result = train_agent(task.config, run_dir, resume=resume, progress=False)
+    return {
+        "setup": task.setup,
+        "seed": task.seed,
+        "steps": result.steps,
+        "final_success_rate": result.final_success_rate,
+        "steps_per_second": result.steps_per_second,
+    }
+
+
+def plan(
+    setups: dict[str, dict[str, Any]], seeds: Sequence[int], base: AgentConfig, out: Path
+) -> list[Task]:
+    """One task per (setup, seed); a setup's fields override ``base``."""
+    tasks = []
+    for name, overrides in setups.items():
+        for seed in seeds:
+            config = replace(base, seed=int(seed), **overrides)
+            tasks.append(Task(name, int(seed), config, str(out / name / f"seed-{seed}")))
+    return tasks
+
+
+def run(
+    tasks: Sequence[Task],
+    *,
+    workers: int = 1,
+    ray_address: str | None = None,
+    on_done: Callable[[dict[str, Any]], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Run the tasks in ``workers`` processes, or on the Ray cluster at ``ray_address``."""
+    results = []
+    if ray_address:
+        try:
+            import ray
+        except ImportError as error:
+            raise ImportError("--ray-address needs ray: pip install 'ray[default]'") from error
+        ray.init(address=ray_address, ignore_reinit_error=True)
+        remote = ray.remote(num_cpus=1)(_run_task)
+        pending = [remote.remote(task) for task in tasks]
+        while pending:
+            finished, pending = ray.wait(pending, num_returns=1)
+            result = ray.get(finished[0])
+            results.append(result)
+            if on_done:
+                on_done(result)
+        return results
+    if workers <= 1:
+        for task in tasks:
+            result = _run_task(task)
+            results.append(result)
+            if on_done:
+                on_done(result)
+        return results
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        for result in pool.map(_run_task, tasks):
+            results.append(result)
+            if on_done:
+                on_done(result)
+    return results
+
+
+def _curves(tasks: Sequence[Task]) -> list[dict[str, Any]]:
+    rows = []
+    for task in tasks:
+        path = Path(task.run_dir) / "evaluations.csv"
+        if not path.exists():
+            continue
+        with path.open() as handle:
+            for row in csv.DictReader(handle):
+                rows.append(
+                    {
+                        "setup": task.setup,
+                        "seed": task.seed,
+                        "epoch": int(row["epoch"]),
+                        "steps": int(row["steps"]),
+                        "mean_reward": float(row["mean_reward"]),
+                        "success_rate": float(row["success_rate"]),
+                    }
+                )
+    return rows
+
+
+def summarize_setup(
+    success_by_seed: list[list[float]],
+    rewards_by_seed: list[list[float]],
+    threshold: float = SOLVED_SUCCESS,
+) -> dict[str, Any]:
+    """Per-seed epochs until solved, final reward and forgetting drops, with their means.
+
+    A seed is *solved* at its first epoch with success >= ``threshold``; a *forgetting drop*
+    is an epoch after that whose success falls below ``threshold`` following an epoch at or
+    above it (each fall counts once).
+    """
+    solved_at, drops, final = [], [], []
+    for success, rewards in zip(success_by_seed, rewards_by_seed, strict=True):
+        first = next((i + 1 for i, s in enumerate(success) if s >= threshold), None)
+        solved_at.append(first)
+        count = 0
+        if first is not None:
+            for previous, current in zip(success[first - 1 :], success[first:], strict=False):
+                count += previous >= threshold > current
+        drops.append(count)
+        final.append(rewards[-1] if rewards else math.nan)
+    solved = [s for s in solved_at if s is not None]
+    return {
+        "seeds": len(success_by_seed),
+        "seeds_solved": len(solved),
+        "epochs_until_solved": solved_at,
+        "mean_epochs_until_solved": float(np.mean(solved)) if solved else None,
+        "final_reward_mean": float(np.mean(final)) if final else math.nan,
+        "final_reward_min": float(np.min(final)) if final else math.nan,
+        "final_reward_max": float(np.max(final)) if final else math.nan,
+        "forgetting_drops": drops,
+    }
+
+
+def report(tasks: Sequence[Task], out: Path, *, title: str = "") -> dict[str, Any]:
+    """Write curves.csv, curves.png, summary.md/json from the runs' evaluation logs."""
+    rows = _curves(tasks)
+    buffer = io.StringIO()
+    writer = csv.DictWriter(
+        buffer, fieldnames=["setup", "seed", "epoch", "steps", "mean_reward", "success_rate"]
+    )
+    writer.writeheader()
+    writer.writerows(rows)
+    write_text(out / "curves.csv", buffer.getvalue())
+    setups = list(dict.fromkeys(task.setup for task in tasks))
+    summary: dict[str, Any] = {}
+    for setup in setups:
+        seeds = sorted({r["seed"] for r in rows if r["setup"] == setup})
+        per_seed = [
+            [r for r in rows if r["setup"] == setup and r["seed"] == seed] for seed in seeds
+        ]
+        per_seed = [sorted(p, key=lambda r: r["epoch"]) for p in per_seed]
+        summary[setup] = summarize_setup(
+            [[r["success_rate"] for r in p] for p in per_seed],
+            [[r["mean_reward"] for r in p] for p in per_seed],
+        )
+    references = {}
+    for task in tasks:
+        path = Path(task.run_dir) / "references.json"
+        if path.exists():
+            references = json.loads(path.read_text())
+            break
+    write_json(
+        out / "summary.json",
+        {"summary": summary, "references": references, "solved_success": SOLVED_SUCCESS},
+    )
+    write_text(out / "summary.md", _summary_markdown(summary, references, tasks))
+    _plot(rows, setups, references, out / "curves.png", title)
+    return summary
+
+
+def _summary_markdown(
+    summary: dict[str, Any], references: dict[str, Any], tasks: Sequence[Task]
+) -> str:
+    base = tasks[0].config if tasks else None
+    lines = [
+        "| setup | seeds solved | epochs until solved (per seed) | final reward mean "
+        "[min, max] | forgetting drops (per seed) |",
+        "|---|---:|---|---|---|",
+    ]
+    for setup, s in summary.items():
+        epochs = ", ".join("-" if e is None else str(e) for e in s["epochs_until_solved"])
+        lines.append(
+            f"| {setup} | {s['seeds_solved']}/{s['seeds']} | {epochs} | "
+            f"{s['final_reward_mean']:+.2f} [{s['final_reward_min']:+.2f}, "
+            f"{s['final_reward_max']:+.2f}] | "
+            f"{', '.join(str(d) for d in s['forgetting_drops'])} |"
+        )
+    if references:
+        lines += [
+            "",
+            "Reference agents on the same evaluation episodes: "
+            + ", ".join(
+                f"{name} success {ref['success_rate']:.2f} (reward {ref['mean_reward']:+.2f})"
+                for name, ref in references.items()
+            )
+            + ".",
+        ]
+    if base is not None:
+        lines += [
+            "",
+            f"Solved: evaluation success >= {SOLVED_SUCCESS} ({base.eval_episodes} "
+            f"seeded episodes); an epoch is {base.epoch_steps} environment steps; "
+            f"{base.total_steps} steps per run.",
+        ]
+    return "\n".join(lines) + "\n"
+
+
+def _plot(rows, setups, references, path: Path, title: str) -> None:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return
+    figure, axis = plt.subplots(figsize=(7.0, 4.2), dpi=120)
+    for setup in setups:
+        mine = [r for r in rows if r["setup"] == setup]
+        if not mine:
+            continue
+        epochs = sorted({r["epoch"] for r in mine})
+        values = [[r["mean_reward"] for r in mine if r["epoch"] == e] for e in epochs]
+        mean = [float(np.mean(v)) for v in values]
+        line = axis.plot(epochs, mean, label=f"{setup} ({len({r['seed'] for r in mine})} seeds)")
+        axis.fill_between(
+            epochs,
+            [min(v) for v in values],
+            [max(v) for v in values],
+            color=line[0].get_color(),
+            alpha=0.2,
+        )
+    for name, ref in references.items():
+        axis.axhline(ref["mean_reward"], color="gray", linestyle=":", linewidth=1)
+        axis.annotate(
+            name,
+            (1, ref["mean_reward"]),
+            fontsize=7,
+            color="gray",
+            xytext=(2, 2),
+            textcoords="offset points",
+        )
+    axis.set_xlabel("epoch")
+    axis.set_ylabel("mean reward (seeded evaluation episodes)")
+    axis.set_ylim(-1.05, 1.05)
+    axis.set_title(title or "TD3 reward over epochs: mean and min-max over seeds")
+    axis.legend(fontsize=7, loc="lower right")
+    axis.grid(alpha=0.3)
+    figure.tight_layout()
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png")
+    plt.close(figure)
+    with atomic_write(path) as handle:
+        handle.write(buffer.getvalue())
+
+
+def run_experiment(
+    out: str | os.PathLike,
+    *,
+    setups: dict[str, dict[str, Any]] | None = None,
+    seeds: Sequence[int] = (0, 1, 2),
+    base: AgentConfig | None = None,
+    workers: int = 1,
+    ray_address: str | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Plan, run (resuming finished seeds' folders) and report the experiment."""
+    out = Path(out)
+    setups = setups or PAPER_SETUPS
+    base = base or AgentConfig()
+    tasks = plan(setups, seeds, base, out)
+    write_json(
+        out / "experiment.json",
+        {
+            "setups": setups,
+            "seeds": list(seeds),
+            "base": json.loads(json.dumps(asdict(base))),
+            "workers": workers,
+            "ray_address": ray_address,
+        },
+    )
+    bar = None
+    if progress:
+        try:
+            from tqdm.auto import tqdm
+
+            bar = tqdm(total=len(tasks), desc="experiment runs", unit="run")
+        except ImportError:
+            bar = None
+
+    def on_done(result: dict[str, Any]) -> None:
+        report(tasks, out)
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix(
+                last=f"{result['setup']}/s{result['seed']}: {result['final_success_rate']:.2f}"
+            )
+
+    try:
+        run(tasks, workers=workers, ray_address=ray_address, on_done=on_done)
+    finally:
+        if bar is not None:
+            bar.close()
+    return report(tasks, out)

@@ -1,0 +1,143 @@
+"""TD3 training runs: every observation setup, epoch-end evaluation, resume, the experiment."""
+
+from __future__ import annotations
+
+import csv
+import json
+from typing import ClassVar
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from lidar_nav_envs import rl
+from lidar_nav_envs.experiment import run_experiment, summarize_setup
+from lidar_nav_envs.rl import AgentConfig, TrainingRunError, train_agent
+
+TINY = dict(
+    total_steps=300,
+    epoch_steps=100,
+    learning_starts=100,
+    batch_size=32,
+    eval_episodes=2,
+    num_envs=2,
+    buffer_size=2000,
+)
+ENCODER = "encoders_for_tests:ChunkMeanEncoder"
+
+
+def rows(run_dir):
+    with (run_dir / "evaluations.csv").open() as handle:
+        return list(csv.DictReader(handle))
+
+
+@pytest.mark.parametrize(
+    ("observation", "encoder"),
+    [("latent", ENCODER), ("raw", None), ("oracle", None), ("ranges", None)],
+)
+def test_each_setup_trains_and_evaluates_at_epoch_ends(observation, encoder, tmp_path):
+    config = AgentConfig(observation=observation, encoder=encoder, **TINY)
+    result = train_agent(config, tmp_path / "run", progress=False)
+    logged = rows(tmp_path / "run")
+    assert [int(r["steps"]) for r in logged] == [100, 200, 300]
+    assert result.steps == 300 and 0.0 <= result.final_success_rate <= 1.0
+    refs = json.loads((tmp_path / "run" / "references.json").read_text())
+    assert set(refs) == {"random", "pole-blind", "scripted-oracle"}
+    assert (tmp_path / "run" / "learning_curve.png").exists()
+
+
+@pytest.mark.slow
+def test_image_setup_trains(tmp_path):
+    config = AgentConfig(
+        observation="image", encoder=None, **{**TINY, "batch_size": 4, "total_steps": 200}
+    )
+    train_agent(config, tmp_path / "run", progress=False)
+    assert len(rows(tmp_path / "run")) == 2
+
+
+def test_resume_continues_the_curve(tmp_path, monkeypatch):
+    config = AgentConfig(observation="oracle", encoder=None, **{**TINY, "total_steps": 400})
+    calls = {"n": 0}
+    original = rl.plot_learning_curve
+
+    def crash_after_two(*args, **kwargs):
+        original(*args, **kwargs)
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(rl, "plot_learning_curve", crash_after_two)
+    with pytest.raises(KeyboardInterrupt):
+        train_agent(config, tmp_path / "run", progress=False)
+    monkeypatch.setattr(rl, "plot_learning_curve", original)
+    assert [int(r["steps"]) for r in rows(tmp_path / "run")] == [100, 200]
+    train_agent(config, tmp_path / "run", resume=True, progress=False)
+    logged = rows(tmp_path / "run")
+    assert [int(r["steps"]) for r in logged] == [100, 200, 300, 400]
+    assert [int(r["epoch"]) for r in logged] == [1, 2, 3, 4]
+
+
+def test_bad_arguments_fail_before_training(tmp_path):
+    with pytest.raises(ValueError, match="not registered"):
+        AgentConfig(env_id="SimpleRom-v0")
+    with pytest.raises(ValueError, match="needs an encoder"):
+        AgentConfig(observation="latent", encoder=None)
+    with pytest.raises(ValueError, match="observation"):
+        AgentConfig(observation="pixels")
+
+    class ClutteredEncoder:
+        input_kind, latent_dim = "ranges", 4
+        metadata: ClassVar[dict] = {"dataset": {"env_id": "ClutteredRoom-v0"}}
+
+        def encode(self, x):
+            return np.zeros((len(x), 4), np.float32), np.zeros((len(x), 4), np.float32)
+
+    import sys
+
+    sys.modules[__name__].ClutteredEncoder = ClutteredEncoder
+    config = AgentConfig(observation="latent", encoder=f"{__name__}:ClutteredEncoder", **TINY)
+    with pytest.raises(TrainingRunError, match="ClutteredRoom-v0"):
+        train_agent(config, tmp_path / "run", progress=False)
+    assert not (tmp_path / "run" / "model.zip").exists()
+    with pytest.raises(TrainingRunError, match="latent_dim=5"):
+        train_agent(
+            AgentConfig(observation="latent", encoder=ENCODER, latent_dim=5, **TINY),
+            tmp_path / "mismatch",
+            progress=False,
+        )
+    (tmp_path / "busy").mkdir()
+    (tmp_path / "busy" / "file").write_text("x")
+    with pytest.raises(TrainingRunError, match="not empty"):
+        train_agent(
+            AgentConfig(observation="oracle", encoder=None, **TINY),
+            tmp_path / "busy",
+            progress=False,
+        )
+
+
+def test_summary_counts_solving_and_forgetting():
+    summary = summarize_setup(
+        [[0.2, 0.95, 0.5, 1.0, 0.3, 0.9], [0.1, 0.2, 0.3]], [[0, 1, 0, 1, 0, 0.9], [0, 0, 0.1]]
+    )
+    assert summary["epochs_until_solved"] == [2, None]
+    assert summary["forgetting_drops"] == [2, 0]
+    assert summary["seeds_solved"] == 1
+    assert summary["final_reward_mean"] == pytest.approx(0.5)
+
+
+def test_experiment_with_two_setups_and_two_seeds(tmp_path):
+    setups = {
+        "oracle": {"observation": "oracle", "encoder": None},
+        "chunks": {"observation": "latent", "encoder": ENCODER},
+    }
+    base = AgentConfig(**{**TINY, "total_steps": 200})
+    summary = run_experiment(
+        tmp_path, setups=setups, seeds=(0, 1), base=base, workers=2, progress=False
+    )
+    assert set(summary) == {"oracle", "chunks"} and summary["oracle"]["seeds"] == 2
+    for name in ("curves.csv", "curves.png", "summary.md", "summary.json", "experiment.json"):
+        assert (tmp_path / name).exists(), name
+    with (tmp_path / "curves.csv").open() as handle:
+        curve = list(csv.DictReader(handle))
+    assert len(curve) == 2 * 2 * 2  # setups x seeds x epochs
