@@ -90,6 +90,48 @@ def measure(env_id: str, backend: str, observation: str, steps: int) -> Case:
     )
 
 
+def latent_vector_env(encoder: str, num_envs: int, steps: int, precision: str) -> dict:
+    """A vector env of ``num_envs`` SimpleRoom envs with one batched encoder call per step.
+
+    Returns env steps/s (summed over sub-envs) and the time per vector step spent simulating
+    (scans), drawing images and encoding.
+    """
+    import torch
+    from lidar_nav_envs.wrappers import LatentPipeline
+
+    torch.set_num_threads(2)
+    envs = gym.make_vec(
+        "SimpleRoom-v0", num_envs=num_envs, vectorization_mode="sync", backend="analytic"
+    )
+    pipeline = LatentPipeline(encoder, envs.get_attr("lidar")[0], precision=precision)
+    rng = np.random.default_rng(0)
+    scans, _ = envs.reset(seed=0)
+    timing = {"sim": 0.0, "image": 0.0, "encode": 0.0}
+    for step in range(steps + 5):
+        if step == 5:  # warm-up done
+            timing = dict.fromkeys(timing, 0.0)
+            start = time.perf_counter()
+        t0 = time.perf_counter()
+        scans, *_ = envs.step(rng.uniform(-0.5, 0.5, size=(num_envs, 2)).astype(np.float32))
+        t1 = time.perf_counter()
+        inputs = pipeline.inputs(scans)
+        t2 = time.perf_counter()
+        pipeline.encoder.encode(inputs)
+        t3 = time.perf_counter()
+        timing["sim"] += t1 - t0
+        timing["image"] += t2 - t1
+        timing["encode"] += t3 - t2
+    total = time.perf_counter() - start
+    envs.close()
+    return {
+        "encoder": encoder,
+        "num_envs": num_envs,
+        "precision": precision,
+        "env_steps_per_second": steps * num_envs / total,
+        **{f"{k}_ms_per_vector_step": v / steps * 1e3 for k, v in timing.items()},
+    }
+
+
 def raytest_alone_us(env_id: str, repeats: int) -> float:
     """Median time of the bare ``rayTestBatch`` call for one scan in the env's pybullet scene."""
     from lidar_nav_envs.geometry import rotate
@@ -187,6 +229,26 @@ def main() -> int:
             flush=True,
         )
         cases.append(case)
+    latent = []
+    try:
+        import lidar_nav_envs.pretrained as pretrained
+
+        available = "image-vae-simple-k16" in pretrained.list_models()
+    except ImportError:
+        available = False
+    if available:
+        if hasattr(os, "sched_setaffinity"):  # the latent case uses both cores
+            os.sched_setaffinity(0, set(range(os.cpu_count() or 1)))
+        for precision in ("bf16", "fp32"):
+            result = latent_vector_env(
+                "image-vae-simple-k16", 16, 20 if args.quick else 100, precision
+            )
+            latent.append(result)
+            print(
+                f"latent vector env (16 envs, {precision}): "
+                f"{result['env_steps_per_second']:,.0f} env steps/s",
+                flush=True,
+            )
     command = "python " + " ".join(
         shlex.quote(a) for a in [os.path.relpath(__file__, ROOT), *sys.argv[1:]]
     )

@@ -4,7 +4,7 @@
 set -euo pipefail
 DATA=${DATA:-data}
 RUNS=${RUNS:-runs}
-IMAGE_IMAGES=${IMAGE_IMAGES:-64000}   # image VAEs: images seen in training
+IMAGE_IMAGES=${IMAGE_IMAGES:-40000}   # image VAEs: images seen in training
 RAW_EPOCHS=${RAW_EPOCHS:-10}
 lidar-nav collect --preset simple --rooms 250 --trajectories 10 --max-steps 20 --out "$DATA/simple" --workers 2
 lidar-nav collect --preset cluttered --rooms 100 --trajectories 25 --max-steps 20 --out "$DATA/cluttered" --workers 2

@@ -224,6 +224,50 @@ def _experiment(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench_encoders(args: argparse.Namespace) -> int:
+    from lidar_nav_envs.benchmarks import (
+        BenchmarkError,
+        bench_encoders,
+        resolve_dataset,
+        results_markdown,
+    )
+    from lidar_nav_envs.datasets import DatasetError
+
+    if args.threads:
+        import torch
+
+        torch.set_num_threads(args.threads)
+    encoders = [name.strip() for name in args.encoders.split(",") if name.strip()]
+    if not encoders:
+        raise SystemExit("bench-encoders: --encoders names no encoder")
+    try:
+        results = bench_encoders(
+            resolve_dataset(args.dataset),
+            encoders,
+            args.out,
+            max_scans=args.max_scans,
+            rl_results=args.rl_results,
+            seed=args.seed,
+            batch_size=args.batch_size,
+        )
+    except KeyError as error:
+        raise SystemExit(f"bench-encoders: {error.args[0] if error.args else error}") from error
+    except (DatasetError, BenchmarkError) as error:
+        raise SystemExit(f"bench-encoders: {error}") from error
+    print(results_markdown(results))
+    files = results["files"]
+    print(
+        "written: "
+        + ", ".join(str(files[key]) for key in ("markdown", "csv", "json") if key in files)
+        + (
+            f"; figures {files['reconstructions']}, {files['errors']}"
+            if "errors" in files
+            else f"; {files.get('figures_skipped', 'no figures')}"
+        )
+    )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="lidar-nav", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True)
@@ -307,6 +351,28 @@ def build_parser() -> argparse.ArgumentParser:
     experiment.add_argument("--workers", type=int, default=2)
     experiment.add_argument("--ray-address", help="run the seeds as tasks on this Ray cluster")
     experiment.set_defaults(run=_experiment)
+
+    bench = commands.add_parser(
+        "bench-encoders",
+        help="benchmark encoders on a dataset: FP/FN/MSE, Welch tests, linear probes, RL",
+    )
+    bench.add_argument(
+        "--dataset",
+        required=True,
+        help="a dataset folder, or a preset name (simple, cluttered) meaning data/<name>",
+    )
+    bench.add_argument(
+        "--encoders",
+        required=True,
+        help="comma-separated bundled model names and/or package.module:attribute",
+    )
+    bench.add_argument("--out", required=True, help="folder for results.md/csv/json and figures")
+    bench.add_argument("--max-scans", type=int, help="at most this many scans per split")
+    bench.add_argument("--rl-results", help="an RL experiment folder (lidar-nav experiment)")
+    bench.add_argument("--seed", type=int, default=0)
+    bench.add_argument("--batch-size", type=int, default=64, help="scans per model call")
+    bench.add_argument("--threads", type=int, help="torch threads (default: torch's choice)")
+    bench.set_defaults(run=_bench_encoders)
 
     export = commands.add_parser("export-vae", help="write a run as a bundled model")
     export.add_argument("--run-dir", required=True)

@@ -54,11 +54,13 @@ def _is_torch_module(obj: Any) -> bool:
     )
 
 
-def resolve_encoder(encoder: Any) -> Encoder:
+def resolve_encoder(encoder: Any, *, precision: str = "fp32") -> Encoder:
     """An :class:`Encoder` from a bundled model name, a torch module, or a protocol object.
 
     ``"package.module:attribute"`` imports ``package.module`` (running its code) and uses the
-    attribute: an encoder object, or a class or factory called without arguments.
+    attribute: an encoder object, or a class or factory called without arguments. Torch modules
+    run in ``precision`` (``"fp32"`` or ``"bf16"``, see
+    :class:`lidar_nav_envs.models.TorchEncoder`); other encoders ignore it.
     """
     if isinstance(encoder, str):
         if ":" in encoder:
@@ -83,7 +85,7 @@ def resolve_encoder(encoder: Any) -> Encoder:
     if _is_torch_module(encoder):
         from lidar_nav_envs.models import TorchEncoder
 
-        encoder = TorchEncoder(encoder)
+        encoder = TorchEncoder(encoder, precision=precision)
     missing = [
         name for name in ("input_kind", "latent_dim", "encode") if not hasattr(encoder, name)
     ]

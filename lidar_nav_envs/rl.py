@@ -64,6 +64,8 @@ class AgentConfig:
         env_id: a registered id (``SimpleRoom-v0``, ``ClutteredRoom-v0``).
         observation: one of :data:`OBSERVATIONS` (see the module docstring).
         encoder: the frozen encoder for ``"latent"`` (a bundled name or ``module:attribute``).
+        encoder_precision: ``"bf16"`` (default: about 4x faster encoding on CPUs with AMX) or
+            ``"fp32"``, for torch encoders; training and evaluation use the same.
         latent_dim: features of the untrained encoder for ``"raw"`` and ``"image"`` (default
             16); with ``"latent"`` it must equal the encoder's latent size where given.
         total_steps: environment steps to train for.
@@ -80,6 +82,7 @@ class AgentConfig:
     env_id: str = "SimpleRoom-v0"
     observation: Observation = "latent"
     encoder: str | None = "image-vae-simple-k16"
+    encoder_precision: str = "bf16"
     latent_dim: int | None = None
     total_steps: int = 30_000
     epoch_steps: int = 2_000
@@ -179,7 +182,9 @@ def make_vec_env(config: AgentConfig, encoder: Any = None):
         config.env_id, n_envs=config.num_envs, seed=config.seed, env_kwargs=env_kwargs
     )
     if config.observation == "latent":
-        venv = VecLatentObservation(venv, encoder=encoder or config.encoder)
+        venv = VecLatentObservation(
+            venv, encoder=encoder or config.encoder, precision=config.encoder_precision
+        )
     return venv
 
 
@@ -197,9 +202,12 @@ class VecLatentObservation(_vec_env_wrapper()):
         venv: the SB3 vector env.
         encoder: as :class:`~lidar_nav_envs.wrappers.LatentObservation`.
         output: ``"mean"`` (default), ``"sample"`` or ``"mean_std"``.
+        precision: ``"fp32"`` or ``"bf16"`` for torch encoders.
     """
 
-    def __init__(self, venv, *, encoder: Any, output: str = "mean", seed: int = 0) -> None:
+    def __init__(
+        self, venv, *, encoder: Any, output: str = "mean", precision: str = "fp32", seed: int = 0
+    ) -> None:
         from gymnasium import spaces
 
         from lidar_nav_envs.wrappers import LatentPipeline
@@ -208,7 +216,7 @@ class VecLatentObservation(_vec_env_wrapper()):
         _, others = split_scan_space(venv.observation_space, type(self).__name__)
         self._is_dict = isinstance(venv.observation_space, spaces.Dict)
         lidar = venv.get_attr("lidar")[0]
-        self.pipeline = LatentPipeline(encoder, lidar, output)
+        self.pipeline = LatentPipeline(encoder, lidar, output, precision)
         space = (
             spaces.Dict({"latent": self.pipeline.space, **others})
             if self._is_dict
@@ -440,7 +448,7 @@ def train_agent(
     if config.observation == "latent":
         from lidar_nav_envs.encoders import resolve_encoder
 
-        encoder = resolve_encoder(config.encoder)
+        encoder = resolve_encoder(config.encoder, precision=config.encoder_precision)
         _check_encoder_fits(config, encoder)
     venv = make_vec_env(config, encoder)
     eval_config = replace(config, num_envs=1)

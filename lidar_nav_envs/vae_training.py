@@ -54,6 +54,10 @@ LOG_COLUMNS = (
 )
 
 
+BUDGET_FIELDS = ("epochs", "max_images")
+"""Fields a resumed run may change: it then trains on to the new budget."""
+
+
 @dataclass(frozen=True)
 class TrainingConfig:
     """A VAE training run.
@@ -291,12 +295,13 @@ def train_vae(
         if not config_path.exists():
             raise RunError(f"nothing to resume in {run_dir}: no config.json")
         recorded = json.loads(config_path.read_text())
-        if recorded["training"] != record["training"] or (
-            recorded["dataset"]["collection"] != record["dataset"]["collection"]
-        ):
+        wanted = json.loads(json.dumps(record["training"]))
+        fixed = {k: v for k, v in wanted.items() if k not in BUDGET_FIELDS}
+        was = {k: v for k, v in recorded["training"].items() if k not in BUDGET_FIELDS}
+        if fixed != was or recorded["dataset"]["collection"] != record["dataset"]["collection"]:
             raise RunError(
-                f"{run_dir} holds a run with another configuration or dataset; "
-                f"recorded: {recorded['training']}"
+                f"{run_dir} holds a run with another configuration or dataset (only the budget, "
+                f"{BUDGET_FIELDS}, may change on resume); recorded: {recorded['training']}"
             )
     elif run_dir.exists() and any(run_dir.iterdir()):
         raise RunError(

@@ -32,16 +32,27 @@ def rows(run_dir):
         return list(csv.DictReader(handle))
 
 
+# The end-to-end encoders (raw, image) back-propagate through a conv net per update: their
+# budgets are cut to a handful of updates; the test checks the mechanics, not learning.
+END_TO_END = dict(TINY, total_steps=150, epoch_steps=50, learning_starts=120, batch_size=8)
+
+
 @pytest.mark.parametrize(
-    ("observation", "encoder"),
-    [("latent", ENCODER), ("raw", None), ("oracle", None), ("ranges", None)],
+    ("observation", "encoder", "budget"),
+    [
+        ("latent", ENCODER, TINY),
+        ("raw", None, END_TO_END),
+        ("oracle", None, TINY),
+        ("ranges", None, TINY),
+    ],
 )
-def test_each_setup_trains_and_evaluates_at_epoch_ends(observation, encoder, tmp_path):
-    config = AgentConfig(observation=observation, encoder=encoder, **TINY)
+def test_each_setup_trains_and_evaluates_at_epoch_ends(observation, encoder, budget, tmp_path):
+    config = AgentConfig(observation=observation, encoder=encoder, **budget)
     result = train_agent(config, tmp_path / "run", progress=False)
     logged = rows(tmp_path / "run")
-    assert [int(r["steps"]) for r in logged] == [100, 200, 300]
-    assert result.steps == 300 and 0.0 <= result.final_success_rate <= 1.0
+    epoch, total = budget["epoch_steps"], budget["total_steps"]
+    assert [int(r["steps"]) for r in logged] == list(range(epoch, total + 1, epoch))
+    assert result.steps == total and 0.0 <= result.final_success_rate <= 1.0
     refs = json.loads((tmp_path / "run" / "references.json").read_text())
     assert set(refs) == {"random", "pole-blind", "scripted-oracle"}
     assert (tmp_path / "run" / "learning_curve.png").exists()

@@ -145,3 +145,15 @@ def test_export_round_trip_float16_latents_match_float32(dataset, tmp_path, monk
         a, _ = original.encode(scans)
         b, _ = loaded.encode(scans)
     np.testing.assert_allclose(a.numpy(), b.numpy(), atol=2e-2, rtol=2e-2)
+
+
+def test_resume_may_extend_the_budget(dataset, tmp_path):
+    short = TrainingConfig(**{**RAW.__dict__, "epochs": 1})
+    train_vae(short, dataset, tmp_path / "run")
+    result = train_vae(RAW, dataset, tmp_path / "run", resume=True)  # epochs 1 -> 2
+    assert result.epochs_done == 2
+    train_vae(RAW, dataset, tmp_path / "whole")
+    extended, _, _ = trained_model(tmp_path / "run")
+    whole, _, _ = trained_model(tmp_path / "whole")
+    for a, b in zip(extended.state_dict().values(), whole.state_dict().values(), strict=True):
+        assert torch.equal(a, b)

@@ -27,12 +27,19 @@ class LatentPipeline:
         lidar: the sensor that made the scans.
         output: ``"mean"`` (the posterior mean, default), ``"sample"`` (mean + std * N(0, 1),
             drawn from the given generator) or ``"mean_std"`` (both, concatenated).
+        precision: ``"fp32"`` (default) or ``"bf16"`` for torch encoders (faster on the CPU).
     """
 
-    def __init__(self, encoder: Any, lidar: LidarConfig, output: LatentOutput = "mean") -> None:
+    def __init__(
+        self,
+        encoder: Any,
+        lidar: LidarConfig,
+        output: LatentOutput = "mean",
+        precision: str = "fp32",
+    ) -> None:
         if output not in LATENT_OUTPUTS:
             raise ValueError(f"output must be one of {LATENT_OUTPUTS}, got {output!r}")
-        self.encoder = resolve_encoder(encoder)
+        self.encoder = resolve_encoder(encoder, precision=precision)
         self.lidar = lidar
         self.output = output
         self.image_config: OccupancyImageConfig | None = None
@@ -81,6 +88,8 @@ class LatentObservation(ScanObservationWrapper):
         output: ``"mean"`` (default), ``"sample"`` (drawn from the env's ``np_random``) or
             ``"mean_std"``.
         lidar: the sensor (default: the env's ``lidar`` attribute).
+        precision: ``"fp32"`` (default) or ``"bf16"`` for torch encoders (about 4x faster on
+            CPUs with AMX; latents differ by about 1e-3).
 
     Observation: ``Box(-inf, inf, (k,) or (2k,), float32)``; in a ``Dict`` the key becomes
     ``"latent"``. For vector envs use :class:`LatentVectorObservation`, which encodes all
@@ -96,10 +105,11 @@ class LatentObservation(ScanObservationWrapper):
         encoder: Any,
         output: LatentOutput = "mean",
         lidar: LidarConfig | None = None,
+        precision: str = "fp32",
     ) -> None:
         super().__init__(env)
         self.pipeline = LatentPipeline(
-            encoder, lidar or env_lidar(env, type(self).__name__), output
+            encoder, lidar or env_lidar(env, type(self).__name__), output, precision
         )
         self._set_output_space(self.pipeline.space)
 
@@ -112,7 +122,7 @@ class LatentVectorObservation(gym.vector.VectorObservationWrapper):
 
     Args:
         env: a vector env of scan (or ``Dict(scan=...)``) observations.
-        encoder, output: as :class:`LatentObservation`.
+        encoder, output, precision: as :class:`LatentObservation`.
         lidar: the sensor (default: read from the sub-envs' ``lidar`` attribute).
     """
 
@@ -123,6 +133,7 @@ class LatentVectorObservation(gym.vector.VectorObservationWrapper):
         encoder: Any,
         output: LatentOutput = "mean",
         lidar: LidarConfig | None = None,
+        precision: str = "fp32",
     ) -> None:
         super().__init__(env)
         name = type(self).__name__
@@ -133,7 +144,7 @@ class LatentVectorObservation(gym.vector.VectorObservationWrapper):
                 lidar = env.get_attr("lidar")[0]
             except AttributeError as error:
                 raise TypeError(f"{name}: the sub-envs have no `lidar`; pass lidar=") from error
-        self.pipeline = LatentPipeline(encoder, lidar, output)
+        self.pipeline = LatentPipeline(encoder, lidar, output, precision)
         if self._is_dict:
             self.single_observation_space = spaces.Dict({"latent": self.pipeline.space, **others})
         else:

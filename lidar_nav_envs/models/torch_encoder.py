@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+PRECISIONS = ("fp32", "bf16")
+
 
 class TorchEncoder:
     """Runs ``module.encode`` in eval and inference mode on numpy batches.
@@ -15,24 +17,46 @@ class TorchEncoder:
     Args:
         module: the torch module (put in eval mode; its parameters are not changed).
         device: where to run it (default: the device of its first parameter, else CPU).
+        precision: ``"fp32"`` (default: exact latents) or ``"bf16"``: autocast to bfloat16 and,
+            for image encoders, the channels-last memory format: about 4x faster on CPUs with
+            AMX; latents then differ from fp32 by about 1e-3.
     """
 
-    def __init__(self, module: torch.nn.Module, device: str | torch.device | None = None) -> None:
+    def __init__(
+        self,
+        module: torch.nn.Module,
+        device: str | torch.device | None = None,
+        precision: str = "fp32",
+    ) -> None:
+        if precision not in PRECISIONS:
+            raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
         self.module = module.eval()
         if device is None:
             first = next(module.parameters(), None)
             device = first.device if first is not None else torch.device("cpu")
         self.device = torch.device(device)
+        self.precision = precision
         self.input_kind = module.input_kind
         self.latent_dim = int(module.latent_dim)
-        for optional in ("image_config", "num_beams"):
+        for optional in ("image_config", "num_beams", "metadata"):
             if hasattr(module, optional):
                 setattr(self, optional, getattr(module, optional))
+        self._channels_last = precision == "bf16" and self.input_kind == "image"
+        if self._channels_last:
+            self.module = self.module.to(memory_format=torch.channels_last)
 
     def encode(self, inputs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         batch = torch.from_numpy(np.asarray(inputs, dtype=np.float32))
         if self.input_kind == "image" and batch.ndim == 3:
             batch = batch[:, None]
-        with torch.inference_mode():
-            mean, std = self.module.encode(batch.to(self.device))
+        batch = batch.to(self.device)
+        if self._channels_last:
+            batch = batch.contiguous(memory_format=torch.channels_last)
+        with (
+            torch.inference_mode(),
+            torch.autocast(
+                self.device.type, dtype=torch.bfloat16, enabled=self.precision == "bf16"
+            ),
+        ):
+            mean, std = self.module.encode(batch)
         return mean.float().cpu().numpy(), std.float().cpu().numpy()
