@@ -5,6 +5,8 @@
 - :func:`draw_pixels` mirrors the pixel step of
   :func:`lidar_nav_envs.preprocessing.occupancy_images`;
 - :func:`mark_within` mirrors :func:`lidar_nav_envs.geometry.within_distance`;
+- :func:`mark_beams` samples beams into an occupancy grid for
+  :func:`lidar_nav_envs.occupancy_map.build_map`;
 - :func:`fill_interpolate` mirrors :func:`lidar_nav_envs.preprocessing.fill_invalid_ranges`.
 
 Importing this module imports numba; callers import it lazily and fall back to numpy.
@@ -293,6 +295,36 @@ def mark_within(x_min, y_min, cell, boxes, box_cos, box_sin, circles, distance, 
                     sd = math.hypot(px - cx, py - cy) - radius
                 if sd < distance:
                     mask[i, k] = True
+
+
+@numba.njit(cache=True, nogil=True)
+def mark_beams(xs, ys, ends_x, ends_y, hit, x0, y0, resolution, free, occupied):
+    """Mark the cells each beam passes (free) and, where ``hit``, ends in (occupied).
+
+    Beam ``(k, b)`` runs from ``(xs[k], ys[k])`` to ``(ends_x[k, b], ends_y[k, b])``, sampled
+    every half cell (the end point's own cell is not marked free); NaN ends are skipped.
+    """
+    nx, ny = free.shape
+    step = resolution / 2.0
+    for k in range(ends_x.shape[0]):
+        for b in range(ends_x.shape[1]):
+            dx = ends_x[k, b] - xs[k]
+            dy = ends_y[k, b] - ys[k]
+            length = math.hypot(dx, dy)
+            if not length > 0.0:
+                continue
+            count = int(length / step)
+            for s in range(count):
+                t = s * step / length
+                i = math.floor((xs[k] + dx * t - x0) / resolution)
+                j = math.floor((ys[k] + dy * t - y0) / resolution)
+                if 0 <= i < nx and 0 <= j < ny:
+                    free[i, j] = True
+            if hit[k, b]:
+                i = math.floor((ends_x[k, b] - x0) / resolution)
+                j = math.floor((ends_y[k, b] - y0) / resolution)
+                if 0 <= i < nx and 0 <= j < ny:
+                    occupied[i, j] = True
 
 
 def warm_up() -> None:

@@ -18,6 +18,7 @@ NAMESPACE = "LidarNav"
 ENTRY_POINTS: dict[str, str] = {
     "SimpleRoom-v0": "lidar_nav_envs.registration:simple_room",
     "ClutteredRoom-v0": "lidar_nav_envs.registration:cluttered_room",
+    "RealScanReplay-v0": "lidar_nav_envs.registration:real_scan_replay",
 }
 """Env id -> entry point (``module:attribute``)."""
 
@@ -54,6 +55,7 @@ class EnvFactory:
 
 simple_room = EnvFactory("lidar_nav_envs.envs.simple_room:SimpleRoomEnv")
 cluttered_room = EnvFactory("lidar_nav_envs.envs.cluttered_room:ClutteredRoomEnv")
+real_scan_replay = EnvFactory("lidar_nav_envs.envs.real_scan_replay:RealScanReplayEnv")
 
 
 def register_envs() -> None:

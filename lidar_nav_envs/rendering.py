@@ -148,3 +148,47 @@ def render_top_down(
     tip = np.array([x + robot_radius * np.cos(yaw), y + robot_radius * np.sin(yaw)])
     canvas.draw_line(np.array([x, y]), tip, HEADING)
     return canvas.image
+
+
+MAP_FREE = (255, 255, 255)
+MAP_BLOCKED = (200, 200, 200)
+MAP_OCCUPIED = (60, 60, 60)
+
+
+def render_replay(
+    occupancy,
+    world: World,
+    robot_pose: FloatArray,
+    robot_radius: float,
+    scan_points: FloatArray | None = None,
+    path: PathSketch | None = None,
+    window: float = 12.0,
+    max_pixels: int = 480,
+) -> np.ndarray:
+    """A ``(H, W, 3)`` picture of the map around the robot (``window`` metres across): free,
+    blocked and occupied cells, the target pole, the robot, its scan and last path."""
+    x, y, yaw = robot_pose
+    half = window / 2
+    canvas = Canvas((x - half, y - half, x + half, y + half), max_pixels)
+    rows, cols = np.meshgrid(
+        np.arange(canvas.height) + 0.5, np.arange(canvas.width) + 0.5, indexing="ij"
+    )
+    points = np.stack(
+        [canvas.x_min + cols / canvas.scale, canvas.y_max - rows / canvas.scale], axis=-1
+    )
+    i, j, inside = occupancy.cells(points)
+    colour = np.empty((*inside.shape, 3), dtype=np.uint8)
+    colour[:] = MAP_BLOCKED
+    colour[inside & occupancy.free[i, j]] = MAP_FREE
+    colour[inside & occupancy.occupied[i, j]] = MAP_OCCUPIED
+    canvas.image[:] = colour
+    px, py, radius = world.obstacles.circles[0]
+    canvas.fill_disc(np.array([px, py]), radius, TARGET)
+    if path is not None:
+        canvas.draw_line(path.start, path.end, PATH_COLOURS.get(path.event, ROBOT))
+    if scan_points is not None:
+        canvas.plot_points(scan_points, SCAN, size_px=2)
+    canvas.fill_disc(np.array([x, y]), robot_radius, ROBOT)
+    tip = np.array([x + robot_radius * np.cos(yaw), y + robot_radius * np.sin(yaw)])
+    canvas.draw_line(np.array([x, y]), tip, HEADING)
+    return canvas.image

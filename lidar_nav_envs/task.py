@@ -140,7 +140,11 @@ def resolve_path(
     heading = math.atan2(direction[1], direction[0]) if length > 0.0 else yaw
     if piece == NO_HIT:
         return PathOutcome("none", length, np.array(end, dtype=np.float64), heading)
-    event: Event = "reached" if space.is_target[piece] else "collision"
+    # A piece beyond the configuration space's own is an obstacle the backend knows by itself
+    # (the replay backend's map).
+    event: Event = (
+        "reached" if piece < len(space.is_target) and space.is_target[piece] else ("collision")
+    )
     return PathOutcome(event, distance, start + direction * distance, heading)
 
 

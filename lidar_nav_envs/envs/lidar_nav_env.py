@@ -115,17 +115,7 @@ class LidarNavEnv(gym.Env):
         if "world" in options and "room_seed" in options:
             raise ValueError("pass either options['world'] or options['room_seed'], not both")
 
-        for attempt in range(ROOM_ATTEMPTS):
-            world, room_seed = self._next_world(options)
-            try:
-                if options.get("robot_pose") is not None:
-                    pose = check_pose(world, self.task, options["robot_pose"])
-                else:
-                    pose = sample_start_pose(world, self.task, self.np_random)
-                break
-            except WorldGenerationError:
-                if "world" in options or "room_seed" in options or attempt == ROOM_ATTEMPTS - 1:
-                    raise
+        world, room_seed, pose = self._draw_episode(options)
         self._world, self._room_seed, self._pose = world, room_seed, pose
         self._space = configuration_space(world, self.task)
         self.backend.load(world.obstacles, self._space.primitives)
@@ -133,6 +123,21 @@ class LidarNavEnv(gym.Env):
         self._episode_over = False
         self._last_path = None
         return self._observe(), self._info("none", False)
+
+    def _draw_episode(self, options: dict[str, Any]) -> tuple[World, int, FloatArray]:
+        """The episode's world, its room seed (-1 for a given world) and the start pose."""
+        for attempt in range(ROOM_ATTEMPTS):
+            world, room_seed = self._next_world(options)
+            try:
+                if options.get("robot_pose") is not None:
+                    pose = check_pose(world, self.task, options["robot_pose"])
+                else:
+                    pose = sample_start_pose(world, self.task, self.np_random)
+                return world, room_seed, pose
+            except WorldGenerationError:
+                if "world" in options or "room_seed" in options or attempt == ROOM_ATTEMPTS - 1:
+                    raise
+        raise AssertionError("unreachable")
 
     def _next_world(self, options: dict[str, Any]) -> tuple[World, int]:
         if "world" in options:

@@ -39,7 +39,8 @@ class LidarBackend(Protocol):
         """First configuration-space hit on the segment ``start -> end``.
 
         Returns ``(distance from start in metres, configuration-space primitive index)``, or
-        ``(inf, -1)`` where the segment is free.
+        ``(inf, -1)`` where the segment is free. A backend with obstacles of its own (a map)
+        reports them with an index past the configuration space's primitives.
         """
         ...
 

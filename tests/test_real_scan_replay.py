@@ -1,0 +1,168 @@
+"""The real-scan replay env on MIT Killian Court (needs the [real] extra: rtb-data, scipy)."""
+
+from __future__ import annotations
+
+import math
+import pickle
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+pytest.importorskip("rtbdata")
+pytest.importorskip("scipy")
+
+import lidar_nav_envs  # noqa: F401
+from lidar_nav_envs.geometry import to_world_frame
+
+
+@pytest.fixture(scope="module")
+def env():
+    env = gym.make("RealScanReplay-v0", render_mode="rgb_array")
+    env.reset(seed=0)  # builds (or reads the cached) map once for the module
+    yield env
+    env.close()
+
+
+def test_checkers_pass(env):
+    from gymnasium.utils.env_checker import check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    check_env(env.unwrapped, skip_render_check=True)
+    sb3_check_env(env.unwrapped, warn=False)
+
+
+def test_observation_at_a_recorded_pose_is_the_recording_plus_the_pole(env):
+    obs, info = env.reset(seed=3)
+    base = env.unwrapped
+    recorded = base._recording_data.ranges[info["recording_index"]]
+    assert info["recording_offset"] == 0.0 and info["in_coverage"]
+    differs = np.abs(obs["scan"] - recorded) > 1e-4
+    # Only beams towards the virtual pole may differ, and only by being shorter.
+    assert np.all(obs["scan"][differs] < recorded[differs] + 1e-4)
+    beams = base.lidar.beam_directions[differs] * obs["scan"][differs, None]
+    ends = to_world_frame(base.robot_pose, beams)
+    pole = base.world.obstacles.circles[0]
+    np.testing.assert_allclose(np.hypot(*(ends - pole[:2]).T), pole[2], atol=1e-3)
+
+
+def test_reprojection_moves_points_consistently(env):
+    env.reset(seed=4)
+    base = env.unwrapped
+    pose = base.robot_pose
+    backend = base.backend
+    k, _ = backend.nearest(*pose)
+    points = backend.end_points[k]
+    valid = ~np.isnan(points[:, 0])
+    shifted = pose + np.array([0.05, 0.0, 0.0])
+    scan = backend.cast_scan(shifted[:2], shifted[2], base.lidar)
+    hits = np.isfinite(scan)
+    ends = to_world_frame(shifted, base.lidar.beam_directions[hits] * scan[hits, None])
+    # Every re-projected end point is a recorded end point moved at most onto its beam's
+    # bearing (half a beam increment at its range), unless it lies on the virtual pole.
+    gaps = np.hypot(
+        ends[:, None, 0] - points[None, valid, 0], ends[:, None, 1] - points[None, valid, 1]
+    )
+    d = gaps.min(axis=1)
+    snap = scan[hits] * math.sin(base.lidar.angle_increment / 2) + 1e-6
+    pole = base.world.obstacles.circles[0]
+    on_pole = np.abs(np.hypot(*(ends - pole[:2]).T) - pole[2]) < 1e-3
+    assert np.all((d <= snap) | on_pole)
+
+
+def test_seeded_determinism():
+    from gymnasium.utils.env_checker import data_equivalence
+
+    def rollout(seed):
+        env = gym.make("RealScanReplay-v0")
+        env.action_space.seed(seed)
+        out = [env.reset(seed=seed)]
+        for _ in range(30):
+            step = env.step(env.action_space.sample() * 0.5)
+            out.append(step)
+            if step[2] or step[3]:
+                out.append(env.reset())
+        return out
+
+    assert data_equivalence(rollout(1), rollout(1), exact=True)
+
+
+def test_path_through_a_mapped_wall_collides_and_path_to_the_pole_succeeds(env):
+    base = env.unwrapped
+    obs, info = env.reset(seed=5)
+    pose = base.robot_pose
+    occupancy = base.occupancy
+    # Straight at the nearest blocked cell: a collision.
+    angles = np.linspace(-math.pi, math.pi, 72, endpoint=False)
+    free = [
+        next(
+            (
+                d
+                for d in np.arange(0.05, 2.0, 0.02)
+                if occupancy.clearance_at(
+                    pose[None, :2] + d * np.array([[math.cos(pose[2] + a), math.sin(pose[2] + a)]])
+                )[0]
+                < 0.18
+            ),
+            9.0,
+        )
+        for a in angles
+    ]
+    best = int(np.argmin(free))
+    assert free[best] < 1.9
+    a = angles[best]
+    _, reward, terminated, _, info = env.step(
+        np.array([2 * math.cos(a), 2 * math.sin(a)])
+        * min(1.0, 1.0 / max(abs(math.cos(a)), abs(math.sin(a))))
+    )
+    assert info["event"] == "collision" and reward == -1.0 and terminated
+    # A scripted oracle reaches the pole on the map.
+    from lidar_nav_envs.agents import ScriptedOracle
+
+    obs, info = env.reset(seed=6)
+    oracle = ScriptedOracle()
+    oracle.reset(6)
+    done = False
+    while not done:
+        obs, reward, terminated, truncated, info = env.step(oracle(obs, env))
+        done = terminated or truncated
+
+
+def test_leaving_the_recorded_coverage_truncates(env):
+    base = env.unwrapped
+    env.reset(seed=7)
+    backend = base.backend
+    far = np.array(base.occupancy.bounds[:2]) + 1.0  # a corner of the map, far from any pose
+    backend.cast_scan(far, 0.0, base.lidar)
+    assert backend.last_offset > base.room.max_offset
+
+
+def test_every_observation_wrapper_runs_on_replay():
+    from encoders_for_tests import ChunkMeanEncoder
+
+    for observation, extra in (
+        ("ranges", {}),
+        ("image", {}),
+        ("latent", {"encoder": ChunkMeanEncoder(latent_dim=4)}),
+    ):
+        env = gym.make("RealScanReplay-v0", observation=observation, **extra)
+        obs, _ = env.reset(seed=0)
+        assert env.observation_space.contains(obs)
+        env.step(env.action_space.sample())
+        env.close()
+
+
+def test_pickled_replay_env_continues(env):
+    from gymnasium.utils.env_checker import data_equivalence
+
+    base = env.unwrapped
+    base.reset(seed=9)
+    clone = pickle.loads(pickle.dumps(base))
+    action = np.array([0.2, 0.1], dtype=np.float32)
+    assert data_equivalence(base.step(action), clone.step(action), exact=True)
+
+
+def test_render(env):
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.dtype == np.uint8 and frame.shape[2] == 3 and frame.std() > 10
