@@ -4,8 +4,9 @@
 set -euo pipefail
 DATA=${DATA:-data}
 RUNS=${RUNS:-runs}
-IMAGE_IMAGES=${IMAGE_IMAGES:-40000}   # image VAEs: images seen in training
-RAW_EPOCHS=${RAW_EPOCHS:-10}
+MAIN_IMAGES=${MAIN_IMAGES:-100000}    # image-vae-simple-k16 (the main job's encoder): images seen
+IMAGE_IMAGES=${IMAGE_IMAGES:-40000}   # the other image VAEs: images seen in training
+RAW_EPOCHS=${RAW_EPOCHS:-3}
 lidar-nav collect --preset simple --rooms 250 --trajectories 10 --max-steps 20 --out "$DATA/simple" --workers 2
 lidar-nav collect --preset cluttered --rooms 100 --trajectories 25 --max-steps 20 --out "$DATA/cluttered" --workers 2
 
@@ -16,8 +17,14 @@ train() {  # name, then train-vae arguments
   lidar-nav train-vae --run-dir "$RUNS/$name" "${resume[@]}" "$@"
   lidar-nav export-vae --run-dir "$RUNS/$name" --name "$name" --out pretrained
 }
-train image-vae-simple-k16 --model image --data "$DATA/simple" --latent 16 --epochs 100 --max-images "$IMAGE_IMAGES"
+train image-vae-simple-k16 --model image --data "$DATA/simple" --latent 16 --epochs 100 --max-images "$MAIN_IMAGES"
 train raw-vae-simple-k16 --model raw --data "$DATA/simple" --latent 16 --epochs "$RAW_EPOCHS"
 train image-vae-simple-k16-beta3 --model image --data "$DATA/simple" --latent 16 --beta 3 --epochs 100 --max-images "$IMAGE_IMAGES"
 train image-vae-cluttered-k32 --model image --data "$DATA/cluttered" --latent 32 --epochs 100 --max-images "$IMAGE_IMAGES"
 train raw-vae-cluttered-k32 --model raw --data "$DATA/cluttered" --latent 32 --epochs "$RAW_EPOCHS"
+
+# Real scans: MIT Killian Court (rtb-data), split by blocks of 100 consecutive scans.
+REAL_EPOCHS=${REAL_EPOCHS:-10}
+lidar-nav import-scans --source killian --out "$DATA/real" --block-scans 100
+train image-vae-real-k16 --model image --data "$DATA/real" --latent 16 --epochs "$REAL_EPOCHS"
+train raw-vae-real-k16 --model raw --data "$DATA/real" --latent 16 --epochs $((REAL_EPOCHS * 3))

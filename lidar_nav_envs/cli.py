@@ -104,6 +104,24 @@ def _collect(args: argparse.Namespace) -> int:
     return 0
 
 
+def _import_scans(args: argparse.Namespace) -> int:
+    from lidar_nav_envs.datasets import import_recording, read_manifest
+    from lidar_nav_envs.readers import load_killian, read_scans
+
+    recording = load_killian() if args.source == "killian" else read_scans(args.source)
+    import_recording(
+        recording, args.out, block_scans=args.block_scans, seed=args.seed, max_range=args.max_range
+    )
+    manifest = read_manifest(args.out)
+    print(
+        f"{manifest['num_scans']} scans of {recording.source} in {args.out}, "
+        f"{manifest['collection']['rooms']} blocks of {args.block_scans} (splits: "
+        + ", ".join(f"{k} {len(v)}" for k, v in manifest["splits"].items())
+        + ")"
+    )
+    return 0
+
+
 def _train_vae(args: argparse.Namespace) -> int:
     from lidar_nav_envs._runtime import enable_huge_pages, reexec_with_fast_allocator
 
@@ -151,6 +169,20 @@ def _export_vae(args: argparse.Namespace) -> int:
     return 0
 
 
+def _same_run(run_dir: str, config) -> bool:
+    """Whether ``run_dir`` holds a run with exactly ``config``."""
+    import json
+    from dataclasses import asdict
+
+    path = Path(run_dir) / "config.json"
+    if not path.exists():
+        return False
+    try:
+        return json.loads(path.read_text()) == json.loads(json.dumps(asdict(config)))
+    except (OSError, json.JSONDecodeError):
+        return False
+
+
 def _train(args: argparse.Namespace) -> int:
     from lidar_nav_envs._runtime import enable_huge_pages
 
@@ -182,7 +214,10 @@ def _train(args: argparse.Namespace) -> int:
         f"{args.eval_episodes} seeded episodes); run folder {run_dir}",
         flush=True,
     )
-    result = train_agent(config, run_dir, resume=args.resume)
+    resume = args.resume or _same_run(run_dir, config)
+    if resume and not args.resume:
+        print(f"{run_dir} holds this very run: resuming it (finished runs just report)")
+    result = train_agent(config, run_dir, resume=resume)
     print(summarize(result))
     curve = result.run_dir / "learning_curve.png"
     if curve.exists():
@@ -294,6 +329,20 @@ def build_parser() -> argparse.ArgumentParser:
     collect.add_argument("--backend", choices=["analytic", "pybullet"])
     collect.add_argument("--workers", type=int, default=1)
     collect.set_defaults(run=_collect)
+
+    import_scans = commands.add_parser(
+        "import-scans", help="store a real recording as a dataset (split by trajectory blocks)"
+    )
+    import_scans.add_argument(
+        "--source",
+        default="killian",
+        help="'killian' (rtb-data) or a g2o / CARMEN log / ROS bag path",
+    )
+    import_scans.add_argument("--out", required=True)
+    import_scans.add_argument("--block-scans", type=int, default=100)
+    import_scans.add_argument("--max-range", type=float, default=10.0)
+    import_scans.add_argument("--seed", type=int, default=0)
+    import_scans.set_defaults(run=_import_scans)
 
     train_vae = commands.add_parser("train-vae", help="train an image or raw-range VAE")
     train_vae.add_argument("--model", default="image", choices=["image", "raw"])

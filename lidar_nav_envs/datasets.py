@@ -422,3 +422,67 @@ def load_split(folder: str | os.PathLike, split: str = "train") -> ScanDataset:
         collection=manifest["collection"],
         split=split,
     )
+
+
+def import_recording(
+    recording,
+    folder: str | os.PathLike,
+    *,
+    block_scans: int = 100,
+    split_fractions: tuple[float, float, float] = (0.8, 0.1, 0.1),
+    seed: int = 0,
+    max_range: float = 10.0,
+) -> Path:
+    """Store a recording (:class:`~lidar_nav_envs.readers.RecordedScans`) as a dataset folder.
+
+    The trajectory is cut into contiguous blocks of ``block_scans`` scans; each block is a shard
+    (a "room" of the split), and blocks are assigned to train, validation and test by a seeded
+    permutation, so test scans are not the neighbours of training scans (except at block
+    boundaries). Ranges beyond ``max_range`` become no return; poses are stored, the target
+    positions (there is no pole in a recording) are NaN. Returns the manifest path.
+    """
+    check_integer("import_recording", "block_scans", block_scans, low=1, high=10**7)
+    if max_range < recording.max_range:
+        recording = recording.with_max_range(max_range)
+    folder = Path(folder)
+    count = len(recording)
+    blocks = math.ceil(count / block_scans)
+    splits = CollectionConfig(
+        rooms=blocks, split_fractions=split_fractions, seed=seed
+    ).room_splits()
+    shards = {}
+    for block in range(blocks):
+        part = slice(block * block_scans, min(count, (block + 1) * block_scans))
+        n = part.stop - part.start
+        poses = recording.poses[part] if recording.poses is not None else np.full((n, 3), np.nan)
+        arrays = {
+            "ranges_mm": np.round(recording.ranges[part] * MM).astype(np.uint16),
+            "poses": poses.astype(np.float32),
+            "target_relative": np.full((n, 2), np.nan, dtype=np.float32),
+            "trajectory": np.zeros(n, dtype=np.int32),
+            "step": np.arange(part.start, part.stop, dtype=np.int32),
+            "room_seed": np.array(-1, dtype=np.int64),
+        }
+        digest = _write_shard(_shard_path(folder, block), arrays)
+        shards[str(block)] = {"file": f"rooms/room-{block:05d}.npz", "sha256": digest, "scans": n}
+    lidar = recording.lidar_config()
+    manifest = {
+        "format_version": FORMAT_VERSION,
+        "collection": {
+            "env_id": "RealScanReplay-v0",
+            "source": recording.source,
+            "rooms": blocks,
+            "block_scans": block_scans,
+            "seed": seed,
+            "split_fractions": list(split_fractions),
+            "max_range": max_range,
+            "trajectories_per_room": 1,
+            "max_steps": block_scans,
+        },
+        "lidar": asdict(lidar),
+        "splits": splits,
+        "shards": shards,
+        "complete": True,
+        "num_scans": count,
+    }
+    return write_json(folder / "manifest.json", manifest)

@@ -488,11 +488,19 @@ def export_pretrained(
         "latent_dim": model.latent_dim,
         "beta": training["beta"],
         "dataset": {
-            "env_id": collection["env_id"],
-            "rooms": collection["rooms"],
-            "trajectories_per_room": collection["trajectories_per_room"],
-            "max_steps": collection["max_steps"],
-            "seed": collection["seed"],
+            **{
+                key: collection.get(key)
+                for key in (
+                    "env_id",
+                    "source",
+                    "rooms",
+                    "trajectories_per_room",
+                    "max_steps",
+                    "block_scans",
+                    "seed",
+                )
+                if key in collection
+            },
             "num_scans": record["dataset"]["num_scans"],
             "split_rooms": record["dataset"]["splits"],
             "lidar": record["dataset"]["lidar"],

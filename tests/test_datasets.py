@@ -138,3 +138,33 @@ def test_cluttered_collection_skips_unusable_rooms(tmp_path):
     config = preset("cluttered", rooms=3, trajectories_per_room=1, max_steps=3, seed=1)
     collect(config, tmp_path)
     assert read_manifest(tmp_path)["complete"]
+
+
+def test_imported_recording_is_split_by_blocks(tmp_path):
+    from lidar_nav_envs.datasets import import_recording
+    from lidar_nav_envs.readers import RecordedScans
+
+    rng = np.random.default_rng(0)
+    ranges = rng.uniform(0.5, 20.0, size=(250, 180)).astype(np.float32)
+    recording = RecordedScans(
+        ranges=ranges,
+        angles=np.radians(np.arange(-90.0, 90.0)),
+        max_range=50.0,
+        poses=np.column_stack([np.arange(250) * 0.5, np.zeros(250), np.zeros(250)]),
+        timestamps=np.arange(250.0),
+        source="synthetic",
+    )
+    import_recording(recording, tmp_path, block_scans=25, seed=1)
+    manifest = read_manifest(tmp_path)
+    assert manifest["collection"]["rooms"] == 10 and manifest["lidar"]["num_beams"] == 180
+    parts = {s: load_split(tmp_path, s) for s in ("train", "validation", "test")}
+    assert sum(len(p) for p in parts.values()) == 250
+    for split, data in parts.items():
+        # Whole contiguous blocks: the stored step is the scan's index in the recording.
+        assert set(data.room.tolist()) == set(manifest["splits"][split])
+        assert np.all(data.step // 25 == data.room)
+        np.testing.assert_array_equal(
+            data.ranges,
+            np.where(ranges[data.step] <= 10.0, np.round(ranges[data.step] * 1000) / 1000, 0.0),
+        )
+        assert np.all(np.isnan(data.target_relative))

@@ -270,10 +270,18 @@ def test_range_vae_other_beam_counts(num_beams):
     assert out.mean.shape == (3, 4)
 
 
-@pytest.mark.parametrize("num_beams", [12, 1081, 100])
-def test_range_vae_rejects_beam_counts_its_layers_cannot_take(num_beams):
-    with pytest.raises(ValueError, match="multiple of 72"):
-        RangeVAE(num_beams=num_beams)
+@pytest.mark.parametrize(("num_beams", "full_circle"), [(180, False), (12, True), (1081, True)])
+def test_range_vae_pads_other_beam_counts(num_beams, full_circle):
+    """Counts that are no multiple of 72 are padded for the encoder and cropped after decoding."""
+    torch.manual_seed(0)
+    model = RangeVAE(latent_dim=4, num_beams=num_beams, full_circle=full_circle)
+    scans = torch.rand(3, num_beams) * 10.0
+    out = model(scans)
+    assert [part.shape for part in out.recon] == [(3, num_beams)] * 2
+    padded = model.encoder_input(model.prepare(scans))
+    assert padded.shape[-1] % 72 == 0
+    left = model._pad[0]
+    torch.testing.assert_close(padded[:, 0, left : left + num_beams], model.prepare(scans))
 
 
 def test_range_vae_rejects_wrong_input_shape():

@@ -71,7 +71,7 @@ IMAGE_SIZE_MULTIPLE = 64
 """:class:`ImageVAE` halves the image six times: its side must be a multiple of 64."""
 
 BEAM_COUNT_MULTIPLE = 72
-""":class:`RangeVAE` downsamples the scan by 3 * 2 * 2 * 2 * 3: its beams must be a multiple."""
+""":class:`RangeVAE` downsamples the scan by 3 * 2 * 2 * 2 * 3; other beam counts are padded."""
 
 _LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
 
@@ -458,15 +458,16 @@ class RangeVAE(VAE):
 
     Args:
         latent_dim: ``k``, the latent size.
-        num_beams: beams per scan; a positive multiple of 72 (the encoder downsamples by
-            ``3 * 2 * 2 * 2 * 3``; 360, 720, 1080 and 1440 work, the dense layers scale with it).
+        num_beams: beams per scan. The encoder downsamples by ``3 * 2 * 2 * 2 * 3 = 72``; other
+            counts are padded to the next multiple of 72 (half the extra beams on each side:
+            wrapped around for a full circle, repeated edge values otherwise) and the decoder's
+            output is cropped back, so e.g. a 180-beam front scan works (padded to 216).
         max_range: metres; longer ranges are invalid, and ranges are divided by it.
         full_circle: whether the scan covers 360 degrees (circular padding and wrap-around
             filling), else replicate padding and one-sided filling at the ends.
 
     Raises:
-        ValueError: ``num_beams`` is not a positive multiple of 72, or another argument is out
-            of range.
+        ValueError: an argument is out of range.
     """
 
     architecture: ClassVar[str] = "range-vae"
@@ -486,16 +487,13 @@ class RangeVAE(VAE):
         check_number(name, "max_range", max_range, low=0.0, high=1000.0, low_inclusive=False)
         if not isinstance(full_circle, bool):
             raise TypeError(f"{name}.full_circle must be a bool, got {full_circle!r}")
-        if num_beams % BEAM_COUNT_MULTIPLE:
-            raise ValueError(
-                f"{name}: num_beams must be a multiple of {BEAM_COUNT_MULTIPLE} (the encoder "
-                f"downsamples by 3*2*2*2*3), got {num_beams}"
-            )
         self.latent_dim = int(latent_dim)
         self.num_beams = int(num_beams)
         self.max_range = float(max_range)
         self.full_circle = full_circle
-        cells = num_beams // BEAM_COUNT_MULTIPLE  # 15 for 1080
+        cells = math.ceil(num_beams / BEAM_COUNT_MULTIPLE)  # 15 for 1080
+        extra = cells * BEAM_COUNT_MULTIPLE - num_beams
+        self._pad = (extra // 2, extra - extra // 2)
         flat = 128 * cells
         mode = "circular" if full_circle else "replicate"
 
@@ -555,7 +553,15 @@ class RangeVAE(VAE):
         return filled / self.max_range
 
     def encoder_input(self, target: Tensor) -> Tensor:
-        return target.unsqueeze(1)
+        x = target.unsqueeze(1)
+        if any(self._pad):
+            left, right = self._pad
+            index = torch.arange(-left, self.num_beams + right, device=x.device)
+            index = (
+                index % self.num_beams if self.full_circle else index.clamp(0, self.num_beams - 1)
+            )
+            x = x.index_select(-1, index)
+        return x
 
     def decode(self, z: Tensor) -> tuple[Tensor, Tensor]:
         """Per-beam Gaussian ``(beam_mean, beam_std)`` over the NORMALISED range, for ``z (N, k)``.
@@ -564,6 +570,8 @@ class RangeVAE(VAE):
         Multiply by ``max_range`` for metres.
         """
         out = self.decoder(z).float()
+        if any(self._pad):
+            out = out[..., self._pad[0] : self._pad[0] + self.num_beams]
         return torch.sigmoid(out[:, 0]), F.softplus(out[:, 1]) + BEAM_MIN_STD
 
     def decoder_params(self, z: Tensor) -> tuple[Tensor, ...]:
