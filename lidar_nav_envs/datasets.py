@@ -84,6 +84,14 @@ class CollectionConfig:
         check_number(name, "speed", self.speed, low=0.0, high=10.0, low_inclusive=False)
         check_number(name, "turn_std_deg", self.turn_std_deg, low=0.0, high=180.0)
         check_integer(name, "seed", self.seed, low=0, high=2**63 - 1)
+        if not isinstance(self.split_fractions, (tuple, list)) or not all(
+            isinstance(f, (int, float)) and not isinstance(f, bool) and math.isfinite(f)
+            for f in self.split_fractions
+        ):
+            raise TypeError(
+                f"{name}.split_fractions must be three numbers (train, validation, test), "
+                f"got {self.split_fractions!r}"
+            )
         fractions = tuple(self.split_fractions)
         if (
             len(fractions) != 3

@@ -25,6 +25,7 @@ from lidar_nav_envs.wrappers.latent import (
 from lidar_nav_envs.wrappers.occupancy_image import OccupancyImageObservation
 from lidar_nav_envs.wrappers.oracle import OracleObservation
 from lidar_nav_envs.wrappers.raw_ranges import RawRangesObservation
+from lidar_nav_envs.wrappers.vector import ReportDeadWorkers, WorkerDiedError
 
 OBSERVATIONS = ("scan", "ranges", "image", "latent", "oracle")
 
@@ -62,5 +63,7 @@ __all__ = [
     "OccupancyImageObservation",
     "OracleObservation",
     "RawRangesObservation",
+    "ReportDeadWorkers",
+    "WorkerDiedError",
     "wrap_observation",
 ]

@@ -60,6 +60,11 @@ class ClutteredRoomConfig:
         name = type(self).__name__
         check_interval(name, "size_range", self.size_range, low=2.0, high=100.0)
         check_number(name, "wall_thickness", self.wall_thickness, low=0.01, high=1.0)
+        if not isinstance(self.inner_wall_count, (tuple, list)) or len(self.inner_wall_count) != 2:
+            raise TypeError(
+                f"{name}.inner_wall_count must be a pair (min, max) of integers, "
+                f"got {self.inner_wall_count!r}"
+            )
         lo, hi = self.inner_wall_count
         check_integer(name, "inner_wall_count[0]", lo, low=0, high=20)
         check_integer(name, "inner_wall_count[1]", hi, low=lo, high=20)
