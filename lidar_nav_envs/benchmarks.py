@@ -75,7 +75,7 @@ from numpy.typing import ArrayLike, NDArray
 from lidar_nav_envs._validation import check_integer
 from lidar_nav_envs.datasets import PRESETS, DatasetError, ScanDataset, load_split, read_manifest
 from lidar_nav_envs.encoders import Encoder, _is_torch_module, encode_checked, resolve_encoder
-from lidar_nav_envs.io import atomic_write, write_json, write_text
+from lidar_nav_envs.io import write_figure, write_json, write_text
 from lidar_nav_envs.preprocessing import (
     DEFAULT_IMAGE_CONFIG,
     OccupancyImageConfig,
@@ -1399,13 +1399,7 @@ def _crop(images: Sequence[BoolArray], margin: int = 8) -> tuple[slice, slice]:
 
 
 def _save_figure(figure, path: Path) -> None:
-    import matplotlib.pyplot as plt
-
-    buffer = io.BytesIO()
-    figure.savefig(buffer, format="png")
-    plt.close(figure)
-    with atomic_write(path) as handle:
-        handle.write(buffer.getvalue())
+    write_figure(path, figure)
 
 
 def _write_figures(

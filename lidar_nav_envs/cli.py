@@ -104,6 +104,28 @@ def _collect(args: argparse.Namespace) -> int:
     return 0
 
 
+def _models(args: argparse.Namespace) -> int:
+    from lidar_nav_envs.pretrained import list_models, metadata
+
+    print(
+        "| name | input | k | beta | trained on | images seen (epochs) | validation -ELBO "
+        "(nats/scan) |\n|---|---|---:|---:|---|---:|---:|"
+    )
+    for name in list_models():
+        meta = metadata(name)
+        data, training = meta["dataset"], meta["training"]
+        source = data.get("source") or (
+            f"{data.get('rooms')} rooms x {data.get('trajectories_per_room')} trajectories"
+        )
+        print(
+            f"| `{name}` | {meta['input_kind']} | {meta['latent_dim']} | {meta['beta']:g} | "
+            f"{data['env_id']}: {source}, {data['num_scans']:,} scans | "
+            f"{training['images_seen']:,} ({training['epochs_completed']}) | "
+            f"{meta['losses']['final_validation']:.0f} |"
+        )
+    return 0
+
+
 def _import_scans(args: argparse.Namespace) -> int:
     from lidar_nav_envs.datasets import import_recording, read_manifest
     from lidar_nav_envs.readers import load_killian, read_scans
@@ -329,6 +351,9 @@ def build_parser() -> argparse.ArgumentParser:
     collect.add_argument("--backend", choices=["analytic", "pybullet"])
     collect.add_argument("--workers", type=int, default=1)
     collect.set_defaults(run=_collect)
+
+    models = commands.add_parser("models", help="list the bundled encoders (Markdown table)")
+    models.set_defaults(run=_models)
 
     import_scans = commands.add_parser(
         "import-scans", help="store a real recording as a dataset (split by trajectory blocks)"

@@ -14,7 +14,6 @@ final reward, forgetting drops after first solving), ``experiment.json`` (what w
 from __future__ import annotations
 
 import csv
-import io
 import json
 import math
 import os
@@ -26,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from lidar_nav_envs.io import atomic_write, write_json, write_text
+from lidar_nav_envs.io import write_csv_rows, write_figure, write_json, write_text
 from lidar_nav_envs.rl import AgentConfig
 
 SOLVED_SUCCESS = 0.9
@@ -178,13 +177,9 @@ def summarize_setup(
 def report(tasks: Sequence[Task], out: Path, *, title: str = "") -> dict[str, Any]:
     """Write curves.csv, curves.png, summary.md/json from the runs' evaluation logs."""
     rows = _curves(tasks)
-    buffer = io.StringIO()
-    writer = csv.DictWriter(
-        buffer, fieldnames=["setup", "seed", "epoch", "steps", "mean_reward", "success_rate"]
+    write_csv_rows(
+        out / "curves.csv", rows, ["setup", "seed", "epoch", "steps", "mean_reward", "success_rate"]
     )
-    writer.writeheader()
-    writer.writerows(rows)
-    write_text(out / "curves.csv", buffer.getvalue())
     setups = list(dict.fromkeys(task.setup for task in tasks))
     summary: dict[str, Any] = {}
     for setup in setups:
@@ -290,11 +285,7 @@ def _plot(rows, setups, references, path: Path, title: str) -> None:
     axis.legend(fontsize=7, loc="lower right")
     axis.grid(alpha=0.3)
     figure.tight_layout()
-    buffer = io.BytesIO()
-    figure.savefig(buffer, format="png")
-    plt.close(figure)
-    with atomic_write(path) as handle:
-        handle.write(buffer.getvalue())
+    write_figure(path, figure)
 
 
 def run_experiment(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import csv
 import io
 import json
 import os
@@ -67,6 +68,36 @@ def write_gif(path: str | os.PathLike, frames: Sequence[np.ndarray], fps: float 
         duration=int(1000 / fps),
         loop=0,
     )
+    with atomic_write(path) as handle:
+        handle.write(buffer.getvalue())
+    return Path(path)
+
+
+def read_csv_rows(path: str | os.PathLike) -> list[dict[str, str]]:
+    """The rows of a CSV file with a header, as dicts; ``[]`` if the file does not exist."""
+    path = Path(path)
+    if not path.exists():
+        return []
+    with path.open(newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+def write_csv_rows(path: str | os.PathLike, rows: Sequence[dict], columns: Sequence[str]) -> Path:
+    """Write ``rows`` (dicts) under the header ``columns``, atomically."""
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=list(columns))
+    writer.writeheader()
+    writer.writerows(rows)
+    return write_text(path, buffer.getvalue())
+
+
+def write_figure(path: str | os.PathLike, figure) -> Path:
+    """Save a matplotlib figure as PNG, atomically, and close it."""
+    import matplotlib.pyplot as plt
+
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png")
+    plt.close(figure)
     with atomic_write(path) as handle:
         handle.write(buffer.getvalue())
     return Path(path)

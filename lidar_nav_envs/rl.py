@@ -26,8 +26,6 @@ which use pickle: resume only runs you made yourself), and TensorBoard logs.
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import math
 import os
@@ -41,7 +39,7 @@ import numpy as np
 
 from lidar_nav_envs._validation import check_integer, check_number
 from lidar_nav_envs.agents import REFERENCE_AGENTS, evaluate, make_reference_agent, policy_agent
-from lidar_nav_envs.io import write_json, write_text
+from lidar_nav_envs.io import read_csv_rows, write_csv_rows, write_figure, write_json
 
 Observation = Literal["latent", "raw", "image", "oracle", "ranges"]
 OBSERVATIONS: tuple[Observation, ...] = ("latent", "raw", "image", "oracle", "ranges")
@@ -353,21 +351,6 @@ def reference_evaluations(config: AgentConfig) -> dict[str, dict[str, Any]]:
     return results
 
 
-def _read_rows(path: Path) -> list[dict[str, str]]:
-    if not path.exists():
-        return []
-    with path.open() as handle:
-        return list(csv.DictReader(handle))
-
-
-def _write_rows(path: Path, rows: list[dict[str, Any]]) -> None:
-    buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=EVALUATION_COLUMNS)
-    writer.writeheader()
-    writer.writerows(rows)
-    write_text(path, buffer.getvalue())
-
-
 def plot_learning_curve(
     run_dir: Path, rows: list[dict[str, Any]], references: dict[str, dict[str, Any]], title: str
 ) -> Path | None:
@@ -398,14 +381,8 @@ def plot_learning_curve(
     axis.legend(loc="best", fontsize=8)
     axis.grid(alpha=0.3)
     figure.tight_layout()
-    buffer = io.BytesIO()
-    figure.savefig(buffer, format="png")
-    plt.close(figure)
     path = run_dir / "learning_curve.png"
-    from lidar_nav_envs.io import atomic_write
-
-    with atomic_write(path) as handle:
-        handle.write(buffer.getvalue())
+    write_figure(path, figure)
     return path
 
 
@@ -476,7 +453,7 @@ def train_agent(
     model.set_logger(
         configure(str(run_dir / "logs"), ["csv", "tensorboard"] if tensorboard else ["csv"])
     )
-    rows = _read_rows(run_dir / "evaluations.csv") if resume else []
+    rows = read_csv_rows(run_dir / "evaluations.csv") if resume else []
     done = int(model.num_timesteps)
     evaluation_path = run_dir / "evaluations.csv"
     bar = _bar(config.total_steps, done) if progress else None
@@ -505,7 +482,7 @@ def train_agent(
         model.logger.record("eval/mean_reward", ev.mean_reward)
         model.logger.record("eval/success_rate", ev.success_rate)
         model.logger.dump(model.num_timesteps)
-        _write_rows(evaluation_path, rows)
+        write_csv_rows(evaluation_path, rows, EVALUATION_COLUMNS)
         model.save(model_path)
         model.save_replay_buffer(buffer_path)
         plot_learning_curve(run_dir, rows, references, title)

@@ -21,7 +21,6 @@ ranges per batch (under 1 ms for 64 scans), which is negligible next to a traini
 
 from __future__ import annotations
 
-import csv
 import io
 import json
 import math
@@ -36,7 +35,7 @@ import numpy as np
 
 from lidar_nav_envs._validation import check_integer, check_number
 from lidar_nav_envs.datasets import ScanDataset, load_split, read_manifest
-from lidar_nav_envs.io import atomic_write, write_json, write_text
+from lidar_nav_envs.io import atomic_write, read_csv_rows, write_csv_rows, write_json
 
 ModelKind = Literal["image", "raw"]
 MODEL_KINDS: tuple[ModelKind, ...] = ("image", "raw")
@@ -239,21 +238,6 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
         ) from error
 
 
-def _read_log(path: Path) -> list[dict[str, str]]:
-    if not path.exists():
-        return []
-    with path.open() as handle:
-        return list(csv.DictReader(handle))
-
-
-def _write_log(path: Path, rows: list[dict[str, Any]]) -> None:
-    buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=LOG_COLUMNS)
-    writer.writeheader()
-    writer.writerows(rows)
-    write_text(path, buffer.getvalue())
-
-
 def train_vae(
     config: TrainingConfig,
     dataset: str | os.PathLike,
@@ -328,7 +312,7 @@ def train_vae(
     # Sums of (loss, reconstruction, KL) x batch size over the current epoch so far; they are
     # checkpointed so that a resumed epoch logs the same means as an uninterrupted one.
     running_state = {"sums": [0.0, 0.0, 0.0], "count": 0}
-    rows = _read_log(run_dir / "log.csv") if resume else []
+    rows = read_csv_rows(run_dir / "log.csv") if resume else []
     if resume and checkpoint_path.exists():
         state = load_checkpoint(checkpoint_path)
         model.load_state_dict(state["model"])
@@ -410,7 +394,7 @@ def train_vae(
             if epoch_finished:
                 position = {"epoch": epoch + 1, "batch": 0, "images_seen": position["images_seen"]}
             _save_checkpoint(checkpoint_path, model, optimizer, position, running, running_count)
-            _write_log(run_dir / "log.csv", rows)
+            write_csv_rows(run_dir / "log.csv", rows, LOG_COLUMNS)
             if bar is not None:
                 bar.set_postfix(val_loss=f"{last_val[0]:.1f}")
             if not epoch_finished:
@@ -466,7 +450,7 @@ def export_pretrained(
     from safetensors.torch import save as save_safetensors
 
     model, record, position = trained_model(run_dir)
-    rows = _read_log(Path(run_dir) / "log.csv")
+    rows = read_csv_rows(Path(run_dir) / "log.csv")
     if not rows:
         raise RunError(f"{run_dir} has no finished epoch to export")
     state = {
