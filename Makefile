@@ -19,11 +19,12 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e ".[all,dev]"
 	touch $(STAMP)
 
-# The main job: TD3 on SimpleRoom-v0 with the bundled image-VAE latent (short CPU budget),
+# The main job: TD3 on SimpleRoom-v0 with the bundled image-VAE latent and the pole position
+# (--goal) as observation (short CPU budget),
 # evaluated beside the random and pole-blind reference agents; writes the learning curve.
 MAIN_STEPS ?= 30000
 demo: $(STAMP)
-	$(BIN)/lidar-nav train --env SimpleRoom-v0 --obs latent --encoder image-vae-simple-k16 \
+	$(BIN)/lidar-nav train --env SimpleRoom-v0 --obs latent --encoder image-vae-simple-k16 --goal \
 		--steps $(MAIN_STEPS) --seed 0 --run-dir outputs/main-job
 
 test: $(STAMP)

@@ -226,6 +226,7 @@ def _train(args: argparse.Namespace) -> int:
         num_envs=args.envs,
         seed=args.seed,
         backend=args.backend,
+        goal_in_observation=args.goal,
     )
     run_dir = args.run_dir or f"runs/td3-{args.env.split('-')[0].lower()}-{args.obs}-s{args.seed}"
     print(
@@ -406,6 +407,11 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--envs", type=int, default=4, help="vector envs")
     train.add_argument("--seed", type=int, default=0)
     train.add_argument("--backend", default="analytic", choices=["analytic", "pybullet"])
+    train.add_argument(
+        "--goal",
+        action="store_true",
+        help="observe the pole's position (robot frame) beside the latent/scan",
+    )
     train.add_argument("--threads", type=int, default=1, help="torch threads")
     train.add_argument("--run-dir")
     train.add_argument("--resume", action="store_true")

@@ -39,7 +39,13 @@ import numpy as np
 
 from lidar_nav_envs._validation import check_integer, check_number
 from lidar_nav_envs.agents import REFERENCE_AGENTS, evaluate, make_reference_agent, policy_agent
-from lidar_nav_envs.io import read_csv_rows, write_csv_rows, write_figure, write_json
+from lidar_nav_envs.io import (
+    atomic_write,
+    read_csv_rows,
+    write_csv_rows,
+    write_figure,
+    write_json,
+)
 
 Observation = Literal["latent", "raw", "image", "oracle", "ranges"]
 OBSERVATIONS: tuple[Observation, ...] = ("latent", "raw", "image", "oracle", "ranges")
@@ -64,6 +70,9 @@ class AgentConfig:
         encoder: the frozen encoder for ``"latent"`` (a bundled name or ``module:attribute``).
         encoder_precision: ``"bf16"`` (default: about 4x faster encoding on CPUs with AMX) or
             ``"fp32"``, for torch encoders; training and evaluation use the same.
+        goal_in_observation: add the target's position in the robot frame (the env option of
+            the same name) beside the scan, image or latent; ignored with ``"oracle"`` (which
+            holds it already).
         latent_dim: features of the untrained encoder for ``"raw"`` and ``"image"`` (default
             16); with ``"latent"`` it must equal the encoder's latent size where given.
         total_steps: environment steps to train for.
@@ -81,6 +90,7 @@ class AgentConfig:
     observation: Observation = "latent"
     encoder: str | None = "image-vae-simple-k16"
     encoder_precision: str = "bf16"
+    goal_in_observation: bool = False
     latent_dim: int | None = None
     total_steps: int = 30_000
     epoch_steps: int = 2_000
@@ -142,6 +152,14 @@ class TrainingRunError(ValueError):
 # -- environments -----------------------------------------------------------------------------
 
 
+def _env_kwargs(config: AgentConfig) -> dict[str, Any]:
+    """Env arguments of the setup (besides the observation)."""
+    kwargs: dict[str, Any] = {"backend": config.backend}
+    if config.observation != "oracle":
+        kwargs["goal_in_observation"] = config.goal_in_observation
+    return kwargs
+
+
 def _base_observation(config: AgentConfig) -> str:
     """The observation wrapper applied inside each env (``latent`` is batched outside)."""
     return {
@@ -153,21 +171,23 @@ def _base_observation(config: AgentConfig) -> str:
     }[config.observation]
 
 
-def make_env(config: AgentConfig, *, render_mode: str | None = None) -> gym.Env:
-    """One env of the setup, latent observations included (for evaluation and examples)."""
+def make_env(
+    config: AgentConfig, *, render_mode: str | None = None, encoder: Any = None
+) -> gym.Env:
+    """One env of the setup, latent observations included (evaluation, examples)."""
     if config.observation == "latent":
         return gym.make(
             config.env_id,
-            backend=config.backend,
             observation="latent",
-            encoder=config.encoder,
+            encoder=encoder or config.encoder,
             render_mode=render_mode,
+            **_env_kwargs(config),
         )
     return gym.make(
         config.env_id,
-        backend=config.backend,
         observation=_base_observation(config),
         render_mode=render_mode,
+        **_env_kwargs(config),
     )
 
 
@@ -175,7 +195,7 @@ def make_vec_env(config: AgentConfig, encoder: Any = None):
     """The SB3 vector env of the setup; latents are encoded for all sub-envs in one batch."""
     from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
 
-    env_kwargs = {"backend": config.backend, "observation": _base_observation(config)}
+    env_kwargs = {**_env_kwargs(config), "observation": _base_observation(config)}
     venv = sb3_make_vec_env(
         config.env_id, n_envs=config.num_envs, seed=config.seed, env_kwargs=env_kwargs
     )
@@ -429,11 +449,7 @@ def train_agent(
         _check_encoder_fits(config, encoder)
     venv = make_vec_env(config, encoder)
     eval_config = replace(config, num_envs=1)
-    eval_env = (
-        gym.make(config.env_id, backend=config.backend, observation="latent", encoder=encoder)
-        if config.observation == "latent"
-        else make_env(eval_config)
-    )
+    eval_env = make_env(eval_config, encoder=encoder)
     references_path = run_dir / "references.json"
     if references_path.exists():
         references = json.loads(references_path.read_text())
@@ -483,8 +499,10 @@ def train_agent(
         model.logger.record("eval/success_rate", ev.success_rate)
         model.logger.dump(model.num_timesteps)
         write_csv_rows(evaluation_path, rows, EVALUATION_COLUMNS)
-        model.save(model_path)
-        model.save_replay_buffer(buffer_path)
+        with atomic_write(model_path) as handle:  # a kill mid-save keeps the last one
+            model.save(handle)
+        with atomic_write(buffer_path) as handle:
+            model.save_replay_buffer(handle)
         plot_learning_curve(run_dir, rows, references, title)
         if bar is not None:
             bar.set_postfix(success=f"{ev.success_rate:.2f}", reward=f"{ev.mean_reward:+.2f}")

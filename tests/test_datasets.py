@@ -168,3 +168,31 @@ def test_imported_recording_is_split_by_blocks(tmp_path):
             np.where(ranges[data.step] <= 10.0, np.round(ranges[data.step] * 1000) / 1000, 0.0),
         )
         assert np.all(np.isnan(data.target_relative))
+
+
+def test_cli_collect_and_import_scans(tmp_path, capsys):
+    from lidar_nav_envs.cli import main
+
+    assert (
+        main(
+            [
+                "collect",
+                "--preset",
+                "simple",
+                "--rooms",
+                "3",
+                "--trajectories",
+                "1",
+                "--max-steps",
+                "3",
+                "--out",
+                str(tmp_path / "sim"),
+            ]
+        )
+        == 0
+    )
+    assert "from 3 rooms" in capsys.readouterr().out
+    pytest.importorskip("rtbdata")
+    assert main(["import-scans", "--source", "killian", "--out", str(tmp_path / "real")]) == 0
+    assert "3873 scans" in capsys.readouterr().out
+    assert len(load_split(tmp_path / "real", "test")) > 0

@@ -273,14 +273,60 @@ def test_killed_vae_training_resumes_to_the_uninterrupted_weights(tmp_path):
     data = tmp_path / "data"
     collect(preset("simple", rooms=4, trajectories_per_room=2, max_steps=6), data)
     run_killed(TRAIN.format(data=data, run=tmp_path / "whole", resume=False), 300, tmp_path)
-    run_killed(TRAIN.format(data=data, run=tmp_path / "killed", resume=False), 6.0, tmp_path)
-    for _ in range(5):  # resume until done, killed again now and then
-        run_killed(TRAIN.format(data=data, run=tmp_path / "killed", resume=True), 300, tmp_path)
+    run_killed(TRAIN.format(data=data, run=tmp_path / "killed", resume=False), 5.0, tmp_path)
+    for kill_after in (6.0, 7.0, 300):  # killed twice more, then left to finish
+        if (tmp_path / "killed" / "config.json").exists():
+            code = TRAIN.format(data=data, run=tmp_path / "killed", resume=True)
+        else:  # killed before its first write: start again
+            code = TRAIN.format(data=data, run=tmp_path / "killed", resume=False)
+        run_killed(code, kill_after, tmp_path)
     whole, _, _ = trained_model(tmp_path / "whole")
     killed, _, position = trained_model(tmp_path / "killed")
     assert position["epoch"] == 3
     for a, b in zip(whole.state_dict().values(), killed.state_dict().values(), strict=True):
         assert torch.equal(a, b)
+
+
+def test_killed_rl_training_resumes_its_curve(tmp_path):
+    """TD3 runs are not bit-reproducible across a resume (the replay buffer and the noise
+    process restart from the last epoch's checkpoint), but the curve continues."""
+    pytest.importorskip("stable_baselines3")
+    from lidar_nav_envs.io import read_csv_rows
+
+    run = tmp_path / "run"
+    command = [
+        sys.executable,
+        "-m",
+        "lidar_nav_envs.cli",
+        "train",
+        "--obs",
+        "oracle",
+        "--steps",
+        "1000",
+        "--epoch-steps",
+        "200",
+        "--eval-episodes",
+        "2",
+        "--envs",
+        "2",
+        "--run-dir",
+        str(run),
+    ]
+    process = subprocess.Popen(
+        command, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    deadline = time.perf_counter() + 300
+    while len(read_csv_rows(run / "evaluations.csv")) < 2 and time.perf_counter() < deadline:
+        if process.poll() is not None:
+            break
+        time.sleep(0.2)
+    process.send_signal(signal.SIGKILL)  # in the middle of the third epoch
+    process.wait()
+    done = [int(r["steps"]) for r in read_csv_rows(run / "evaluations.csv")]
+    assert done and done == list(range(200, 200 * len(done) + 1, 200))
+    subprocess.run([*command, "--resume"], check=True, capture_output=True, cwd=tmp_path)
+    rows = read_csv_rows(run / "evaluations.csv")
+    assert [int(r["steps"]) for r in rows] == [200, 400, 600, 800, 1000]
 
 
 def test_dead_async_worker_is_named():

@@ -152,3 +152,12 @@ def test_experiment_with_two_setups_and_two_seeds(tmp_path):
     with (tmp_path / "curves.csv").open() as handle:
         curve = list(csv.DictReader(handle))
     assert len(curve) == 2 * 2 * 2  # setups x seeds x epochs
+
+
+def test_goal_beside_the_latent(tmp_path):
+    config = AgentConfig(observation="latent", encoder=ENCODER, goal_in_observation=True, **TINY)
+    train_agent(config, tmp_path / "run", progress=False)
+    from stable_baselines3 import TD3
+
+    model = TD3.load(tmp_path / "run" / "model.zip")
+    assert set(model.observation_space.spaces) == {"latent", "goal"}

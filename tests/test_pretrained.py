@@ -1,0 +1,114 @@
+"""The bundled encoders: every one loads, encodes an env observation, is in the wheel;
+damaged files and unknown names fail clearly."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import gymnasium as gym
+import lidar_nav_envs.pretrained as pretrained
+import numpy as np
+import pytest
+
+import lidar_nav_envs  # noqa: F401
+
+EXPECTED = {
+    "image-vae-simple-k16": ("image", 16, 1.0, "SimpleRoom-v0"),
+    "raw-vae-simple-k16": ("ranges", 16, 1.0, "SimpleRoom-v0"),
+    "image-vae-simple-k16-beta3": ("image", 16, 3.0, "SimpleRoom-v0"),
+    "image-vae-cluttered-k32": ("image", 32, 1.0, "ClutteredRoom-v0"),
+    "raw-vae-cluttered-k32": ("ranges", 32, 1.0, "ClutteredRoom-v0"),
+    "image-vae-real-k16": ("image", 16, 1.0, "RealScanReplay-v0"),
+    "raw-vae-real-k16": ("ranges", 16, 1.0, "RealScanReplay-v0"),
+}
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_every_expected_model_is_bundled():
+    assert set(EXPECTED) <= set(pretrained.list_models())
+
+
+@pytest.mark.parametrize("name", sorted(EXPECTED))
+def test_bundled_model_sidecar_and_latent(name):
+    pytest.importorskip("torch")
+    kind, k, beta, env_id = EXPECTED[name]
+    meta = pretrained.metadata(name)
+    assert meta["input_kind"] == kind and meta["latent_dim"] == k and meta["beta"] == beta
+    assert meta["dataset"]["env_id"] == env_id
+    assert meta["training"]["images_seen"] > 0 and np.isfinite(meta["losses"]["final_validation"])
+    if env_id == "RealScanReplay-v0":
+        pytest.importorskip("rtbdata")
+        env = gym.make(env_id, observation="latent", encoder=name)
+    else:
+        env = gym.make(env_id, backend="analytic", observation="latent", encoder=name)
+    obs, _ = env.reset(seed=0)
+    latent = obs["latent"] if isinstance(obs, dict) else obs
+    assert latent.shape == (k,) and np.all(np.isfinite(latent))
+    env.close()
+
+
+def test_cli_lists_the_bundled_models(capsys):
+    from lidar_nav_envs.cli import main
+
+    assert main(["models"]) == 0
+    table = capsys.readouterr().out
+    for name in EXPECTED:
+        assert f"`{name}`" in table
+
+
+def test_unknown_name_lists_the_bundled_models():
+    with pytest.raises(KeyError, match="image-vae-simple-k16"):
+        pretrained.load("image-vae-simple-k61")
+
+
+@pytest.mark.parametrize("damage", ["truncate", "flip", "empty", "text"])
+def test_damaged_weights_fail_clearly(damage, tmp_path, monkeypatch):
+    pytest.importorskip("torch")
+    name = "raw-vae-simple-k16"
+    for suffix in (".json", ".safetensors"):
+        shutil.copy(Path(pretrained.__file__).parent / f"{name}{suffix}", tmp_path)
+    weights = tmp_path / f"{name}.safetensors"
+    data = weights.read_bytes()
+    weights.write_bytes(
+        {
+            "truncate": data[: len(data) // 2],
+            "flip": data[:-10] + bytes(10),
+            "empty": b"",
+            "text": b"not a weights file",
+        }[damage]
+    )
+    monkeypatch.setattr(pretrained, "_folder", lambda: tmp_path)
+    with pytest.raises(pretrained.PretrainedError, match=name):
+        pretrained.load(name)
+
+
+def test_wheel_contains_the_weights_and_no_top_level_wrappers(tmp_path):
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--no-deps",
+            "--no-build-isolation",
+            "-q",
+            "-w",
+            str(tmp_path),
+            str(ROOT),
+        ],
+        check=True,
+        capture_output=True,
+    )
+    wheel = next(tmp_path.glob("lidar_nav_envs-*.whl"))
+    names = zipfile.ZipFile(wheel).namelist()
+    assert "lidar_nav_envs/wrappers/__init__.py" in names
+    assert "lidar_nav_envs/pretrained/__init__.py" in names
+    for model in EXPECTED:
+        assert f"lidar_nav_envs/pretrained/{model}.safetensors" in names
+        assert f"lidar_nav_envs/pretrained/{model}.json" in names
+    top_level = {name.split("/")[0] for name in names}
+    assert not {"wrappers", "pretrained", "tests", "benchmarks"} & top_level
