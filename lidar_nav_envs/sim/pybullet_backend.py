@@ -41,7 +41,7 @@ from lidar_nav_envs.sim.base import segment_direction
 BODY_HEIGHT = 1.0
 RAY_HEIGHT = 0.5
 PARKING_Z = -10.0
-KEEP_ONE_OFF_LOADS = 4
+KEEP_ONE_OFF_LOADS = 1
 """Loads after which the bodies of a shape used in a single load are removed from a client."""
 MAX_RAYS_PER_BATCH = 16384
 TILE_LADDER = tuple(0.125 * 2**k for k in range(10))
