@@ -269,9 +269,17 @@ def _experiment(args: argparse.Namespace) -> int:
         f"{args.workers} workers; results in {args.out}",
         flush=True,
     )
+    setups = {n: dict(PAPER_SETUPS[n]) for n in names}
+    for item in args.setup_steps:
+        setup, _, steps = item.partition("=")
+        if setup not in setups or not steps.isdigit():
+            raise SystemExit(
+                f"--setup-steps takes SETUP=STEPS for one of {sorted(setups)}, got {item!r}"
+            )
+        setups[setup]["total_steps"] = int(steps)
     summary = run_experiment(
         args.out,
-        setups={n: PAPER_SETUPS[n] for n in names},
+        setups=setups,
         seeds=seeds,
         base=base,
         workers=args.workers,
@@ -430,6 +438,13 @@ def build_parser() -> argparse.ArgumentParser:
     experiment.add_argument("--envs", type=int, default=4)
     experiment.add_argument("--workers", type=int, default=2)
     experiment.add_argument("--ray-address", help="run the seeds as tasks on this Ray cluster")
+    experiment.add_argument(
+        "--setup-steps",
+        action="append",
+        default=[],
+        metavar="SETUP=STEPS",
+        help="another budget for one setup (repeatable)",
+    )
     experiment.set_defaults(run=_experiment)
 
     bench = commands.add_parser(

@@ -211,18 +211,18 @@ def _summary_markdown(
     summary: dict[str, Any], references: dict[str, Any], tasks: Sequence[Task]
 ) -> str:
     base = tasks[0].config if tasks else None
+    steps = {task.setup: task.config.total_steps for task in tasks}
     lines = [
-        "| setup | seeds solved | epochs until solved (per seed) | final reward mean "
-        "[min, max] | forgetting drops (per seed) |",
-        "|---|---:|---|---|---|",
+        "| setup | steps per seed | seeds solved | epochs until solved (per seed) | final "
+        "reward mean [min, max] | forgetting drops (per seed) |",
+        "|---|---:|---:|---|---|---|",
     ]
     for setup, s in summary.items():
         epochs = ", ".join("-" if e is None else str(e) for e in s["epochs_until_solved"])
         lines.append(
-            f"| {setup} | {s['seeds_solved']}/{s['seeds']} | {epochs} | "
-            f"{s['final_reward_mean']:+.2f} [{s['final_reward_min']:+.2f}, "
-            f"{s['final_reward_max']:+.2f}] | "
-            f"{', '.join(str(d) for d in s['forgetting_drops'])} |"
+            f"| {setup} | {steps.get(setup, 0):,} | {s['seeds_solved']}/{s['seeds']} | "
+            f"{epochs} | {s['final_reward_mean']:+.2f} [{s['final_reward_min']:+.2f}, "
+            f"{s['final_reward_max']:+.2f}] | {', '.join(str(d) for d in s['forgetting_drops'])} |"
         )
     if references:
         lines += [
@@ -238,8 +238,7 @@ def _summary_markdown(
         lines += [
             "",
             f"Solved: evaluation success >= {SOLVED_SUCCESS} ({base.eval_episodes} "
-            f"seeded episodes); an epoch is {base.epoch_steps} environment steps; "
-            f"{base.total_steps} steps per run.",
+            f"seeded episodes); an epoch is {base.epoch_steps} environment steps.",
         ]
     return "\n".join(lines) + "\n"
 
