@@ -280,8 +280,16 @@ def main() -> int:
                 f"{result['env_steps_per_second']:,.0f} env steps/s",
                 flush=True,
             )
-    command = "python " + " ".join(
-        shlex.quote(a) for a in [os.path.relpath(__file__, ROOT), *sys.argv[1:]]
+    settings = [
+        f"{k}={os.environ[k]}"
+        for k in ("THP_MEM_ALLOC_ENABLE", "LD_PRELOAD", "MALLOC_CONF")
+        if os.environ.get(k)
+    ]
+    command = (
+        " ".join(settings)
+        + (" " if settings else "")
+        + "python "
+        + " ".join(shlex.quote(a) for a in [os.path.relpath(__file__, ROOT), *sys.argv[1:]])
     )
     image = {env_id: image_overhead_us(env_id) for env_id in ("SimpleRoom-v0", "ClutteredRoom-v0")}
     table = markdown(cases, command) + "\n".join(ratios(cases, raytest, image)) + "\n"

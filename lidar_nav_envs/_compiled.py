@@ -4,6 +4,7 @@
   (same arithmetic per ray and primitive, ties to the lower primitive index);
 - :func:`draw_pixels` mirrors the pixel step of
   :func:`lidar_nav_envs.preprocessing.occupancy_images`;
+- :func:`point_clearance` mirrors :func:`lidar_nav_envs.geometry.clearance` for one point;
 - :func:`mark_within` mirrors :func:`lidar_nav_envs.geometry.within_distance`;
 - :func:`mark_beams` samples beams into an occupancy grid for
   :func:`lidar_nav_envs.occupancy_map.build_map`;
@@ -325,6 +326,24 @@ def mark_beams(xs, ys, ends_x, ends_y, hit, x0, y0, resolution, free, occupied):
                 j = math.floor((ends_y[k, b] - y0) / resolution)
                 if 0 <= i < nx and 0 <= j < ny:
                     occupied[i, j] = True
+
+
+@numba.njit(cache=True, nogil=True)
+def point_clearance(x, y, boxes, circles):
+    """Signed distance from ``(x, y)`` to the nearest box or circle (``inf`` if none)."""
+    best = math.inf
+    for j in range(boxes.shape[0]):
+        c = math.cos(boxes[j, 4])
+        s = math.sin(boxes[j, 4])
+        rel_x = x - boxes[j, 0]
+        rel_y = y - boxes[j, 1]
+        qx = abs(rel_x * c + rel_y * s) - boxes[j, 2]
+        qy = abs(-rel_x * s + rel_y * c) - boxes[j, 3]
+        d = math.hypot(max(qx, 0.0), max(qy, 0.0)) + min(max(qx, qy), 0.0)
+        best = min(best, d)
+    for j in range(circles.shape[0]):
+        best = min(best, math.hypot(x - circles[j, 0], y - circles[j, 1]) - circles[j, 2])
+    return best
 
 
 def warm_up() -> None:

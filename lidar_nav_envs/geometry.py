@@ -193,6 +193,14 @@ def clearance(points: ArrayLike, primitives: Primitives) -> FloatArray:
     return clearance_arrays(points, primitives.boxes, primitives.circles)
 
 
+def point_clearance(point: ArrayLike, boxes: FloatArray, circles: FloatArray) -> float:
+    """:func:`clearance_arrays` of one point (compiled where numba is installed)."""
+    kernels = compiled_kernels()
+    if kernels is not None:
+        return float(kernels.point_clearance(float(point[0]), float(point[1]), boxes, circles))
+    return float(clearance_arrays(point, boxes, circles)[0])
+
+
 def clearance_arrays(points: ArrayLike, boxes: FloatArray, circles: FloatArray) -> FloatArray:
     """:func:`clearance` on raw ``(N, 5)`` box and ``(M, 3)`` circle arrays (unchecked)."""
     pts = np.atleast_2d(np.asarray(points, dtype=np.float64))

@@ -173,3 +173,18 @@ def test_compiled_kernel_matches_numpy_reference(fov):
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
         end = origin + rng.uniform(-2, 2, size=2)
         assert compiled.cast_path(origin, end) == pytest.approx(reference.cast_path(origin, end))
+
+
+def test_point_clearance_matches_the_array_form():
+    from lidar_nav_envs.geometry import clearance_arrays, point_clearance
+
+    rng = np.random.default_rng(4)
+    boxes = np.column_stack(
+        [rng.uniform(0, 5, (6, 2)), rng.uniform(0.05, 1, (6, 2)), rng.uniform(-3, 3, 6)]
+    )
+    circles = np.column_stack([rng.uniform(0, 5, (4, 2)), rng.uniform(0.05, 0.5, 4)])
+    for point in rng.uniform(-1, 6, (200, 2)):
+        assert point_clearance(point, boxes, circles) == pytest.approx(
+            clearance_arrays(point, boxes, circles)[0], abs=1e-12
+        )
+    assert point_clearance(np.zeros(2), np.zeros((0, 5)), np.zeros((0, 3))) == np.inf

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lidar_nav_envs._validation import check_integer, check_interval, check_number
-from lidar_nav_envs.geometry import clearance_arrays
+from lidar_nav_envs.geometry import point_clearance
 from lidar_nav_envs.worlds.world import World, WorldGenerationError, make_world, rectangular_walls
 
 
@@ -170,10 +170,7 @@ class ClutteredRoomConfig:
                     bounding <= centre[0] <= width - bounding
                     and bounding <= centre[1] <= depth - bounding
                 )
-                if (
-                    inside
-                    and clearance_arrays(centre, boxes, circles)[0] >= bounding + self.min_gap
-                ):
+                if inside and point_clearance(centre, boxes, circles) >= bounding + self.min_gap:
                     break
             else:
                 raise WorldGenerationError(
