@@ -5,7 +5,7 @@ set -euo pipefail
 DATA=${DATA:-data}
 RUNS=${RUNS:-runs}
 MAIN_IMAGES=${MAIN_IMAGES:-100000}    # image-vae-simple-k16 (the main job's encoder): images seen
-IMAGE_IMAGES=${IMAGE_IMAGES:-40000}   # the other image VAEs: images seen in training
+IMAGE_IMAGES=${IMAGE_IMAGES:-16000}   # the other image VAEs: images seen in training
 RAW_EPOCHS=${RAW_EPOCHS:-3}
 lidar-nav collect --preset simple --rooms 250 --trajectories 10 --max-steps 20 --out "$DATA/simple" --workers 2
 lidar-nav collect --preset cluttered --rooms 100 --trajectories 25 --max-steps 20 --out "$DATA/cluttered" --workers 2
@@ -24,7 +24,7 @@ train image-vae-cluttered-k32 --model image --data "$DATA/cluttered" --latent 32
 train raw-vae-cluttered-k32 --model raw --data "$DATA/cluttered" --latent 32 --epochs "$RAW_EPOCHS"
 
 # Real scans: MIT Killian Court (rtb-data), split by blocks of 100 consecutive scans.
-REAL_EPOCHS=${REAL_EPOCHS:-10}
+REAL_EPOCHS=${REAL_EPOCHS:-5}
 lidar-nav import-scans --source killian --out "$DATA/real" --block-scans 100
 train image-vae-real-k16 --model image --data "$DATA/real" --latent 16 --epochs "$REAL_EPOCHS"
 train raw-vae-real-k16 --model raw --data "$DATA/real" --latent 16 --epochs $((REAL_EPOCHS * 3))

@@ -9,6 +9,7 @@ build the env and apply the observation wrapper that ``observation=`` asks for, 
 from __future__ import annotations
 
 import importlib
+import inspect
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -23,6 +24,10 @@ ENTRY_POINTS: dict[str, str] = {
 """Env id -> entry point (``module:attribute``)."""
 
 ENV_IDS: tuple[str, ...] = tuple(ENTRY_POINTS)
+"""Every registered id (without namespace)."""
+
+SIMULATED_ENV_IDS: tuple[str, ...] = ("SimpleRoom-v0", "ClutteredRoom-v0")
+"""The ids whose worlds are simulated (they take ``backend=``); the rest replay recordings."""
 
 
 class EnvFactory:
@@ -40,6 +45,7 @@ class EnvFactory:
     def __call__(self, *, observation: str = "scan", encoder: Any = None, **env_kwargs: Any):
         module_name, class_name = self.env_class.split(":")
         env_cls = getattr(importlib.import_module(module_name), class_name)
+        _check_keywords(env_cls, env_kwargs)
         env = env_cls(**env_kwargs)
         from lidar_nav_envs.wrappers import wrap_observation
 
@@ -51,6 +57,20 @@ class EnvFactory:
 
     def __repr__(self) -> str:
         return f"EnvFactory({self.env_class!r})"
+
+
+def _check_keywords(env_cls: type, env_kwargs: dict[str, Any]) -> None:
+    """Name the unknown keyword arguments and the accepted ones, instead of a bare TypeError."""
+    parameters = inspect.signature(env_cls.__init__).parameters
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters.values()):
+        return
+    accepted = [n for n, p in parameters.items() if n != "self" and p.kind is not p.VAR_POSITIONAL]
+    unknown = sorted(set(env_kwargs) - set(accepted))
+    if unknown:
+        raise TypeError(
+            f"{env_cls.__name__} got unknown keyword argument(s) {unknown}; it accepts "
+            f"{sorted(accepted)} plus observation= and encoder="
+        )
 
 
 simple_room = EnvFactory("lidar_nav_envs.envs.simple_room:SimpleRoomEnv")

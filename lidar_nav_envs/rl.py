@@ -473,8 +473,10 @@ def train_agent(
     done = int(model.num_timesteps)
     evaluation_path = run_dir / "evaluations.csv"
     bar = _bar(config.total_steps, done) if progress else None
-    title = f"{config.env_id}, {config.observation}" + (
-        f" ({config.encoder})" if config.observation == "latent" else ""
+    title = (
+        f"{config.env_id}, {config.observation}"
+        + (f" ({config.encoder})" if config.observation == "latent" else "")
+        + (" + goal" if config.goal_in_observation and config.observation != "oracle" else "")
     )
     started = [time.perf_counter(), done]
 

@@ -14,7 +14,7 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 from gymnasium.utils.env_checker import data_equivalence
 
 import lidar_nav_envs
-from lidar_nav_envs import ENV_IDS
+from lidar_nav_envs.registration import SIMULATED_ENV_IDS as ENV_IDS
 
 ALL_IDS = [*ENV_IDS, *(f"{lidar_nav_envs.NAMESPACE}/{i}" for i in ENV_IDS)]
 

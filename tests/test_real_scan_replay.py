@@ -166,3 +166,8 @@ def test_render(env):
     env.reset(seed=0)
     frame = env.render()
     assert frame.dtype == np.uint8 and frame.shape[2] == 3 and frame.std() > 10
+
+
+def test_unknown_keyword_names_the_accepted_ones():
+    with pytest.raises(TypeError, match=r"unknown keyword argument\(s\) \['backend'\].*accepts"):
+        gym.make("RealScanReplay-v0", backend="pybullet")
