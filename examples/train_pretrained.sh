@@ -7,6 +7,7 @@ RUNS=${RUNS:-runs}
 MAIN_IMAGES=${MAIN_IMAGES:-100000}    # image-vae-simple-k16 (the main job's encoder): images seen
 IMAGE_IMAGES=${IMAGE_IMAGES:-16000}   # the other image VAEs: images seen in training
 RAW_EPOCHS=${RAW_EPOCHS:-3}
+RAW_CLUTTERED_EPOCHS=${RAW_CLUTTERED_EPOCHS:-1}  # the bundled one had 1 epoch (time budget)
 lidar-nav collect --preset simple --rooms 250 --trajectories 10 --max-steps 20 --out "$DATA/simple" --workers 2
 lidar-nav collect --preset cluttered --rooms 100 --trajectories 25 --max-steps 20 --out "$DATA/cluttered" --workers 2
 
@@ -21,7 +22,7 @@ train image-vae-simple-k16 --model image --data "$DATA/simple" --latent 16 --epo
 train raw-vae-simple-k16 --model raw --data "$DATA/simple" --latent 16 --epochs "$RAW_EPOCHS"
 train image-vae-simple-k16-beta3 --model image --data "$DATA/simple" --latent 16 --beta 3 --epochs 100 --max-images "$IMAGE_IMAGES"
 train image-vae-cluttered-k32 --model image --data "$DATA/cluttered" --latent 32 --epochs 100 --max-images "$IMAGE_IMAGES"
-train raw-vae-cluttered-k32 --model raw --data "$DATA/cluttered" --latent 32 --epochs "$RAW_EPOCHS"
+train raw-vae-cluttered-k32 --model raw --data "$DATA/cluttered" --latent 32 --epochs "$RAW_CLUTTERED_EPOCHS"
 
 # Real scans: MIT Killian Court (rtb-data), split by blocks of 100 consecutive scans.
 REAL_EPOCHS=${REAL_EPOCHS:-5}

@@ -108,7 +108,7 @@ def _models(args: argparse.Namespace) -> int:
     from lidar_nav_envs.pretrained import list_models, metadata
 
     print(
-        "| name | input | k | beta | trained on | images seen (epochs) | validation -ELBO "
+        "| name | input | k | beta | trained on | images seen (full epochs) | validation -ELBO "
         "(nats/scan) |\n|---|---|---:|---:|---|---:|---:|"
     )
     for name in list_models():
@@ -120,7 +120,7 @@ def _models(args: argparse.Namespace) -> int:
         print(
             f"| `{name}` | {meta['input_kind']} | {meta['latent_dim']} | {meta['beta']:g} | "
             f"{data['env_id']}: {source}, {data['num_scans']:,} scans | "
-            f"{training['images_seen']:,} ({training['epochs_completed']}) | "
+            f"{training['images_seen']:,} ({training['epochs_completed'] or '<1'}) | "
             f"{meta['losses']['final_validation']:.0f} |"
         )
     return 0
@@ -262,6 +262,7 @@ def _experiment(args: argparse.Namespace) -> int:
         epoch_steps=args.epoch_steps,
         eval_episodes=args.eval_episodes,
         num_envs=args.envs,
+        goal_in_observation=args.goal,
     )
     seeds = list(range(args.seeds))
     print(
@@ -438,6 +439,11 @@ def build_parser() -> argparse.ArgumentParser:
     experiment.add_argument("--envs", type=int, default=4)
     experiment.add_argument("--workers", type=int, default=2)
     experiment.add_argument("--ray-address", help="run the seeds as tasks on this Ray cluster")
+    experiment.add_argument(
+        "--goal",
+        action="store_true",
+        help="every setup also observes the pole position (relative, metres) beside its input",
+    )
     experiment.add_argument(
         "--setup-steps",
         action="append",

@@ -238,7 +238,12 @@ def _summary_markdown(
         lines += [
             "",
             f"Solved: evaluation success >= {SOLVED_SUCCESS} ({base.eval_episodes} "
-            f"seeded episodes); an epoch is {base.epoch_steps} environment steps.",
+            f"seeded episodes); an epoch is {base.epoch_steps} environment steps. "
+            + (
+                "Every setup also observed the pole position (goal_in_observation)."
+                if base.goal_in_observation
+                else "The setups observe their input alone (as in the paper)."
+            ),
         ]
     return "\n".join(lines) + "\n"
 

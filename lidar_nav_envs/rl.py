@@ -288,7 +288,14 @@ def _untrained_encoder_extractor():
             num_beams: int = 1080,
             max_range: float = 10.0,
         ) -> None:
-            super().__init__(observation_space, features_dim=latent_dim)
+            # With goal_in_observation the space is Dict(scan | image, goal): the goal is
+            # appended to the encoder's output.
+            self.input_key = None
+            goal_dim = 0
+            if isinstance(observation_space, gym.spaces.Dict):
+                self.input_key = "image" if kind == "image" else "scan"
+                goal_dim = int(np.prod(observation_space["goal"].shape))
+            super().__init__(observation_space, features_dim=latent_dim + goal_dim)
             from lidar_nav_envs.models import ImageVAE, RangeVAE
 
             self.kind = kind
@@ -299,10 +306,14 @@ def _untrained_encoder_extractor():
             self.vae.decoder = torch.nn.Identity()  # only the encoder is used
 
         def forward(self, observations):
+            goal = None
+            if self.input_key is not None:
+                goal = observations["goal"].flatten(1)
+                observations = observations[self.input_key]
             if self.kind == "image":
                 observations = observations / 255.0  # uint8 image -> {0, 1}
             mean, _ = self.vae.encode(observations)
-            return mean
+            return mean if goal is None else torch.cat([mean, goal.to(mean.dtype)], dim=1)
 
     return UntrainedEncoderExtractor
 

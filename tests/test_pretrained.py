@@ -51,6 +51,50 @@ def test_bundled_model_sidecar_and_latent(name):
     env.close()
 
 
+def _env_inputs(name: str, count: int = 6):
+    """``count`` model inputs from a seeded env of the model's training env (scans or images)."""
+    kind, _, _, env_id = EXPECTED[name]
+    kwargs = {} if env_id == "RealScanReplay-v0" else {"backend": "analytic"}
+    if env_id == "RealScanReplay-v0":
+        pytest.importorskip("rtbdata")
+    env = gym.make(env_id, observation="image" if kind == "image" else "scan", **kwargs)
+    key = "image" if kind == "image" else "scan"
+    inputs = []
+    obs, _ = env.reset(seed=3)
+    env.action_space.seed(3)
+    while len(inputs) < count:
+        inputs.append(obs[key] if isinstance(obs, dict) else obs)
+        obs, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            obs, _ = env.reset()
+    env.close()
+    batch = np.stack(inputs)
+    return batch > 0 if kind == "image" else batch
+
+
+@pytest.mark.parametrize("name", sorted(EXPECTED))
+def test_bundled_model_is_trained(name):
+    """On fresh env observations the bundled weights reconstruct far better than untrained ones."""
+    torch = pytest.importorskip("torch")
+    from lidar_nav_envs.models import build_model
+
+    trained = pretrained.load(name)
+    meta = trained.metadata
+    torch.manual_seed(0)
+    untrained = build_model(meta["architecture"], **meta["params"]).eval()
+    x = torch.as_tensor(_env_inputs(name))
+
+    def nats(model) -> float:
+        with torch.inference_mode():
+            mean, _ = model.encode(x)
+            target = model.prepare(x)
+            return -float(
+                model.reconstruction_log_likelihood(model.decoder_params(mean), target).mean()
+            )
+
+    assert nats(trained) < nats(untrained) - 100.0
+
+
 def test_cli_lists_the_bundled_models(capsys):
     from lidar_nav_envs.cli import main
 

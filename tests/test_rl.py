@@ -161,3 +161,14 @@ def test_goal_beside_the_latent(tmp_path):
 
     model = TD3.load(tmp_path / "run" / "model.zip")
     assert set(model.observation_space.spaces) == {"latent", "goal"}
+
+
+def test_goal_beside_the_end_to_end_encoder(tmp_path):
+    """With goal_in_observation the untrained encoder reads the scan and the goal is appended."""
+    config = AgentConfig(observation="raw", encoder=None, goal_in_observation=True, **END_TO_END)
+    train_agent(config, tmp_path / "run", progress=False)
+    from stable_baselines3 import TD3
+
+    model = TD3.load(tmp_path / "run" / "model.zip")
+    assert set(model.observation_space.spaces) == {"scan", "goal"}
+    assert model.policy.actor.features_extractor.features_dim == 16 + 2
