@@ -929,6 +929,7 @@ def bench_encoders(
     batch_size: int = DEFAULT_BATCH_SIZE,
     image_config: OccupancyImageConfig = DEFAULT_IMAGE_CONFIG,
     progress: bool = True,
+    command: str | None = None,
 ) -> dict[str, Any]:
     """Benchmark encoders on a dataset's splits and write the results into ``out_dir``.
 
@@ -954,6 +955,7 @@ def bench_encoders(
         image_config: the true images' geometry for range encoders (image encoders use their
             own ``image_config``); the paper's 320 x 320 pixels over 20 m by default.
         progress: tqdm bars over the batches (on stderr); nothing is printed otherwise.
+        command: the command line that ran the benchmark, recorded in the results.
 
     Returns:
         The content of ``results.json`` (NaN as ``None``): ``dataset``, ``encoders`` (one entry
@@ -1099,6 +1101,7 @@ def bench_encoders(
             for label, errors in per_scan.items()
         },
         "figure_scans": figure_scans,
+        "command": command,
     }
     configs = {entry["name"]: entry["_image_config"] for entry in entries}
     for entry in entries:

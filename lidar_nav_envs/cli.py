@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
 from collections import Counter
 from pathlib import Path
@@ -316,6 +317,7 @@ def _bench_encoders(args: argparse.Namespace) -> int:
             rl_results=args.rl_results,
             seed=args.seed,
             batch_size=args.batch_size,
+            command=args.command_line,
         )
     except KeyError as error:
         raise SystemExit(f"bench-encoders: {error.args[0] if error.args else error}") from error
@@ -485,7 +487,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(argv)
+    args.command_line = "lidar-nav " + shlex.join(argv)  # recorded by commands that report
     return int(args.run(args))
 
 
