@@ -203,6 +203,9 @@ def report(tasks: Sequence[Task], out: Path, *, title: str = "") -> dict[str, An
         {"summary": summary, "references": references, "solved_success": SOLVED_SUCCESS},
     )
     write_text(out / "summary.md", _summary_markdown(summary, references, tasks))
+    if not title and tasks:
+        config = tasks[0].config
+        title = config.env_id + (", pole position observed" if config.goal_in_observation else "")
     _plot(rows, setups, references, out / "curves.png", title)
     return summary
 
@@ -285,7 +288,9 @@ def _plot(rows, setups, references, path: Path, title: str) -> None:
     axis.set_xlabel("epoch")
     axis.set_ylabel("mean reward (seeded evaluation episodes)")
     axis.set_ylim(-1.05, 1.05)
-    axis.set_title(title or "TD3 reward over epochs: mean and min-max over seeds")
+    axis.set_title(
+        "TD3 reward over epochs: mean and min-max over seeds" + (f"\n{title}" if title else "")
+    )
     axis.legend(fontsize=7, loc="lower right")
     axis.grid(alpha=0.3)
     figure.tight_layout()
