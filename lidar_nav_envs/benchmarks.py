@@ -646,6 +646,16 @@ class ProbeResult:
     n_test: int
 
 
+NO_PROBE = ProbeResult(math.nan, (), math.nan, math.nan, "no target in this dataset", 0, 0)
+"""The probe entry of a target the dataset does not have (shown as "–")."""
+
+
+def _has_target(values: np.ndarray) -> bool:
+    """Whether any scan has a finite probe target."""
+    values = np.asarray(values, dtype=np.float64)
+    return bool(np.isfinite(values.reshape(len(values), -1)).all(axis=1).any())
+
+
 def _finite_rows(x: np.ndarray, y: np.ndarray) -> tuple[FloatArray, FloatArray]:
     ys = np.asarray(y, dtype=np.float64)
     ys = ys[:, None] if ys.ndim == 1 else ys
@@ -1016,6 +1026,11 @@ def bench_encoders(
             )
         probes = {}
         for target in PROBE_TARGETS:
+            if not _has_target(targets["train"][target]) or not _has_target(
+                targets["test"][target]
+            ):  # e.g. no pole in recorded real scans
+                probes[target] = NO_PROBE
+                continue
             probes[target] = linear_probe(
                 latents["train"],
                 targets["train"][target],
@@ -1231,6 +1246,7 @@ def results_markdown(results: Mapping[str, Any]) -> str:
         f"validation {scans['validation']}, test {scans['test']}"
         + (f" (at most {dataset['max_scans']} per split)" if dataset.get("max_scans") else "")
         + f"; seed {dataset['seed']}.",
+        *([f"Command: `{results['command']}`."] if results.get("command") else []),
         "",
         "| encoder | input | k | FP (mean ± std) | FN | MSE (sum over pixels) | "
         "probe pole R² | probe pole RMSE (m) | probe nearest-obstacle R² | "

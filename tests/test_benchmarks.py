@@ -509,3 +509,26 @@ def test_missing_preset_dataset_says_how_to_collect_it(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     with pytest.raises(SystemExit, match="lidar-nav collect --preset simple --out data/simple"):
         cli("simple", "test_benchmarks:NearestRangeEncoder", "results")
+
+
+def test_recorded_scans_without_a_pole_leave_the_pole_probe_empty(tmp_path):
+    """Real recordings have no pole: the pole probe is "not available", the rest is scored."""
+    from lidar_nav_envs.datasets import import_recording
+    from lidar_nav_envs.readers import RecordedScans
+
+    rng = np.random.default_rng(0)
+    recording = RecordedScans(
+        ranges=rng.uniform(0.5, 12.0, size=(60, 180)).astype(np.float32),
+        angles=np.radians(np.arange(-90.0, 90.0)),
+        max_range=50.0,
+        poses=np.column_stack([np.arange(60) * 0.5, np.zeros(60), np.zeros(60)]),
+        timestamps=np.arange(60.0),
+        source="synthetic",
+    )
+    import_recording(recording, tmp_path / "real", block_scans=10, seed=0)
+    results = bench_encoders(
+        tmp_path / "real", [NearestRangeEncoder()], tmp_path / "out", progress=False, max_scans=20
+    )
+    (entry,) = results["encoders"]
+    assert entry["probe_target"]["r2"] is None and entry["probe_target"]["n_test"] == 0
+    assert entry["probe_obstacle"]["n_test"] > 0
