@@ -4,9 +4,10 @@ Usage::
 
     python benchmarks/long_run.py            # writes results/long_run.{md,json}
     python benchmarks/long_run.py --quick    # 1/20 of the steps, prints only
+    python benchmarks/long_run.py --case simple-pybullet   # rerun one case, keep the others
 
-Reported: resident memory (RSS) before and after, pybullet bodies before and after, and the
-wall time, for (a) 1,000,000 steps of SimpleRoom-v0 (analytic backend) and of
+Reported: resident memory (RSS) before and after, pybullet bodies held and collision shapes
+created (after warm-up and at 10 %, 50 %, 100 % of the steps), the date, command and wall time, for (a) 1,000,000 steps of SimpleRoom-v0 (analytic backend) and of
 ClutteredRoom-v0 in one process, (b) 100,000 pybullet steps, (c) 8 async sub-envs for 100,000
 steps each, (d) 1,000 create/reset/close cycles of a pybullet env.
 """
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import datetime as dt
+import json
 import os
 import platform
 import resource
@@ -37,10 +39,11 @@ def rss_mb() -> float:
         return int(f.read().split()[1]) * resource.getpagesize() / 2**20
 
 
-def bodies(env) -> int | None:
+def pybullet_counts(env) -> tuple[int, int] | None:
+    """(bodies held, collision shapes ever created) of a pybullet env; None for other backends."""
     stats = getattr(env.unwrapped.backend, "stats", None)
     try:
-        return stats["bodies"] if stats is not None else None
+        return (stats["bodies"], stats["shapes_created"]) if stats is not None else None
     except RuntimeError:
         return None
 
@@ -53,13 +56,17 @@ def single(env_id: str, backend: str, steps: int) -> dict:
         _, _, terminated, truncated, _ = env.step(rng.uniform(-0.5, 0.5, 2).astype(np.float32))
         if terminated or truncated:
             env.reset()
-    before, bodies_before, start = rss_mb(), bodies(env), time.perf_counter()
+    before, start = rss_mb(), time.perf_counter()
     episodes = 0
-    for _ in range(steps):
+    checkpoints = {steps // 10: "10%", steps // 2: "50%", steps: "100%"}
+    counts = {"0%": pybullet_counts(env)}
+    for step in range(1, steps + 1):
         _, _, terminated, truncated, _ = env.step(rng.uniform(-0.5, 0.5, 2).astype(np.float32))
         if terminated or truncated:
             env.reset()
             episodes += 1
+        if step in checkpoints:
+            counts[checkpoints[step]] = pybullet_counts(env)
     result = {
         "case": f"{env_id} {backend}, {steps:,} steps, one process",
         "steps": steps,
@@ -67,8 +74,7 @@ def single(env_id: str, backend: str, steps: int) -> dict:
         "seconds": time.perf_counter() - start,
         "rss_before_mb": before,
         "rss_after_mb": rss_mb(),
-        "bodies_before": bodies_before,
-        "bodies_after": bodies(env),
+        "pybullet_bodies_shapes": counts if counts["0%"] is not None else None,
     }
     env.close()
     return result
@@ -120,49 +126,70 @@ def create_close(cycles: int) -> dict:
     }
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true")
-    args = parser.parse_args()
-    scale = 20 if args.quick else 1
-    cases = [
-        single("SimpleRoom-v0", "analytic", 1_000_000 // scale),
-        single("ClutteredRoom-v0", "analytic", 1_000_000 // scale),
-        single("SimpleRoom-v0", "pybullet", 100_000 // scale),
-        async_workers(8, 100_000 // scale),
-        create_close(1000 // scale),
-    ]
+CASES = {
+    "simple-analytic": lambda scale: single("SimpleRoom-v0", "analytic", 1_000_000 // scale),
+    "cluttered-analytic": lambda scale: single("ClutteredRoom-v0", "analytic", 1_000_000 // scale),
+    "simple-pybullet": lambda scale: single("SimpleRoom-v0", "pybullet", 100_000 // scale),
+    "async": lambda scale: async_workers(8, 100_000 // scale),
+    "create-close": lambda scale: create_close(1000 // scale),
+}
+
+
+def markdown(results: dict[str, dict]) -> str:
     lines = [
         "# Long runs",
         "",
-        f"- date: {dt.date.today().isoformat()}",
         f"- machine: {platform.machine()}, {os.cpu_count()} cores, Python "
         f"{platform.python_version()}",
-        "- command: `python "
-        + " ".join(shlex.quote(a) for a in [os.path.relpath(__file__, ROOT), *sys.argv[1:]])
-        + "`",
+        "- pybullet: bodies held / collision shapes ever created, after the 1,000-step warm-up "
+        "(0 %) and at 10 %, 50 % and 100 % of the steps (the pools fill, then stay flat)",
         "",
-        "| case | seconds | RSS before (MB) | RSS after (MB) | growth (MB) | pybullet bodies "
-        "before / after |",
-        "|---|---:|---:|---:|---:|---|",
+        "| case | date | command | seconds | RSS before (MB) | RSS after (MB) | growth (MB) | "
+        "pybullet bodies / shapes at 0 % · 10 % · 50 % · 100 % |",
+        "|---|---|---|---:|---:|---:|---:|---|",
     ]
-    for c in cases:
-        body = (
-            f"{c['bodies_before']} / {c['bodies_after']}"
-            if c.get("bodies_before") is not None
-            else "-"
-        )
+    for name in CASES:
+        c = results.get(name)
+        if c is None:
+            continue
+        counts = c.get("pybullet_bodies_shapes")
+        body = " · ".join(f"{b} / {s}" for b, s in counts.values()) if counts is not None else "-"
         lines.append(
-            f"| {c['case']} | {c['seconds']:.0f} | {c['rss_before_mb']:.0f} | "
-            f"{c['rss_after_mb']:.0f} | {c['rss_after_mb'] - c['rss_before_mb']:+.1f} | "
-            f"{body} |"
+            f"| {c['case']} | {c['date']} | `{c['command']}` | {c['seconds']:.0f} | "
+            f"{c['rss_before_mb']:.0f} | {c['rss_after_mb']:.0f} | "
+            f"{c['rss_after_mb'] - c['rss_before_mb']:+.1f} | {body} |"
         )
-        print(lines[-1], flush=True)
-    table = "\n".join(lines) + "\n"
+    return "\n".join(lines) + "\n"
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="1/20 of the steps, prints only")
+    parser.add_argument(
+        "--case",
+        action="append",
+        choices=list(CASES),
+        help="run only this case (repeatable); the others' recorded rows are kept",
+    )
+    args = parser.parse_args()
+    scale = 20 if args.quick else 1
+    command = "python " + " ".join(
+        shlex.quote(a) for a in [os.path.relpath(__file__, ROOT), *sys.argv[1:]]
+    )
+    path = ROOT / "results" / "long_run.json"
+    results: dict[str, dict] = {}
+    if path.exists() and not args.quick:
+        results = json.loads(path.read_text()).get("cases_by_name", {})
+    for name in args.case or list(CASES):
+        result = CASES[name](scale)
+        result.update(date=dt.date.today().isoformat(), command=command)
+        results[name] = result
+        print(f"{name}: {result}", flush=True)
+    table = markdown(results)
     print("\n" + table)
     if not args.quick:
         write_text(ROOT / "results" / "long_run.md", table)
-        write_json(ROOT / "results" / "long_run.json", {"cases": cases})
+        write_json(path, {"cases_by_name": results})
     return 0
 
 
