@@ -7,9 +7,10 @@ Usage::
     python benchmarks/long_run.py --case simple-pybullet   # rerun one case, keep the others
 
 Reported: resident memory (RSS) before and after, pybullet bodies held and collision shapes
-created (after warm-up and at 10 %, 50 %, 100 % of the steps), the date, command and wall time, for (a) 1,000,000 steps of SimpleRoom-v0 (analytic backend) and of
-ClutteredRoom-v0 in one process, (b) 100,000 pybullet steps, (c) 8 async sub-envs for 100,000
-steps each, (d) 1,000 create/reset/close cycles of a pybullet env.
+created (after warm-up and at 10 %, 50 %, 100 % of the steps), the date, command and wall
+time, for (a) 1,000,000 steps of SimpleRoom-v0 (analytic backend) and of ClutteredRoom-v0 in
+one process, (b) 100,000 pybullet steps, (c) 8 async sub-envs for 100,000 steps each, (d)
+1,000 create/reset/close cycles of a pybullet env.
 """
 
 from __future__ import annotations

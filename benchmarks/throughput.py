@@ -266,6 +266,8 @@ def main() -> int:
         env_id: raytest_alone_us(env_id, 50 if args.quick else 300)
         for env_id in ("SimpleRoom-v0", "ClutteredRoom-v0")
     }
+    # Before the latent case: torch's worker threads would share the core with this measurement.
+    image = {env_id: image_overhead_us(env_id) for env_id in ("SimpleRoom-v0", "ClutteredRoom-v0")}
     latent = []
     if all_cores:
         os.sched_setaffinity(0, all_cores)  # the latent case uses every core
@@ -291,7 +293,6 @@ def main() -> int:
         + "python "
         + " ".join(shlex.quote(a) for a in [os.path.relpath(__file__, ROOT), *sys.argv[1:]])
     )
-    image = {env_id: image_overhead_us(env_id) for env_id in ("SimpleRoom-v0", "ClutteredRoom-v0")}
     table = markdown(cases, command) + "\n".join(ratios(cases, raytest, image)) + "\n"
     table += (
         "".join(

@@ -121,7 +121,7 @@ def markdown(results: list[SetupSpeed], command: str) -> str:
         "",
         "Per env step, training costs env + encoding + one update + policy inference and "
         "buffer handling (the rest of the measured rate). (est.): estimated as "
-        "1 / (env + encoding + update) for the end-to-end setups, whose ~1 s updates make a "
+        "1 / (env + encoding + update) for the end-to-end setups, whose slow updates make a "
         "measured run impractically long here.",
     ]
     return "\n".join(lines) + "\n"
