@@ -18,18 +18,22 @@ def _rollout(args: argparse.Namespace) -> int:
 
     import lidar_nav_envs  # noqa: F401  (registers the ids)
 
+    from lidar_nav_envs.agents import make_reference_agent
+
     env = gym.make(args.env, backend=args.backend, render_mode="rgb_array")
-    env.action_space.seed(args.seed)
+    agent = make_reference_agent(args.agent, env)
     events: Counter[str] = Counter()
     frames: list[np.ndarray] = []
     for episode in range(args.episodes):
-        _, info = env.reset(seed=args.seed + episode)
+        obs, info = env.reset(seed=args.seed + episode)
+        if hasattr(agent, "reset"):
+            agent.reset(args.seed + episode)
         if episode == 0:
             frames.append(env.render())
         done = False
         steps = 0
         while not done:
-            _obs, _reward, terminated, truncated, info = env.step(env.action_space.sample())
+            obs, _reward, terminated, truncated, info = env.step(agent(obs, env))
             steps += 1
             done = terminated or truncated
             if episode == 0:
@@ -43,7 +47,7 @@ def _rollout(args: argparse.Namespace) -> int:
     env.close()
     total = sum(events.values())
     print(
-        f"\nrandom policy on {args.env} ({args.backend}), {total} episodes: "
+        f"\n{args.agent} agent on {args.env} ({args.backend}), {total} episodes: "
         + ", ".join(f"{k} {v / total:.0%}" for k, v in sorted(events.items()))
     )
     path = write_gif(Path(args.output), frames, fps=2)
@@ -342,10 +346,16 @@ def build_parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(dest="command", required=True)
 
     rollout = commands.add_parser(
-        "rollout", help="run random-policy episodes, print their outcomes, render the first"
+        "rollout", help="play a reference agent's episodes, print their outcomes, render the first"
     )
     rollout.add_argument("--env", default="SimpleRoom-v0")
     rollout.add_argument("--backend", default="pybullet", choices=["pybullet", "analytic"])
+    rollout.add_argument(
+        "--agent",
+        default="random",
+        choices=["random", "pole-blind", "scripted-oracle"],
+        help="a reference agent (lidar_nav_envs.agents)",
+    )
     rollout.add_argument("--episodes", type=int, default=20)
     rollout.add_argument("--seed", type=int, default=0)
     rollout.add_argument("--output", default="outputs/rollout.gif")

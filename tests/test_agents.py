@@ -108,3 +108,14 @@ def test_unknown_reference_agent():
     env = gym.make("SimpleRoom-v0", backend="analytic")
     with pytest.raises(ValueError, match="pole-blind"):
         make_reference_agent("walker", env)
+
+
+def test_cli_rollout_plays_a_reference_agent(tmp_path, capsys):
+    from lidar_nav_envs.cli import main
+
+    out = tmp_path / "oracle.gif"
+    args = ["rollout", "--agent", "scripted-oracle", "--backend", "analytic", "--episodes", "3"]
+    assert main([*args, "--output", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "scripted-oracle agent on SimpleRoom-v0 (analytic), 3 episodes: reached 100%" in printed
+    assert out.exists()
