@@ -17,7 +17,6 @@ def _rollout(args: argparse.Namespace) -> int:
     import gymnasium as gym
 
     import lidar_nav_envs  # noqa: F401  (registers the ids)
-
     from lidar_nav_envs.agents import make_reference_agent
 
     env = gym.make(args.env, backend=args.backend, render_mode="rgb_array")
