@@ -21,7 +21,6 @@ import json
 import os
 import platform
 import resource
-import shlex
 import sys
 import time
 from pathlib import Path
@@ -33,6 +32,8 @@ import lidar_nav_envs  # noqa: F401
 from lidar_nav_envs.io import write_json, write_text
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from _record import command_line  # noqa: E402
 
 
 def rss_mb() -> float:
@@ -174,9 +175,7 @@ def main() -> int:
     )
     args = parser.parse_args()
     scale = 20 if args.quick else 1
-    command = "python " + " ".join(
-        shlex.quote(a) for a in [os.path.relpath(__file__, ROOT), *sys.argv[1:]]
-    )
+    command = command_line(__file__)
     path = ROOT / "results" / "long_run.json"
     results: dict[str, dict] = {}
     if path.exists() and not args.quick:

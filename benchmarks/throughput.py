@@ -15,8 +15,6 @@ from __future__ import annotations
 import argparse
 import datetime as dt
 import os
-import platform
-import shlex
 import sys
 import time
 from dataclasses import asdict, dataclass
@@ -27,9 +25,10 @@ import numpy as np
 
 import lidar_nav_envs  # noqa: F401
 from lidar_nav_envs._runtime import enable_huge_pages
-from lidar_nav_envs.io import write_json, write_text
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from _record import command_line, machine, write_results  # noqa: E402
 
 
 @dataclass
@@ -41,19 +40,6 @@ class Case:
     mean_episode_length: float
     step_us: float
     reset_ms: float
-
-
-def machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}"
 
 
 def measure(env_id: str, backend: str, observation: str, steps: int) -> Case:
@@ -287,12 +273,7 @@ def main() -> int:
         for k in ("THP_MEM_ALLOC_ENABLE", "LD_PRELOAD", "MALLOC_CONF")
         if os.environ.get(k)
     ]
-    command = (
-        " ".join(settings)
-        + (" " if settings else "")
-        + "python "
-        + " ".join(shlex.quote(a) for a in [os.path.relpath(__file__, ROOT), *sys.argv[1:]])
-    )
+    command = " ".join(settings) + (" " if settings else "") + command_line(__file__)
     table = markdown(cases, command) + "\n".join(ratios(cases, raytest, image)) + "\n"
     table += (
         "".join(
@@ -320,21 +301,16 @@ def main() -> int:
         )
     print("\n" + table)
     if not args.quick:
-        write_text(Path(args.output).with_suffix(".md"), table)
-        write_json(
-            Path(args.output).with_suffix(".json"),
-            {
-                "date": dt.date.today().isoformat(),
-                "machine": machine(),
-                "command": command,
-                "rounds": rounds,
-                "cases": [asdict(c) for c in cases],
-                "raytest_alone_us": raytest,
-                "image_preprocessing_us": image,
-                "latent_vector_env": latent,
-            },
+        write_results(
+            args.output,
+            table,
+            command,
+            rounds=rounds,
+            cases=[asdict(c) for c in cases],
+            raytest_alone_us=raytest,
+            image_preprocessing_us=image,
+            latent_vector_env=latent,
         )
-        print(f"written to {args.output}.md and .json")
     return 0
 
 

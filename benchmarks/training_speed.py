@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import datetime as dt
-import shlex
 import sys
 import time
 from dataclasses import asdict, dataclass, replace
@@ -31,11 +30,10 @@ from pathlib import Path
 import numpy as np
 
 import lidar_nav_envs  # noqa: F401
-from lidar_nav_envs.io import write_json, write_text
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
-from throughput import machine  # noqa: E402
+from _record import command_line, machine, write_results  # noqa: E402
 
 SETUPS = {  # the names of lidar-nav experiment, plus the end-to-end image encoder
     "raw-vae": {"observation": "latent", "encoder": "raw-vae-simple-k16"},
@@ -147,23 +145,11 @@ def main() -> int:
             f"training {result.training_steps_per_second:8.1f} steps/s",
             flush=True,
         )
-    command = "python " + " ".join(
-        shlex.quote(a) for a in ["benchmarks/training_speed.py", *sys.argv[1:]]
-    )
+    command = command_line(__file__)
     table = markdown(results, command)
     print("\n" + table)
     if not args.quick:
-        write_text(Path(args.output).with_suffix(".md"), table)
-        write_json(
-            Path(args.output).with_suffix(".json"),
-            {
-                "date": dt.date.today().isoformat(),
-                "machine": machine(),
-                "command": command,
-                "results": [asdict(r) for r in results],
-            },
-        )
-        print(f"written to {args.output}.md and .json")
+        write_results(args.output, table, command, results=[asdict(r) for r in results])
     return 0
 
 
