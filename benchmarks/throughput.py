@@ -40,6 +40,35 @@ class Case:
     mean_episode_length: float
     step_us: float
     reset_ms: float
+    raytest_us: float | None = None
+    """pybullet only: the bare ``rayTestBatch`` of each step's scan, cast again after the step."""
+
+
+class RayTestProbe:
+    """Times the bare ``rayTestBatch`` call of each step's scan (pybullet backend).
+
+    Records the arguments of the scene client's last ``rayTestBatch`` call; :meth:`replay`,
+    called right after a step (outside its timing), casts the same rays in the same scene again
+    and adds the time of the call alone (its result dropped at once, as a caller that needs
+    nothing from it would) to :attr:`total_s`.
+    """
+
+    def __init__(self, env: gym.Env) -> None:
+        client = env.unwrapped.backend._scene.client
+        self._call = client.rayTestBatch
+        self._last: tuple[tuple, dict] | None = None
+        client.rayTestBatch = self._record
+        self.total_s = 0.0
+
+    def _record(self, *args, **kwargs):
+        self._last = (args, kwargs)
+        return self._call(*args, **kwargs)
+
+    def replay(self) -> None:
+        args, kwargs = self._last
+        t0 = time.perf_counter()
+        self._call(*args, **kwargs)
+        self.total_s += time.perf_counter() - t0
 
 
 def measure(env_id: str, backend: str, observation: str, steps: int) -> Case:
@@ -52,6 +81,7 @@ def measure(env_id: str, backend: str, observation: str, steps: int) -> Case:
         if terminated or truncated:
             env.reset()
     env.reset(seed=1)
+    probe = RayTestProbe(env) if backend == "pybullet" else None
     step_time = reset_time = 0.0
     episodes = 0
     start = time.perf_counter()
@@ -60,11 +90,14 @@ def measure(env_id: str, backend: str, observation: str, steps: int) -> Case:
         _, _, terminated, truncated, _ = env.step(action)
         t1 = time.perf_counter()
         step_time += t1 - t0
+        if probe is not None:
+            probe.replay()
+        t2 = time.perf_counter()
         if terminated or truncated:
             env.reset()
-            reset_time += time.perf_counter() - t1
+            reset_time += time.perf_counter() - t2
             episodes += 1
-    total = time.perf_counter() - start
+    total = time.perf_counter() - start - (probe.total_s if probe is not None else 0.0)
     env.close()
     return Case(
         env_id=env_id,
@@ -74,6 +107,7 @@ def measure(env_id: str, backend: str, observation: str, steps: int) -> Case:
         mean_episode_length=steps / max(episodes, 1),
         step_us=step_time / steps * 1e6,
         reset_ms=reset_time / max(episodes, 1) * 1e3,
+        raytest_us=probe.total_s / steps * 1e6 if probe is not None else None,
     )
 
 
@@ -119,36 +153,6 @@ def latent_vector_env(encoder: str, num_envs: int, steps: int, precision: str) -
     }
 
 
-def raytest_alone_us(env_id: str, repeats: int) -> float:
-    """Median time of the bare ``rayTestBatch`` call for one scan in the env's pybullet scene."""
-    from lidar_nav_envs.geometry import rotate
-    from lidar_nav_envs.sim.pybullet_backend import RAY_HEIGHT
-
-    env = gym.make(env_id, backend="pybullet").unwrapped
-    env.reset(seed=1)
-    for _ in range(50):  # the steady state the steps run in (pools filled, one-offs dropped)
-        env.reset()
-    scene = env.backend._scene
-    x, y, yaw = env.robot_pose
-    directions = rotate(env.lidar.beam_directions, yaw)
-    starts = np.column_stack(
-        [
-            np.full(len(directions), x),
-            np.full(len(directions), y),
-            np.full(len(directions), RAY_HEIGHT),
-        ]
-    )
-    ends = starts.copy()
-    ends[:, :2] += directions * env.lidar.max_range
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        scene.client.rayTestBatch(starts, ends, numThreads=scene.num_threads)
-        times.append(time.perf_counter() - t0)
-    env.close()
-    return float(np.median(times) * 1e6)
-
-
 def image_overhead_us(env_id: str, repeats: int = 2000) -> float:
     """Median time the image wrapper adds per step (drawing one scan into a fresh image)."""
     from lidar_nav_envs.wrappers import OccupancyImageObservation
@@ -165,7 +169,7 @@ def image_overhead_us(env_id: str, repeats: int = 2000) -> float:
     return float(np.median(times) * 1e6)
 
 
-def ratios(cases: list[Case], raytest: dict[str, float], image: dict[str, float]) -> list[str]:
+def ratios(cases: list[Case], image: dict[str, float]) -> list[str]:
     by = {(c.env_id, c.backend, c.observation): c for c in cases}
     lines = ["", "| ratio | value | goal |", "|---|---:|---|"]
     for env_id in ("SimpleRoom-v0", "ClutteredRoom-v0"):
@@ -175,8 +179,8 @@ def ratios(cases: list[Case], raytest: dict[str, float], image: dict[str, float]
             f"{fast.steps_per_second / slow.steps_per_second:.1f}x | >= 10x |"
         )
         lines.append(
-            f"| {env_id}: pybullet step / bare rayTestBatch | "
-            f"{slow.step_us / raytest[env_id]:.2f} | <= 1.3 |"
+            f"| {env_id}: pybullet step / its bare rayTestBatch ({slow.raytest_us:,.0f} us) | "
+            f"{slow.step_us / slow.raytest_us:.2f} | <= 1.3 |"
         )
         lines.append(
             f"| {env_id}: (scan step + image preprocessing) / scan step (analytic; "
@@ -232,6 +236,7 @@ def main() -> int:
         for obs in ("ranges", "image")
     ]
     best: dict[tuple[str, str, str], Case] = {}
+    image: dict[str, float] = {}  # us per image, the best round's median
     rounds = 1 if args.quick else args.rounds
     for round_ in range(rounds):
         for env_id, backend, observation in plan:
@@ -247,40 +252,43 @@ def main() -> int:
                 f"reset {case.reset_ms:6.2f} ms",
                 flush=True,
             )
+        # Before the latent case: torch's worker threads would share the core with it.
+        for env_id in ("SimpleRoom-v0", "ClutteredRoom-v0"):
+            image[env_id] = min(image.get(env_id, np.inf), image_overhead_us(env_id))
     cases = [best[key] for key in plan]
-    raytest = {
-        env_id: raytest_alone_us(env_id, 50 if args.quick else 300)
-        for env_id in ("SimpleRoom-v0", "ClutteredRoom-v0")
-    }
-    # Before the latent case: torch's worker threads would share the core with this measurement.
-    image = {env_id: image_overhead_us(env_id) for env_id in ("SimpleRoom-v0", "ClutteredRoom-v0")}
     latent = []
     if all_cores:
         os.sched_setaffinity(0, all_cores)  # the latent case uses every core
     if "image-vae-simple-k16" in _bundled():
-        for num_envs, precision in ((16, "bf16"), (32, "bf16"), (16, "fp32")):
-            result = latent_vector_env(
-                "image-vae-simple-k16", num_envs, 20 if args.quick else 60, precision
-            )
-            latent.append(result)
-            print(
-                f"latent vector env ({num_envs} envs, {precision}): "
-                f"{result['env_steps_per_second']:,.0f} env steps/s",
-                flush=True,
-            )
+        configurations = ((16, "bf16"), (32, "bf16"), (16, "fp32"))
+        best_latent: dict[tuple[int, str], dict] = {}
+        for round_ in range(rounds):  # interleaved, the best kept, as for the cases above
+            for num_envs, precision in configurations:
+                result = latent_vector_env(
+                    "image-vae-simple-k16", num_envs, 20 if args.quick else 60, precision
+                )
+                key = (num_envs, precision)
+                rate = result["env_steps_per_second"]
+                if key not in best_latent or rate > best_latent[key]["env_steps_per_second"]:
+                    best_latent[key] = result
+                print(
+                    f"round {round_ + 1}: latent vector env ({num_envs} envs, {precision}): "
+                    f"{rate:,.0f} env steps/s",
+                    flush=True,
+                )
+        latent = [best_latent[key] for key in configurations]
     settings = [
         f"{k}={os.environ[k]}"
         for k in ("THP_MEM_ALLOC_ENABLE", "LD_PRELOAD", "MALLOC_CONF")
         if os.environ.get(k)
     ]
     command = " ".join(settings) + (" " if settings else "") + command_line(__file__)
-    table = markdown(cases, command) + "\n".join(ratios(cases, raytest, image)) + "\n"
+    table = markdown(cases, command) + "\n".join(ratios(cases, image)) + "\n"
     table += (
-        "".join(
-            f"\nBare rayTestBatch, {k}: {v:,.0f} us per 1080-beam scan (median)."
-            for k, v in raytest.items()
-        )
-        + "\n"
+        "\nThe bare rayTestBatch: the same 1080 rays as each step's scan, cast again in the same "
+        "scene right after the step (outside its timing), its result dropped at once; mean per "
+        "step. Image preprocessing: the median time of the image wrapper's observation() on one "
+        "scan (2,000 calls), the best of the rounds, against the best round's scan step.\n"
     )
     if latent:
         table += (
@@ -296,8 +304,8 @@ def main() -> int:
                 f"{r['encode_ms_per_vector_step']:.1f} |\n"
             )
         table += (
-            "\nTimes are per vector step (one step of every sub-env); the goal is "
-            ">= 400 env steps/s.\n"
+            "\nTimes are per vector step (one step of every sub-env), 60 vector steps per run, "
+            "the best of the interleaved rounds; the goal is >= 400 env steps/s.\n"
         )
     print("\n" + table)
     if not args.quick:
@@ -307,7 +315,6 @@ def main() -> int:
             command,
             rounds=rounds,
             cases=[asdict(c) for c in cases],
-            raytest_alone_us=raytest,
             image_preprocessing_us=image,
             latent_vector_env=latent,
         )

@@ -15,11 +15,8 @@ path does not change what is learned).
 from __future__ import annotations
 
 import argparse
-import datetime as dt
 import json
 import os
-import platform
-import shlex
 import subprocess
 import sys
 import time
@@ -27,22 +24,45 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _record import command_line, machine, write_results  # noqa: E402
 
 from lidar_nav_envs._runtime import fast_environment  # noqa: E402
-from lidar_nav_envs.io import write_json, write_text  # noqa: E402
 
-VARIANTS = {
-    "plain fp32": {"bf16": False, "channels_last": False, "thp": False, "jemalloc": False},
-    "+ huge pages": {"bf16": False, "channels_last": False, "thp": True, "jemalloc": False},
-    "+ channels_last": {"bf16": False, "channels_last": True, "thp": True, "jemalloc": False},
-    "+ bf16 autocast": {"bf16": True, "channels_last": True, "thp": True, "jemalloc": False},
-    "+ jemalloc (the lidar-nav default)": {
-        "bf16": True,
-        "channels_last": True,
-        "thp": True,
-        "jemalloc": True,
-    },
+SETTINGS = ("thp", "channels_last", "bf16", "jemalloc", "lean_layers")
+"""Each variant adds the next setting to the ones before it."""
+
+VARIANT_NAMES = {
+    "thp": "+ huge pages",
+    "channels_last": "+ channels_last",
+    "bf16": "+ bf16 autocast",
+    "jemalloc": "+ jemalloc",
+    "lean_layers": "+ lean layers (the lidar-nav default)",
 }
+VARIANTS = {"plain fp32": dict.fromkeys(SETTINGS, False)}
+for index, setting in enumerate(SETTINGS):
+    VARIANTS[VARIANT_NAMES[setting]] = {s: i <= index for i, s in enumerate(SETTINGS)}
+
+
+def use_stock_layers(model) -> None:
+    """Give the image VAE the paper's plain layers back: same weights, same function.
+
+    Undoes the two "lean layer" choices of :class:`~lidar_nav_envs.models.ImageVAE`: the
+    transposed convolutions compute their bias gradient inside again, and the first ReLU moves
+    back before the max pooling.
+    """
+    from torch import nn
+
+    from lidar_nav_envs.models.vae import ConvTranspose2dSummedBiasGrad
+
+    for module in model.modules():
+        if isinstance(module, ConvTranspose2dSummedBiasGrad):
+            module.__class__ = nn.ConvTranspose2d
+    layers = list(model.encoder)
+    assert isinstance(layers[2], nn.MaxPool2d) and isinstance(layers[3], nn.ReLU)
+    layers[2], layers[3] = layers[3], layers[2]
+    model.encoder = nn.Sequential(*layers)
 
 
 def worker(options: dict, steps: int, batch: int, threads: int) -> dict:
@@ -69,6 +89,8 @@ def worker(options: dict, steps: int, batch: int, threads: int) -> dict:
     images = torch.from_numpy(occupancy_images(np.stack(scans), env.lidar)).float()[:, None]
     torch.manual_seed(0)
     model = ImageVAE(latent_dim=16)
+    if not options["lean_layers"]:
+        use_stock_layers(model)
     if options["channels_last"]:
         model = model.to(memory_format=torch.channels_last)
         images = images.contiguous(memory_format=torch.channels_last)
@@ -95,10 +117,31 @@ def worker(options: dict, steps: int, batch: int, threads: int) -> dict:
     }
 
 
+def run_variant(name: str, options: dict, args: argparse.Namespace, steps: int) -> dict | None:
+    """One variant in a fresh process (allocator settings only take effect at start-up)."""
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("LD_PRELOAD", "MALLOC_CONF", "THP_MEM_ALLOC_ENABLE")
+    }
+    env["LIDAR_NAV_FAST_CPU"] = "0"  # the variant's settings, nothing added
+    env.update(fast_environment(huge_pages=options["thp"], jemalloc=options["jemalloc"]))
+    if options["jemalloc"] and "LD_PRELOAD" not in env:
+        print(f"{name}: skipped (libjemalloc.so.2 not installed)")
+        return None
+    command = [sys.executable, __file__, "--worker", json.dumps(options), "--steps", str(steps)]
+    command += ["--batch", str(args.batch), "--threads", str(args.threads)]
+    out = subprocess.run(command, env=env, capture_output=True, text=True)
+    if out.returncode != 0:
+        sys.exit(f"{name}: the worker failed:\n{out.stderr[-2000:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true")
-    parser.add_argument("--steps", type=int, default=None)
+    parser.add_argument("--quick", action="store_true", help="fewer steps, one round, no files")
+    parser.add_argument("--steps", type=int, default=None, help="timed steps per variant (24)")
+    parser.add_argument("--rounds", type=int, default=None, help="rounds over all variants (2)")
     parser.add_argument("--batch", type=int, default=32)
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--worker", help=argparse.SUPPRESS)
@@ -107,75 +150,63 @@ def main() -> int:
     if args.worker:
         print(json.dumps(worker(json.loads(args.worker), steps, args.batch, args.threads)))
         return 0
-    results = {}
-    for name, options in VARIANTS.items():
-        env = {
-            k: v
-            for k, v in os.environ.items()
-            if k not in ("LD_PRELOAD", "MALLOC_CONF", "THP_MEM_ALLOC_ENABLE")
-        }
-        env.update(fast_environment(huge_pages=options["thp"], jemalloc=options["jemalloc"]))
-        if options["jemalloc"] and "LD_PRELOAD" not in env:
-            print(f"{name}: skipped (libjemalloc.so.2 not installed)")
-            continue
-        out = subprocess.run(
-            [
-                sys.executable,
-                __file__,
-                "--worker",
-                json.dumps(options),
-                "--steps",
-                str(steps),
-                "--batch",
-                str(args.batch),
-                "--threads",
-                str(args.threads),
-            ],
-            env=env,
-            capture_output=True,
-            text=True,
-            check=True,
-        )
-        results[name] = json.loads(out.stdout.strip().splitlines()[-1])
-        print(
-            f"{name:38s} {results[name]['images_per_s']:6.1f} img/s  "
-            f"loss after {steps} steps {results[name]['final_loss']:.1f}",
-            flush=True,
-        )
+    rounds = args.rounds or (1 if args.quick else 2)
+    results: dict[str, dict] = {}
+    per_round: list[dict[str, float]] = []  # img/s of every variant in each round
+    for round_index in range(rounds):
+        per_round.append({})
+        for name, options in VARIANTS.items():
+            result = run_variant(name, options, args, steps)
+            if result is None:
+                continue
+            per_round[-1][name] = result["images_per_s"]
+            print(
+                f"round {round_index + 1}/{rounds}  {name:42s} {result['images_per_s']:6.1f} img/s"
+                f"  loss after {steps} steps {result['final_loss']:.1f}",
+                flush=True,
+            )
+            if name not in results or result["images_per_s"] > results[name]["images_per_s"]:
+                results[name] = result
     base = results["plain fp32"]["images_per_s"]
-    command = "python " + " ".join(
-        shlex.quote(a) for a in [os.path.relpath(__file__, ROOT), *sys.argv[1:]]
-    )
+    command = command_line(__file__)
     lines = [
         "# Image-VAE training speed (CPU)",
         "",
-        f"- date: {dt.date.today().isoformat()}",
-        f"- machine: {platform.machine()}, {os.cpu_count()} cores; torch threads: {args.threads}",
+        f"- date: {time.strftime('%Y-%m-%d')}",
+        f"- machine: {machine()}; torch threads: {args.threads}",
         f"- command: `{command}`",
-        f"- batch {args.batch}, {steps} timed steps per variant (median step), each variant in "
-        "its own process, same initialisation and batches",
+        f"- batch {args.batch}; per variant the median of {steps} timed steps, best of {rounds} "
+        "rounds over all variants; each variant in its own process, from the same "
+        "initialisation on the same batches of SimpleRoom-v0 occupancy images",
+        "- each row adds one setting to the row above; plain fp32 is the model with torch's "
+        "stock layers, NCHW, float32, the default allocator",
         "",
-        "| variant | img/s | x plain fp32 | loss after the steps |",
-        "|---|---:|---:|---:|",
+        "| variant | img/s | x plain fp32 | x plain fp32 in each round | loss after the steps |",
+        "|---|---:|---:|---:|---:|",
     ]
     for name, r in results.items():
+        each = ", ".join(
+            f"{row[name] / row['plain fp32']:.2f}"
+            for row in per_round
+            if name in row and "plain fp32" in row
+        )
         lines.append(
-            f"| {name} | {r['images_per_s']:.1f} | {r['images_per_s'] / base:.2f} | "
+            f"| {name} | {r['images_per_s']:.1f} | {r['images_per_s'] / base:.2f} | {each} | "
             f"{r['final_loss']:.1f} |"
         )
     table = "\n".join(lines) + "\n"
     print("\n" + table)
     if not args.quick:
-        write_text(ROOT / "results" / "vae_training_speed.md", table)
-        write_json(
-            ROOT / "results" / "vae_training_speed.json",
-            {
-                "command": command,
-                "steps": steps,
-                "batch": args.batch,
-                "threads": args.threads,
-                "results": results,
-            },
+        write_results(
+            ROOT / "results" / "vae_training_speed",
+            table,
+            command,
+            steps=steps,
+            rounds=rounds,
+            batch=args.batch,
+            threads=args.threads,
+            results=results,
+            images_per_s_per_round=per_round,
         )
     return 0
 

@@ -197,22 +197,41 @@ def cast_fan(
 
 
 @numba.njit(cache=True, nogil=True)
-def draw_pixels(scans, coef, offset, max_range, size, out, value):
-    """Set ``out[n, row, col] = value`` for every valid beam end point of ``scans`` ``(N, B)``.
+def draw_pixels(scans, tables, params, out, value):
+    """Set the pixel of every valid beam end point of ``scans`` ``(N, B)`` to ``value``.
 
-    ``coef`` ``(2, 1, B)`` and ``offset`` ``(2, 1, 1)`` map a range to fractional ``(row, col)``
-    exactly as :func:`lidar_nav_envs.preprocessing.occupancy_images` does; ``out`` is
-    ``(N, size, size)``.
+    ``tables`` ``(2, B)`` float64 holds each beam's row and column coefficient and ``params``
+    float64 ``(row_offset, col_offset, max_range, size)``: ``row = r * tables[0, k] +
+    row_offset``, ``col = r * tables[1, k] + col_offset`` are the fractional pixel coordinates of
+    beam ``k`` at range ``r``, exactly as :func:`lidar_nav_envs.preprocessing.occupancy_images`
+    computes them. A beam is drawn when ``0 < r <= max_range`` (False for NaN) and both
+    coordinates lie in ``[0, size)``. ``out`` is ``(N, size * size)``, C-contiguous: the images
+    flattened. Two passes per scan: a branch-free one that LLVM vectorises computes each beam's
+    flat pixel index (``-1`` when not drawn), then the pixels are set (about 1.5 ns per beam).
     """
+    row_coef = tables[0]
+    col_coef = tables[1]
+    row_offset = params[0]
+    col_offset = params[1]
+    max_range = params[2]
+    limit = params[3]
+    size = np.int64(limit)
+    beams = scans.shape[1]
+    index = np.empty(beams, dtype=np.int64)
     for n in range(scans.shape[0]):
-        for k in range(scans.shape[1]):
-            r = np.float64(scans[n, k])
-            if not (r > 0.0 and r <= max_range):
-                continue
-            row = math.floor(r * coef[0, 0, k] + offset[0, 0, 0])
-            col = math.floor(r * coef[1, 0, k] + offset[1, 0, 0])
-            if 0 <= row < size and 0 <= col < size:
-                out[n, int(row), int(col)] = value
+        scan = scans[n]
+        for k in range(beams):
+            r = np.float64(scan[k])
+            row = r * row_coef[k] + row_offset
+            col = r * col_coef[k] + col_offset
+            drawn = (r > 0.0) & (r <= max_range) & (row >= 0.0) & (row < limit)
+            drawn &= (col >= 0.0) & (col < limit)
+            flat = np.int64(row) * size + np.int64(col)
+            index[k] = flat if drawn else -1
+        image = out[n]
+        for k in range(beams):
+            if index[k] >= 0:
+                image[index[k]] = value
 
 
 @numba.njit(cache=True, nogil=True)
@@ -367,10 +386,8 @@ def warm_up() -> None:
         for out_dtype, value in ((np.bool_, True), (np.uint8, 255)):
             draw_pixels(
                 np.ones((1, 4), dtype=dtype),
-                np.ones((2, 1, 4)),
-                np.zeros((2, 1, 1)),
-                10.0,
-                4,
-                np.zeros((1, 4, 4), dtype=out_dtype),
+                np.ones((2, 4)),
+                np.array([0.0, 0.0, 10.0, 4.0]),
+                np.zeros((1, 16), dtype=out_dtype),
                 out_dtype(value),
             )

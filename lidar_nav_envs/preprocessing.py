@@ -265,17 +265,24 @@ class ImageDrawer:
     def __init__(self, lidar: LidarConfig, config: OccupancyImageConfig = DEFAULT_IMAGE_CONFIG):
         self.lidar = lidar
         self.config = config
-        self._tables = _pixel_tables(lidar, config)
         self._kernels = compiled_kernels()
+        coef, offset = _pixel_tables(lidar, config)
+        # The kernel's tables, prepared once (see lidar_nav_envs._compiled.draw_pixels).
+        self._kernel_tables = np.ascontiguousarray(coef[:, 0, :])
+        self._kernel_params = np.array(
+            [offset[0, 0, 0], offset[1, 0, 0], config.max_range, config.size], dtype=np.float64
+        )
+        self._occupied = {np.dtype(np.bool_): np.bool_(True), np.dtype(np.uint8): np.uint8(255)}
 
     def __call__(self, scans: np.ndarray, out: np.ndarray) -> np.ndarray:
         if self._kernels is None:
             _draw_with_numpy(scans, self.lidar, self.config, out)
             return out
-        value = out.dtype.type(True if out.dtype == np.bool_ else 255)
-        self._kernels.draw_pixels(
-            scans, *self._tables, float(self.config.max_range), self.config.size, out, value
-        )
+        flat = out.reshape(out.shape[0], out.shape[1] * out.shape[2])  # a view if C-contiguous
+        value = self._occupied[out.dtype]
+        self._kernels.draw_pixels(scans, self._kernel_tables, self._kernel_params, flat, value)
+        if not out.flags.c_contiguous:
+            out[...] = flat.reshape(out.shape)
         return out
 
 

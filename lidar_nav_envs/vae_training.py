@@ -13,10 +13,12 @@ continues the same sequence of batches: a resumed run ends with the same weights
 uninterrupted one (on the same machine and thread count).
 
 Speed on the CPU (see ``benchmarks/vae_training_speed.py``): bf16 autocast (AMX kernels where the
-CPU has them; losses in float32), channels-last memory format for the image VAE, and
-transparent huge pages for torch's allocator (``THP_MEM_ALLOC_ENABLE=1``, which must be set
-before torch is imported: the ``lidar-nav`` command does that). Images are drawn from the stored
-ranges per batch (under 1 ms for 64 scans), which is negligible next to a training step.
+CPU has them; losses in float32), channels-last memory format for the image VAE, transparent
+huge pages for torch's allocator (``THP_MEM_ALLOC_ENABLE=1``, which must be set before torch is
+imported), jemalloc keeping freed memory (the ``lidar-nav`` command sets both, restarting itself
+once with jemalloc preloaded where it is installed) and the image VAE's lean layers (see
+:class:`~lidar_nav_envs.models.ImageVAE`). Images are drawn from the stored ranges per batch
+(under 1 ms for 64 scans), which is negligible next to a training step.
 """
 
 from __future__ import annotations

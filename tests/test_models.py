@@ -32,7 +32,11 @@ from lidar_nav_envs.models import (  # noqa: E402
     build_model,
     negative_elbo,
 )
-from lidar_nav_envs.models.vae import fill_invalid_ranges_torch, gaussian_kl  # noqa: E402
+from lidar_nav_envs.models.vae import (  # noqa: E402
+    ConvTranspose2dSummedBiasGrad,
+    fill_invalid_ranges_torch,
+    gaussian_kl,
+)
 from lidar_nav_envs.preprocessing import (  # noqa: E402
     OccupancyImageConfig,
     fill_invalid_ranges,
@@ -118,12 +122,12 @@ def test_image_vae_layer_shapes_follow_the_paper():
         decoder = layer_shapes(model.decoder, torch.zeros(2, K))
     block = ["BatchNorm2d", "Conv2d", "ReLU"]
     assert [name for name, _ in encoder] == [
-        *block, "MaxPool2d", *block, *block, "AvgPool2d", *block, *block,
+        "BatchNorm2d", "Conv2d", "MaxPool2d", "ReLU", *block, *block, "AvgPool2d", *block, *block,
         "Flatten", "Linear", "ReLU", "Linear",
     ]  # fmt: skip
     assert [shape for _, shape in encoder] == [
-        (1, 320, 320), (32, 160, 160), (32, 160, 160),  # BN(1) precedes the first conv
-        (32, 80, 80),
+        (1, 320, 320), (32, 160, 160),  # BN(1) precedes the first conv
+        (32, 80, 80), (32, 80, 80),  # pooling, then the ReLU (they commute)
         (32, 80, 80), (32, 40, 40), (32, 40, 40),
         (32, 40, 40), (64, 40, 40), (64, 40, 40),
         (64, 20, 20),
@@ -133,7 +137,7 @@ def test_image_vae_layer_shapes_follow_the_paper():
     ]  # fmt: skip
     assert [name for name, _ in decoder] == [
         "Linear", "ReLU", "Linear", "ReLU", "Unflatten",
-        *["ConvTranspose2d", "ReLU"] * 6,
+        *["ConvTranspose2dSummedBiasGrad", "ReLU"] * 6,
         "Conv2d",
     ]  # fmt: skip
     assert [shape for name, shape in decoder if name != "ReLU"] == [
@@ -479,6 +483,57 @@ def test_loss_decreases_on_a_tiny_room_dataset(model):
         optimiser.step()
     assert all(math.isfinite(v) for v in losses)
     assert losses[-1] < 0.9 * losses[0], losses
+
+
+def test_pooling_before_relu_equals_the_papers_order():
+    torch.manual_seed(0)
+    model = ImageVAE(latent_dim=K, image_config=SMALL_IMAGE)
+    layers = list(model.encoder)
+    assert isinstance(layers[2], torch.nn.MaxPool2d) and isinstance(layers[3], torch.nn.ReLU)
+    papers = torch.nn.Sequential(layers[0], layers[1], layers[3], layers[2], *layers[4:])
+    x = model_inputs(model, 3)
+    grads = []
+    for encoder in (model.encoder, papers):
+        model.zero_grad()
+        out = encoder(x)
+        out.square().sum().backward()
+        grads.append((out.detach(), [p.grad.clone() for p in model.encoder.parameters()]))
+    torch.testing.assert_close(grads[0][0], grads[1][0], rtol=0, atol=0)
+    for ours, theirs in zip(grads[0][1], grads[1][1], strict=True):
+        torch.testing.assert_close(ours, theirs)
+
+
+@pytest.mark.parametrize("bf16", [False, True])
+@pytest.mark.parametrize("grad_enabled", [True, False])
+def test_summed_bias_grad_transposed_conv_equals_the_stock_layer(bf16, grad_enabled):
+    torch.manual_seed(0)
+    stock = torch.nn.ConvTranspose2d(8, 4, 3, stride=2, padding=1, output_padding=1)
+    stock.bias.data.uniform_(-1.0, 1.0)
+    ours = ConvTranspose2dSummedBiasGrad(8, 4, 3, stride=2, padding=1, output_padding=1)
+    ours.load_state_dict(stock.state_dict())
+    x = torch.randn(2, 8, 6, 6).contiguous(memory_format=torch.channels_last)
+    grad = torch.randn(2, 4, 12, 12)
+    results = []
+    for layer in (stock, ours):
+        layer.zero_grad()
+        inp = x.clone().requires_grad_(grad_enabled)
+        with (
+            torch.set_grad_enabled(grad_enabled),
+            torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16),
+        ):
+            out = layer(inp)
+        assert out.dtype == (torch.bfloat16 if bf16 else torch.float32)
+        if grad_enabled:
+            out.float().backward(grad)
+            assert layer.weight.grad.dtype == layer.bias.grad.dtype == torch.float32
+            results.append((out.float(), inp.grad, layer.weight.grad, layer.bias.grad))
+        else:
+            results.append((out.float(),))
+    tolerance = {"rtol": 1e-2, "atol": 1e-2} if bf16 else {"rtol": 1e-5, "atol": 1e-5}
+    for mine, theirs in zip(*results, strict=True):
+        torch.testing.assert_close(mine, theirs, **tolerance)
+    with pytest.raises(ValueError, match="output size"):  # checked as in the stock layer
+        ours(x, output_size=[5, 5])
 
 
 def test_channels_last_and_bf16_autocast_match_fp32():

@@ -422,18 +422,32 @@ def test_import_pulls_in_neither_torch_nor_pybullet():
     assert result.stdout.strip() == "[]"
 
 
-def test_compiled_drawing_equals_numpy_reference():
+@pytest.mark.parametrize("dtype", [np.bool_, np.uint8])
+@pytest.mark.parametrize("mount", [(0.0, 0.0), (3.5, -2.0)])  # off-centre: points leave the image
+def test_compiled_drawing_equals_numpy_reference(dtype, mount):
     pytest.importorskip("numba")
     from lidar_nav_envs.preprocessing import _draw_with_numpy
 
-    sensor = lidar(1080)
+    sensor = lidar(1080, mount_x=mount[0], mount_y=mount[1])
+    config = OccupancyImageConfig()
     rng = np.random.default_rng(5)
     scans = rng.uniform(-1.0, 11.0, size=(6, 1080)).astype(np.float32)
     scans[rng.random(scans.shape) < 0.05] = np.nan
-    compiled = occupancy_images(scans, sensor)  # numba is installed: the compiled path
+    scans[rng.random(scans.shape) < 0.02] = np.inf
+    scans[:, ::97] = config.max_range  # exactly at the range limit: drawn
+    compiled = occupancy_images(scans, sensor, config, out=np.zeros((6, 320, 320), dtype))
     reference = np.zeros_like(compiled)
-    _draw_with_numpy(scans, sensor, OccupancyImageConfig(), reference)
+    _draw_with_numpy(scans, sensor, config, reference)
+    assert compiled.any()
     np.testing.assert_array_equal(compiled, reference)
+    # A non-contiguous out (every other image of a larger stack) keeps what it held.
+    stack = np.zeros((12, 320, 320), dtype)
+    stack[1::2, 0, 0] = True
+    occupancy_images(scans, sensor, config, out=stack[1::2])
+    expected = reference.copy()
+    expected[:, 0, 0] = True
+    np.testing.assert_array_equal(stack[1::2], expected)
+    assert not stack[0::2].any()
 
 
 @pytest.mark.parametrize("fov", [360.0, 180.0])

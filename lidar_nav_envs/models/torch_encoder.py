@@ -18,7 +18,7 @@ class TorchEncoder:
         module: the torch module (put in eval mode; its parameters are not changed).
         device: where to run it (default: the device of its first parameter, else CPU).
         precision: ``"fp32"`` (default: exact latents) or ``"bf16"``: autocast to bfloat16 and,
-            for image encoders, the channels-last memory format: about 4x faster on CPUs with
+            for image encoders, the channels-last memory format: about 3x faster on CPUs with
             AMX; latents then differ from fp32 by about 1e-3.
     """
 

@@ -25,7 +25,10 @@ Mixed precision and memory format: both models run under
 ``torch.autocast(device_type, dtype=torch.bfloat16)`` and (the image VAE) with
 ``model.to(memory_format=torch.channels_last)`` and a channels-last input. The posterior's
 mean and std, the decoder's distribution parameters and every loss term are computed in
-float32 whatever the autocast state.
+float32 whatever the autocast state. The image VAE's transposed convolutions compute their bias
+gradient as a plain sum (:class:`ConvTranspose2dSummedBiasGrad`) and its first ReLU follows the
+max pooling: the same function, parameters and gradients as the paper's layers, faster on the
+CPU (``benchmarks/vae_training_speed.py``, "lean layers").
 """
 
 from __future__ import annotations
@@ -50,6 +53,7 @@ __all__ = [
     "IMAGE_SIZE_MULTIPLE",
     "POSTERIOR_MIN_STD",
     "VAE",
+    "ConvTranspose2dSummedBiasGrad",
     "ELBOParts",
     "ImageVAE",
     "RangeVAE",
@@ -167,6 +171,71 @@ def fill_invalid_ranges_torch(ranges: Tensor, max_range: float, full_circle: boo
     return torch.where(valid, ranges, neighbours)
 
 
+class _ConvTranspose2dSummedBiasGrad(torch.autograd.Function):
+    """``conv_transpose2d`` with its bias gradient computed as a plain sum (CPU training only).
+
+    The forward is torch's own (bias fused into the convolution); the backward asks
+    ``aten.convolution_backward`` for the input and weight gradients only and sums the output
+    gradient for the bias. Under CPU autocast the inputs are cast to the autocast dtype here,
+    as autocast would cast them for ``conv_transpose2d``, so backward sees the tensors forward
+    used; autograd casts the gradients back to the parameters' dtype.
+    """
+
+    @staticmethod
+    def forward(ctx, x, weight, bias, stride, padding, output_padding, groups, dilation):
+        if torch.is_autocast_enabled("cpu"):
+            dtype = torch.get_autocast_dtype("cpu")
+            x, weight, bias = x.to(dtype), weight.to(dtype), bias.to(dtype)
+        with torch.autocast("cpu", enabled=False):
+            out = F.conv_transpose2d(
+                x, weight, bias, stride, padding, output_padding, groups, dilation
+            )
+        ctx.save_for_backward(x, weight)
+        ctx.settings = (stride, padding, dilation, output_padding, groups)
+        return out
+
+    @staticmethod
+    @torch.autograd.function.once_differentiable
+    def backward(ctx, grad):
+        x, weight = ctx.saved_tensors
+        stride, padding, dilation, output_padding, groups = ctx.settings
+        needs_x, needs_weight, needs_bias = ctx.needs_input_grad[:3]
+        grad_x, grad_weight, _ = torch.ops.aten.convolution_backward(
+            grad, x, weight, None, stride, padding, dilation, True, output_padding, groups,
+            [needs_x, needs_weight, False],
+        )  # fmt: skip
+        grad_bias = grad.sum(dim=(0, 2, 3)) if needs_bias else None
+        return grad_x, grad_weight, grad_bias, None, None, None, None, None
+
+
+class ConvTranspose2dSummedBiasGrad(nn.ConvTranspose2d):
+    """:class:`torch.nn.ConvTranspose2d` whose CPU training computes the bias gradient as a sum.
+
+    The same parameters, state-dict keys, outputs and gradients as the stock layer; only the
+    backward is split differently. Why: on the CPU, for bfloat16 channels-last inputs, torch
+    2.13 computes the bias gradient inside a transposed convolution's backward about three times
+    slower than the convolution's own gradients (the image VAE's 160 -> 320 layer, batch 32:
+    380 ms with the bias gradient, 124 ms without, 16 ms for the bias gradient as a sum). Other
+    devices, inference and bias-free layers take the stock path.
+    ``benchmarks/vae_training_speed.py`` measures the effect ("lean layers");
+    ``tests/test_models.py`` checks outputs and gradients against the stock layer.
+    """
+
+    def forward(self, input: Tensor, output_size: list[int] | None = None) -> Tensor:
+        output_padding = self._output_padding(
+            input, output_size, self.stride, self.padding, self.kernel_size, 2, self.dilation
+        )
+        if input.device.type != "cpu" or self.bias is None or not torch.is_grad_enabled():
+            return F.conv_transpose2d(
+                input, self.weight, self.bias, self.stride, self.padding, output_padding,
+                self.groups, self.dilation,
+            )  # fmt: skip
+        return _ConvTranspose2dSummedBiasGrad.apply(
+            input, self.weight, self.bias, list(self.stride), list(self.padding),
+            list(output_padding), self.groups, list(self.dilation),
+        )  # fmt: skip
+
+
 class VAE(nn.Module):
     """Shared machinery of :class:`ImageVAE` and :class:`RangeVAE` (not used on its own).
 
@@ -239,8 +308,8 @@ class ImageVAE(VAE):
     Encoder layer                                             output
     ========================================================  =============
     input: local image, float in {0, 1}                       1 x 320 x 320
-    BatchNorm2d(1), Conv2d(1->32, 3x3, stride 2), ReLU        32 x 160 x 160
-    MaxPool2d(2)                                              32 x 80 x 80
+    BatchNorm2d(1), Conv2d(1->32, 3x3, stride 2)              32 x 160 x 160
+    MaxPool2d(2), ReLU                                        32 x 80 x 80
     BatchNorm2d(32), Conv2d(32->32, 3x3, stride 2), ReLU      32 x 40 x 40
     BatchNorm2d(32), Conv2d(32->64, 3x3, stride 1), ReLU      64 x 40 x 40
     AvgPool2d(2)                                              64 x 20 x 20
@@ -265,6 +334,13 @@ class ImageVAE(VAE):
     ConvTranspose2d(32->32, 3x3, stride 2), ReLU              32 x 320 x 320
     Conv2d(32->1, 3x3, stride 1): Bernoulli logits            1 x 320 x 320
     ========================================================  =============
+
+    The transposed convolutions are :class:`ConvTranspose2dSummedBiasGrad` (the stock layer's
+    function, parameters and gradients; the bias gradient computed as a sum, for speed).
+    The paper's first block is conv, ReLU, max pooling; here the ReLU follows the pooling. The
+    two commute (``max`` is monotone, so ``relu(max(a, b)) = max(relu(a), relu(b))``, with the
+    same gradients), and pooling first sends a quarter of the data through the ReLU (15-25 %
+    faster encoding). The parameterless layers swap places; the state-dict keys are the same.
 
     Parameters for ``k = 16``: encoder 1,077,698 (convolutions 249,504, batch norms 514, dense
     819,456 + 8,224), decoder 1,122,305 (dense 4,352 + 822,400, convolutions 295,553), total
@@ -321,13 +397,17 @@ class ImageVAE(VAE):
 
         def up(c_in: int, c_out: int) -> list[nn.Module]:
             return [
-                nn.ConvTranspose2d(c_in, c_out, 3, stride=2, padding=1, output_padding=1),
+                ConvTranspose2dSummedBiasGrad(
+                    c_in, c_out, 3, stride=2, padding=1, output_padding=1
+                ),
                 nn.ReLU(),
             ]
 
+        first = conv(1, 32, 2)
         self.encoder = nn.Sequential(
-            *conv(1, 32, 2),
+            *first[:2],
             nn.MaxPool2d(2),
+            first[2],  # ReLU after the pooling: see the class docstring
             *conv(32, 32, 2),
             *conv(32, 64, 1),
             nn.AvgPool2d(2),

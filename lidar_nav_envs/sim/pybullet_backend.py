@@ -31,6 +31,7 @@ import math
 import os
 import sys
 from collections.abc import Iterator
+from operator import itemgetter
 
 import numpy as np
 
@@ -46,6 +47,9 @@ KEEP_ONE_OFF_LOADS = 1
 MAX_RAYS_PER_BATCH = 16384
 TILE_LADDER = tuple(0.125 * 2**k for k in range(10))
 """Tile lengths (metres) that boxes are split into: 0.125 m to 64 m."""
+_HIT_BODY = itemgetter(0)
+_HIT_FRACTION = itemgetter(2)
+"""Fields of a ``rayTestBatch`` result: (body id, link index, fraction, position, normal)."""
 
 
 @contextlib.contextmanager
@@ -216,8 +220,8 @@ class _PooledWorld:
                 starts[first:last], ends[first:last], numThreads=self.num_threads
             )
             count = last - first
-            bodies[first:last] = np.fromiter((hit[0] for hit in results), np.int64, count)
-            fractions[first:last] = np.fromiter((hit[2] for hit in results), np.float64, count)
+            bodies[first:last] = np.fromiter(map(_HIT_BODY, results), np.int64, count)
+            fractions[first:last] = np.fromiter(map(_HIT_FRACTION, results), np.float64, count)
         hit = bodies >= 0
         distances = np.where(hit, fractions * max_distance, np.inf)
         indices = np.where(hit, self._owner[np.where(hit, bodies, 0)], NO_HIT)
