@@ -290,15 +290,17 @@ def mark_within(x_min, y_min, cell, boxes, box_cos, box_sin, circles, distance, 
     for j in range(boxes.shape[0] + circles.shape[0]):
         if j < boxes.shape[0]:
             cx, cy, hx, hy = boxes[j, 0], boxes[j, 1], boxes[j, 2], boxes[j, 3]
-            reach = math.hypot(hx, hy) + distance
+            c, s = abs(box_cos[j]), abs(box_sin[j])
+            reach_x = hx * c + hy * s + distance  # the rotated box's bounding box, grown
+            reach_y = hx * s + hy * c + distance
         else:
             m = j - boxes.shape[0]
             cx, cy, radius = circles[m, 0], circles[m, 1], circles[m, 2]
-            reach = radius + distance
-        i0 = max(0, math.floor((cx - reach - x_min) / cell))
-        i1 = min(nx, math.ceil((cx + reach - x_min) / cell) + 1)
-        j0 = max(0, math.floor((cy - reach - y_min) / cell))
-        j1 = min(ny, math.ceil((cy + reach - y_min) / cell) + 1)
+            reach_x = reach_y = radius + distance
+        i0 = max(0, math.floor((cx - reach_x - x_min) / cell))
+        i1 = min(nx, math.ceil((cx + reach_x - x_min) / cell) + 1)
+        j0 = max(0, math.floor((cy - reach_y - y_min) / cell))
+        j1 = min(ny, math.ceil((cy + reach_y - y_min) / cell) + 1)
         for i in range(i0, i1):
             px = x_min + (i + 0.5) * cell
             for k in range(j0, j1):

@@ -249,20 +249,23 @@ class Grid:
             max(1, math.ceil((y_max - y_min) / cell - 1e-9)),
         )
 
-    def centres(self) -> FloatArray:
-        """All cell centres, ``(nx * ny, 2)`` in row-major ``(i, j)`` order."""
-        xs = self.x_min + (np.arange(self.nx) + 0.5) * self.cell
-        ys = self.y_min + (np.arange(self.ny) + 0.5) * self.cell
-        gx, gy = np.meshgrid(xs, ys, indexing="ij")
-        return np.column_stack([gx.ravel(), gy.ravel()])
+    def centres(self, mask: NDArray[np.bool_] | None = None) -> FloatArray:
+        """Cell centres in row-major ``(i, j)`` order: all ``(nx * ny, 2)``, or those of the
+        cells where the ``(nx, ny)`` ``mask`` is True."""
+        if mask is None:
+            mask = np.ones((self.nx, self.ny), dtype=bool)
+        i, j = np.nonzero(mask)
+        return np.column_stack(
+            [self.x_min + (i + 0.5) * self.cell, self.y_min + (j + 0.5) * self.cell]
+        )
 
 
 def within_distance(grid: Grid, primitives: Primitives, distance: float) -> NDArray[np.bool_]:
     """``(nx, ny)`` mask of cells whose centre lies within ``distance`` of any primitive.
 
-    Each primitive only visits the cells of its own bounding window, so the cost grows with the
-    primitives' areas rather than with cells x primitives (compiled with numba where installed;
-    the two agree up to rounding for centres exactly at ``distance``).
+    Each primitive only visits the cells of its bounding box grown by ``distance``, so the cost
+    grows with the primitives' areas rather than with cells x primitives (compiled with numba
+    where installed; the two agree up to rounding for centres exactly at ``distance``).
     """
     mask = np.zeros((grid.nx, grid.ny), dtype=bool)
     kernels = compiled_kernels()
@@ -283,15 +286,17 @@ def within_distance(grid: Grid, primitives: Primitives, distance: float) -> NDAr
     h = grid.cell
     for index in range(len(primitives)):
         if index < primitives.num_boxes:
-            cx, cy, hx, hy, _ = primitives.boxes[index]
-            reach = math.hypot(hx, hy) + distance
+            cx, cy, hx, hy, yaw = primitives.boxes[index]
+            c, s = abs(math.cos(yaw)), abs(math.sin(yaw))
+            reach_x = hx * c + hy * s + distance  # the rotated box's bounding box, grown
+            reach_y = hx * s + hy * c + distance
         else:
             cx, cy, radius = primitives.circles[index - primitives.num_boxes]
-            reach = radius + distance
-        i0 = max(0, math.floor((cx - reach - grid.x_min) / h))
-        i1 = min(grid.nx, math.ceil((cx + reach - grid.x_min) / h) + 1)
-        j0 = max(0, math.floor((cy - reach - grid.y_min) / h))
-        j1 = min(grid.ny, math.ceil((cy + reach - grid.y_min) / h) + 1)
+            reach_x = reach_y = radius + distance
+        i0 = max(0, math.floor((cx - reach_x - grid.x_min) / h))
+        i1 = min(grid.nx, math.ceil((cx + reach_x - grid.x_min) / h) + 1)
+        j0 = max(0, math.floor((cy - reach_y - grid.y_min) / h))
+        j1 = min(grid.ny, math.ceil((cy + reach_y - grid.y_min) / h) + 1)
         if i0 >= i1 or j0 >= j1:
             continue
         xs = grid.x_min + (np.arange(i0, i1) + 0.5) * h
@@ -325,9 +330,11 @@ def connected_to(free: NDArray[np.bool_], seeds: NDArray[np.bool_]) -> NDArray[n
             if np.array_equal(grown, reached):
                 return reached
             reached = grown
-    labels, _ = ndimage.label(free)
-    keep = np.unique(labels[seeds])
-    return np.isin(labels, keep[keep > 0])
+    labels, count = ndimage.label(free)
+    keep = np.zeros(count + 1, dtype=bool)
+    keep[labels[seeds]] = True
+    keep[0] = False  # label 0: the cells that are not free
+    return keep[labels]
 
 
 def _slab(origin: FloatArray, direction: FloatArray, half: FloatArray) -> tuple[FloatArray, ...]:

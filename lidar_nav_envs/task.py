@@ -177,7 +177,7 @@ def _reachable_cells(world: World, task: TaskConfig) -> tuple[FloatArray, float]
         grid, target_only, task.robot_radius + task.reach_distance + h / 2
     )
     reachable = connected_to(free, seeds)
-    return grid.centres()[reachable.ravel()], h
+    return grid.centres(reachable), h
 
 
 def sample_start_pose(world: World, task: TaskConfig, rng: np.random.Generator) -> FloatArray:

@@ -136,6 +136,15 @@ def test_within_distance_matches_brute_force(compiled, monkeypatch):
     assert np.array_equal(mask, brute)
 
 
+def test_grid_centres_of_a_mask_are_the_masked_rows_of_all_centres():
+    grid = Grid.covering((-1.0, 0.5, 2.0, 2.0), 0.25)
+    mask = np.random.default_rng(0).random((grid.nx, grid.ny)) < 0.3
+    everything = grid.centres()
+    assert everything.shape == (grid.nx * grid.ny, 2)
+    assert everything[1].tolist() == [-1.0 + 0.125, 0.5 + 0.375]  # row-major (i, j)
+    np.testing.assert_array_equal(grid.centres(mask), everything[mask.ravel()])
+
+
 def test_connected_to_respects_walls():
     free = np.ones((5, 7), dtype=bool)
     free[:, 3] = False  # a full wall splits the grid
