@@ -18,8 +18,6 @@ from __future__ import annotations
 import argparse
 import datetime as dt
 import json
-import os
-import platform
 import resource
 import sys
 import time
@@ -33,7 +31,7 @@ from lidar_nav_envs.io import write_json, write_text
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
-from _record import command_line  # noqa: E402
+from _record import command_line, machine  # noqa: E402
 
 
 def rss_mb() -> float:
@@ -141,8 +139,7 @@ def markdown(results: dict[str, dict]) -> str:
     lines = [
         "# Long runs",
         "",
-        f"- machine: {platform.machine()}, {os.cpu_count()} cores, Python "
-        f"{platform.python_version()}",
+        f"- machine: {machine()}",
         "- pybullet: bodies held / collision shapes ever created, after the 1,000-step warm-up "
         "(0 %) and at 10 %, 50 % and 100 % of the steps (the pools fill, then stay flat)",
         "",

@@ -44,21 +44,9 @@ class OccupancyImageObservation(ScanObservationWrapper):
         self._image_shape = (1, size, size)
         self._set_output_space(spaces.Box(0, 255, shape=self._image_shape, dtype=np.uint8))
 
-    def _check_beams(self, scans: np.ndarray, ndim: int) -> None:
-        if scans.ndim != ndim or scans.shape[-1] != self.lidar.num_beams:
-            raise ValueError(f"expected scans of {self.lidar.num_beams} beams, got {scans.shape}")
-
     def transform_scans(self, scans: np.ndarray) -> np.ndarray:
-        self._check_beams(scans, 2)
+        if scans.ndim != 2 or scans.shape[1] != self.lidar.num_beams:
+            raise ValueError(f"expected scans of {self.lidar.num_beams} beams, got {scans.shape}")
         images = np.zeros((len(scans), *self._image_shape), dtype=np.uint8)
         self._draw(scans, images[:, 0])
         return images
-
-    def observation(self, observation):
-        if self._is_dict:
-            return super().observation(observation)
-        # The per-step path: one fresh (1, size, size) image is also the drawer's batch of one.
-        self._check_beams(observation, 1)
-        image = np.zeros(self._image_shape, dtype=np.uint8)
-        self._draw(observation.reshape(1, -1), image)
-        return image
