@@ -170,6 +170,8 @@ def _train_vae(args: argparse.Namespace) -> int:
         learning_rate=args.lr,
         seed=args.seed,
         precision=args.precision,
+        init_from=args.init_from,
+        snapshot_every_images=args.snapshot_every,
     )
     result = train_vae(
         config,
@@ -404,6 +406,15 @@ def build_parser() -> argparse.ArgumentParser:
     train_vae.add_argument("--precision", default="bf16", choices=["bf16", "fp32"])
     train_vae.add_argument("--threads", type=int, help="torch threads (default: torch's choice)")
     train_vae.add_argument("--resume", action="store_true", help="continue the run in --run-dir")
+    train_vae.add_argument(
+        "--init-from",
+        help="start from these weights: a bundled model name or a run folder (fine-tuning)",
+    )
+    train_vae.add_argument(
+        "--snapshot-every",
+        type=int,
+        help="keep the weights every this many images in <run-dir>/snapshots/",
+    )
     train_vae.add_argument(
         "--no-fast-cpu", action="store_true", help="no jemalloc restart and no huge pages"
     )

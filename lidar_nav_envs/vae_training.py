@@ -55,8 +55,11 @@ LOG_COLUMNS = (
 )
 
 
-BUDGET_FIELDS = ("epochs", "max_images")
+BUDGET_FIELDS = ("epochs", "max_images", "snapshot_every_images")
 """Fields a resumed run may change: it then trains on to the new budget."""
+
+SNAPSHOT_FOLDER = "snapshots"
+"""Sub-folder of a run holding the weights kept every ``snapshot_every_images`` images."""
 
 
 @dataclass(frozen=True)
@@ -76,6 +79,13 @@ class TrainingConfig:
         channels_last: channels-last memory format for the image VAE.
         validation_scans: at most this many validation scans are scored per epoch.
         checkpoint_every: also checkpoint every this many batches within an epoch.
+        init_from: start from these weights instead of a fresh initialisation: a bundled
+            model's name (``lidar-nav models``) or a run folder of this trainer; the
+            architecture and its parameters must match (the optimiser starts fresh).
+        snapshot_every_images: also keep the weights every this many training images, as
+            ``snapshots/images-<n>.safetensors`` in the run folder (``None``: no snapshots), so
+            that metrics can be traced over training (``lidar-nav bench-encoders`` takes a
+            snapshot through ``snapshot_model``).
     """
 
     model: ModelKind = "image"
@@ -90,6 +100,8 @@ class TrainingConfig:
     channels_last: bool = True
     validation_scans: int = 2000
     checkpoint_every: int = 200
+    init_from: str | None = None
+    snapshot_every_images: int | None = None
 
     def __post_init__(self) -> None:
         name = type(self).__name__
@@ -111,6 +123,17 @@ class TrainingConfig:
         check_integer(name, "seed", self.seed, low=0, high=2**63 - 1)
         check_integer(name, "validation_scans", self.validation_scans, low=1, high=10**9)
         check_integer(name, "checkpoint_every", self.checkpoint_every, low=1, high=10**9)
+        if self.init_from is not None and (
+            not isinstance(self.init_from, str) or not self.init_from
+        ):
+            raise ValueError(
+                f"{name}.init_from must be a bundled model name or a run folder, got "
+                f"{self.init_from!r}"
+            )
+        if self.snapshot_every_images is not None:
+            check_integer(
+                name, "snapshot_every_images", self.snapshot_every_images, low=1, high=10**12
+            )
 
 
 @dataclass(frozen=True)
@@ -227,6 +250,79 @@ def _save_checkpoint(
         handle.write(buffer.getvalue())
 
 
+def _load_initial_weights(model, init_from: str) -> None:
+    """Load ``init_from`` (a bundled model name or a run folder) into ``model``, checked."""
+    from lidar_nav_envs import pretrained
+
+    if Path(init_from).is_dir():
+        source, _, _ = trained_model(init_from)
+        label = f"the run in {init_from}"
+    elif init_from in pretrained.list_models():
+        source = pretrained.load(init_from)
+        label = f"the bundled model {init_from!r}"
+    else:
+        raise RunError(
+            f"init_from={init_from!r} is neither a run folder nor a bundled model "
+            f"(bundled: {', '.join(pretrained.list_models())})"
+        )
+    if (source.architecture, source.config()) != (model.architecture, model.config()):
+        raise RunError(
+            f"{label} is a {source.architecture} {source.config()}, but this run trains a "
+            f"{model.architecture} {model.config()}: choose matching --model/--latent"
+        )
+    model.load_state_dict(source.state_dict())
+
+
+def _snapshot_due(config: TrainingConfig, images_seen: int, batch: int) -> bool:
+    """Whether the batch that brought the count to ``images_seen`` crossed a snapshot mark."""
+    every = config.snapshot_every_images
+    return every is not None and images_seen // every > (images_seen - batch) // every
+
+
+def snapshot_path(run_dir: str | os.PathLike, images_seen: int) -> Path:
+    """Where the weights after ``images_seen`` training images are kept."""
+    return Path(run_dir) / SNAPSHOT_FOLDER / f"images-{images_seen:010d}.safetensors"
+
+
+def save_snapshot(run_dir: str | os.PathLike, model, images_seen: int) -> Path:
+    """Keep the model's weights (float32 safetensors) after ``images_seen`` images."""
+    from safetensors.torch import save as save_safetensors
+
+    state = {
+        key: value.detach().float().contiguous() if value.is_floating_point() else value
+        for key, value in model.state_dict().items()
+    }
+    path = snapshot_path(run_dir, images_seen)
+    with atomic_write(path) as handle:
+        handle.write(save_safetensors(state))
+    return path
+
+
+def list_snapshots(run_dir: str | os.PathLike) -> list[tuple[int, Path]]:
+    """``(images_seen, path)`` of every snapshot of a run, in training order."""
+    folder = Path(run_dir) / SNAPSHOT_FOLDER
+    found = []
+    for path in folder.glob("images-*.safetensors") if folder.is_dir() else []:
+        try:
+            found.append((int(path.stem.split("-", 1)[1]), path))
+        except ValueError:
+            continue
+    return sorted(found)
+
+
+def snapshot_model(run_dir: str | os.PathLike, images_seen: int):
+    """The run's model with the weights of its snapshot after ``images_seen`` images (eval)."""
+    from safetensors.torch import load_file
+
+    model, _, _ = trained_model(run_dir)
+    path = snapshot_path(run_dir, images_seen)
+    if not path.exists():
+        known = [n for n, _ in list_snapshots(run_dir)]
+        raise RunError(f"{run_dir} has no snapshot after {images_seen} images (it has {known})")
+    model.load_state_dict(load_file(path))
+    return model.float().eval()
+
+
 def load_checkpoint(path: Path) -> dict[str, Any]:
     """A checkpoint's contents, loaded without unpickling code (``weights_only=True``)."""
     import torch
@@ -294,6 +390,10 @@ def train_vae(
             f"{run_dir} is not empty: pass resume=True (--resume) to continue that "
             "run, or choose a new folder"
         )
+    torch.manual_seed(config.seed)
+    model = build_for(config, manifest["lidar"])
+    if config.init_from is not None:  # checked before the run folder is made
+        _load_initial_weights(model, config.init_from)
     run_dir.mkdir(parents=True, exist_ok=True)
     write_json(config_path, record)
 
@@ -304,8 +404,6 @@ def train_vae(
             : config.validation_scans
         ]
     ]
-    torch.manual_seed(config.seed)
-    model = build_for(config, train.lidar)
     inputs = _Inputs(config, train)
     if inputs.channels_last:
         model = model.to(memory_format=torch.channels_last)
@@ -370,6 +468,8 @@ def train_vae(
                 if bar is not None:
                     bar.update(1)
                     bar.set_postfix(loss=f"{values[0]:.1f}", kl=f"{values[2]:.1f}")
+                if _snapshot_due(config, position["images_seen"], len(index)):
+                    save_snapshot(run_dir, model, position["images_seen"])
                 if position["batch"] % config.checkpoint_every == 0:
                     _save_checkpoint(
                         checkpoint_path, model, optimizer, position, running, running_count

@@ -157,3 +157,43 @@ def test_resume_may_extend_the_budget(dataset, tmp_path):
     whole, _, _ = trained_model(tmp_path / "whole")
     for a, b in zip(extended.state_dict().values(), whole.state_dict().values(), strict=True):
         assert torch.equal(a, b)
+
+
+def test_init_from_a_run_starts_from_its_weights_and_snapshots_trace_training(dataset, tmp_path):
+    from dataclasses import replace
+
+    from lidar_nav_envs.vae_training import list_snapshots, snapshot_model
+
+    first = tmp_path / "first"
+    train_vae(replace(RAW, epochs=1), dataset, first)
+    source, _, _ = trained_model(first)
+    config = replace(RAW, epochs=1, max_images=16, init_from=str(first), snapshot_every_images=8)
+    second = tmp_path / "second"
+    # No training step at all would leave the weights equal: check the load itself first.
+    from lidar_nav_envs.vae_training import _load_initial_weights, build_for
+
+    fresh = build_for(config, {"num_beams": 1080, "max_range": 10.0, "fov_deg": 360.0})
+    _load_initial_weights(fresh, str(first))
+    for key, value in source.state_dict().items():
+        assert torch.equal(fresh.state_dict()[key], value), key
+    train_vae(config, dataset, second)
+    snapshots = list_snapshots(second)
+    assert [n for n, _ in snapshots] == [8, 16]
+    at_8 = snapshot_model(second, 8).state_dict()
+    at_16 = snapshot_model(second, 16).state_dict()
+    final, _, _ = trained_model(second)
+    weight = "encoder.1.weight"
+    assert not torch.equal(at_8[weight], at_16[weight])
+    assert torch.equal(at_16[weight], final.state_dict()[weight])
+    with pytest.raises(RunError, match="no snapshot after 9 images"):
+        snapshot_model(second, 9)
+
+
+def test_init_from_refuses_unknown_names_and_other_architectures(dataset, tmp_path):
+    from dataclasses import replace
+
+    with pytest.raises(RunError, match="neither a run folder nor a bundled model"):
+        train_vae(replace(RAW, init_from="no-such-model"), dataset, tmp_path / "a")
+    with pytest.raises(RunError, match="choose matching"):
+        train_vae(replace(RAW, init_from="raw-vae-simple-k16"), dataset, tmp_path / "b")
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
