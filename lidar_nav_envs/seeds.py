@@ -1,0 +1,47 @@
+"""Named seed streams: every place that derives a random generator from a user's seed.
+
+A user gives one integer ``seed``; each consumer draws from its own stream
+``numpy.random.default_rng([seed, STREAM, ...])`` so that the streams are independent and adding
+a consumer changes nobody else's numbers. The values are part of the project's results: bundled
+datasets, splits, benchmark subsets and figures were made with them, so changing one changes
+those results. Add a new stream instead of reusing one.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+COLLECTION_ROOMS = 0xC011EC7
+"""``[seed, COLLECTION_ROOMS, room]``: one room of a dataset collection (room seed, start poses,
+the random walk)."""
+
+SPLIT_ROOMS = 0xD5
+"""``[seed, SPLIT_ROOMS]``: which rooms of a collection go to train, validation and test."""
+
+VALIDATION_SUBSET = 7
+"""``[seed, VALIDATION_SUBSET]``: the validation scans a VAE training run scores each epoch."""
+
+BENCHMARK_SAMPLES = 0xBE7C
+"""``[seed, BENCHMARK_SAMPLES]``: the generative model's samples in the reconstruction metrics."""
+
+BENCHMARK_SUBSET = 0x5CA9
+"""``[seed, BENCHMARK_SUBSET, split]``: the scans kept when a benchmark caps a split's size."""
+
+BENCHMARK_FIGURES = 0xF16
+"""``[seed, BENCHMARK_FIGURES]``: the test scans shown in the benchmark's figures."""
+
+
+def stream(seed: int, name: int, *parts: int) -> np.random.Generator:
+    """The generator of stream ``name`` (one of this module's constants) for ``seed``."""
+    return np.random.default_rng([int(seed), int(name), *(int(p) for p in parts)])
+
+
+__all__ = [
+    "BENCHMARK_FIGURES",
+    "BENCHMARK_SAMPLES",
+    "BENCHMARK_SUBSET",
+    "COLLECTION_ROOMS",
+    "SPLIT_ROOMS",
+    "VALIDATION_SUBSET",
+    "stream",
+]
