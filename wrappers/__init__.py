@@ -9,7 +9,9 @@
 | :class:`OracleObservation` (``"oracle"``) | privileged: target + 8 free distances | (Box) |
 
 Every wrapper takes the env's own scan (or ``Dict(scan, goal)``) observation and passes
-``goal`` through. torch is imported only when an encoder needs it.
+``goal`` through. torch is imported only when an encoder needs it. Every wrapper records its
+constructor arguments (``gymnasium.utils.RecordConstructorArgs``), so ``env.spec.make()`` rebuilds
+a hand-wrapped env; an encoder given as an object is the one argument a spec cannot record.
 """
 
 from __future__ import annotations

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any, Literal
 
 import gymnasium as gym
@@ -16,6 +17,50 @@ from lidar_nav_envs.sensor import LidarConfig
 
 LatentOutput = Literal["mean", "sample", "mean_std"]
 LATENT_OUTPUTS = ("mean", "sample", "mean_std")
+
+
+@dataclass(frozen=True)
+class UnrecordedEncoder:
+    """What a wrapper's spec holds in place of an encoder object, which it cannot record.
+
+    A spec rebuilds a wrapper from its constructor arguments; a bundled model name or a
+    ``"module:attribute"`` string rebuilds the encoder, an object in memory does not. Passed back
+    to a wrapper (as ``env.spec.make()`` does), it raises a ``ValueError`` that says so.
+
+    Attributes:
+        wrapper: the wrapper's class name.
+        encoder_type: ``module.QualifiedName`` of the encoder object that was given.
+        bundled_name: the bundled model's name when the object is one
+            (:func:`lidar_nav_envs.pretrained.load` sets ``metadata["name"]``), else ``None``.
+    """
+
+    wrapper: str
+    encoder_type: str
+    bundled_name: str | None = None
+
+    @classmethod
+    def record(cls, encoder: Any, wrapper: str) -> str | UnrecordedEncoder:
+        """``encoder`` itself if a spec can record it (a string), else an ``UnrecordedEncoder``."""
+        if isinstance(encoder, (str, UnrecordedEncoder)):
+            return encoder
+        metadata = getattr(encoder, "metadata", None)
+        name = metadata.get("name") if isinstance(metadata, dict) else None
+        kind = type(encoder)
+        return cls(wrapper, f"{kind.__module__}.{kind.__qualname__}", name)
+
+    def error(self) -> ValueError:
+        """The error that rebuilding the wrapper from its spec raises."""
+        instead = (
+            f"encoder={self.bundled_name!r}"
+            if self.bundled_name is not None
+            else "encoder= a bundled model name (lidar_nav_envs.pretrained.list_models()) or "
+            "'module:attribute' naming the encoder, its class or a factory"
+        )
+        return ValueError(
+            f"{self.wrapper} cannot be rebuilt from its spec: it was made with an encoder object "
+            f"({self.encoder_type}), which a spec cannot record; make it with {instead} to get "
+            "an env that env.spec.make() can recreate"
+        )
 
 
 class LatentPipeline:
@@ -37,6 +82,8 @@ class LatentPipeline:
         output: LatentOutput = "mean",
         precision: str = "fp32",
     ) -> None:
+        if isinstance(encoder, UnrecordedEncoder):
+            raise encoder.error()
         if output not in LATENT_OUTPUTS:
             raise ValueError(f"output must be one of {LATENT_OUTPUTS}, got {output!r}")
         self.encoder = resolve_encoder(encoder, precision=precision)
@@ -74,7 +121,7 @@ class LatentPipeline:
         return np.concatenate([mean, std], axis=1)
 
 
-class LatentObservation(ScanObservationWrapper):
+class LatentObservation(ScanObservationWrapper, gym.utils.RecordConstructorArgs):
     """The latent of a frozen encoder instead of the scan.
 
     The encoder runs in inference mode without gradients; image encoders get the occupancy
@@ -94,6 +141,10 @@ class LatentObservation(ScanObservationWrapper):
     Observation: ``Box(-inf, inf, (k,) or (2k,), float32)``; in a ``Dict`` the key becomes
     ``"latent"``. For vector envs use :class:`LatentVectorObservation`, which encodes all
     sub-envs in one batch.
+
+    Spec: a bundled name or ``"module:attribute"`` is recorded, so ``env.spec.make()`` rebuilds
+    the wrapper; an encoder object is recorded as an :class:`UnrecordedEncoder`, and
+    ``env.spec.make()`` raises a ``ValueError`` naming it and what to pass instead.
     """
 
     output_key = "latent"
@@ -107,6 +158,13 @@ class LatentObservation(ScanObservationWrapper):
         lidar: LidarConfig | None = None,
         precision: str = "fp32",
     ) -> None:
+        gym.utils.RecordConstructorArgs.__init__(
+            self,
+            encoder=UnrecordedEncoder.record(encoder, type(self).__name__),
+            output=output,
+            lidar=lidar,
+            precision=precision,
+        )
         super().__init__(env)
         self.pipeline = LatentPipeline(
             encoder, lidar or env_lidar(env, type(self).__name__), output, precision
@@ -117,7 +175,7 @@ class LatentObservation(ScanObservationWrapper):
         return self.pipeline(scans, self.np_random)
 
 
-class LatentVectorObservation(gym.vector.VectorObservationWrapper):
+class LatentVectorObservation(gym.vector.VectorObservationWrapper, gym.utils.RecordConstructorArgs):
     """:class:`LatentObservation` for a gymnasium vector env: one encoder call per step.
 
     Args:
@@ -135,8 +193,15 @@ class LatentVectorObservation(gym.vector.VectorObservationWrapper):
         lidar: LidarConfig | None = None,
         precision: str = "fp32",
     ) -> None:
-        super().__init__(env)
         name = type(self).__name__
+        gym.utils.RecordConstructorArgs.__init__(
+            self,
+            encoder=UnrecordedEncoder.record(encoder, name),
+            output=output,
+            lidar=lidar,
+            precision=precision,
+        )
+        super().__init__(env)
         _, others = split_scan_space(env.single_observation_space, name)
         self._is_dict = isinstance(env.single_observation_space, spaces.Dict)
         if lidar is None:

@@ -11,7 +11,7 @@ from lidar_nav_envs.preprocessing import ImageDrawer, OccupancyImageConfig
 from lidar_nav_envs.sensor import LidarConfig
 
 
-class OccupancyImageObservation(ScanObservationWrapper):
+class OccupancyImageObservation(ScanObservationWrapper, gym.utils.RecordConstructorArgs):
     """The scan drawn into an egocentric occupancy image (see :mod:`lidar_nav_envs.preprocessing`).
 
     Args:
@@ -34,6 +34,7 @@ class OccupancyImageObservation(ScanObservationWrapper):
         config: OccupancyImageConfig | None = None,
         lidar: LidarConfig | None = None,
     ) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, config=config, lidar=lidar)
         super().__init__(env)
         self.config = config or OccupancyImageConfig()
         if not isinstance(self.config, OccupancyImageConfig):

@@ -13,7 +13,7 @@ from lidar_nav_envs.geometry import ray_cast, rotate
 ORACLE_DIRECTIONS = 8
 
 
-class OracleObservation(gym.ObservationWrapper):
+class OracleObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
     """The target pole in the robot frame and the free distance in 8 directions.
 
     Observation: ``Box(float32, (2 + 8,))``: the target's centre ``(x, y)`` in the robot frame
@@ -29,6 +29,7 @@ class OracleObservation(gym.ObservationWrapper):
     """
 
     def __init__(self, env: gym.Env) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self)
         super().__init__(env)
         base = env.unwrapped
         for accessor in ("world", "robot_pose", "lidar", "room"):

@@ -11,7 +11,7 @@ from lidar_nav_envs.preprocessing import INVALID_FILLS, fill_invalid_ranges
 from lidar_nav_envs.sensor import LidarConfig
 
 
-class RawRangesObservation(ScanObservationWrapper):
+class RawRangesObservation(ScanObservationWrapper, gym.utils.RecordConstructorArgs):
     """Ranges normalised to ``[0, 1]`` (or in metres) with invalid beams filled.
 
     Args:
@@ -36,6 +36,9 @@ class RawRangesObservation(ScanObservationWrapper):
         invalid: str = "interpolate",
         lidar: LidarConfig | None = None,
     ) -> None:
+        gym.utils.RecordConstructorArgs.__init__(
+            self, normalize=normalize, invalid=invalid, lidar=lidar
+        )
         super().__init__(env)
         if invalid not in INVALID_FILLS:
             raise ValueError(f"invalid must be one of {INVALID_FILLS}, got {invalid!r}")

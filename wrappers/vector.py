@@ -12,7 +12,7 @@ class WorkerDiedError(RuntimeError):
     """A sub-env's worker process of an async vector env has died."""
 
 
-class ReportDeadWorkers(gym.vector.VectorWrapper):
+class ReportDeadWorkers(gym.vector.VectorWrapper, gym.utils.RecordConstructorArgs):
     """Turn a dead worker of a ``gymnasium.vector.AsyncVectorEnv`` into a clear error.
 
     gymnasium reports a worker process that was killed (out of memory, a signal, a crash in
@@ -23,6 +23,7 @@ class ReportDeadWorkers(gym.vector.VectorWrapper):
     """
 
     def __init__(self, env: gym.vector.VectorEnv) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self)
         super().__init__(env)
         if not hasattr(env.unwrapped, "processes"):
             raise TypeError("ReportDeadWorkers wraps an AsyncVectorEnv (it watches its processes)")
