@@ -26,8 +26,8 @@ from pathlib import Path
 import numpy as np
 from lidar_nav_envs.pretrained import metadata
 
-from lidar_nav_envs.benchmarks import bench_encoders, results_markdown
 from lidar_nav_envs.datasets import collect, load_split, preset
+from lidar_nav_envs.encoder_eval import bench_encoders, results_markdown
 from lidar_nav_envs.preprocessing import fill_invalid_ranges, occupancy_images
 from lidar_nav_envs.sensor import LidarConfig
 

@@ -298,13 +298,13 @@ def _experiment(args: argparse.Namespace) -> int:
 
 
 def _bench_encoders(args: argparse.Namespace) -> int:
-    from lidar_nav_envs.benchmarks import (
+    from lidar_nav_envs.datasets import DatasetError
+    from lidar_nav_envs.encoder_eval import (
         BenchmarkError,
         bench_encoders,
         resolve_dataset,
         results_markdown,
     )
-    from lidar_nav_envs.datasets import DatasetError
 
     if args.threads:
         import torch

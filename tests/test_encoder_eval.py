@@ -1,17 +1,28 @@
-"""Encoder benchmarks: FP/FN/MSE, Welch's t-test, linear probes, RL columns, the CLI."""
+"""The encoder benchmark (encoder_eval): FP/FN/MSE, Welch's t-test, probes, RL columns, CLI."""
 
 from __future__ import annotations
 
+import ast
 import csv
+import importlib
 import json
 import math
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
-from lidar_nav_envs.benchmarks import (
+import lidar_nav_envs.encoder_eval as encoder_eval
+from lidar_nav_envs import seeds
+from lidar_nav_envs.cli import main
+from lidar_nav_envs.datasets import DatasetError, collect, load_split, preset
+from lidar_nav_envs.encoder_eval import (
+    PROBE_TARGETS,
+    BenchmarkError,
     EncoderError,
+    ProbeTarget,
     bench_encoders,
     fit_ridge,
     linear_probe,
@@ -19,12 +30,12 @@ from lidar_nav_envs.benchmarks import (
     read_rl_experiment,
     reconstruction_errors,
     reconstruction_metrics,
-    regularized_incomplete_beta,
-    student_t_sf,
+    results_csv,
+    results_markdown,
     welch_t_test,
 )
-from lidar_nav_envs.cli import main
-from lidar_nav_envs.datasets import DatasetError, collect, load_split, preset
+from lidar_nav_envs.encoder_eval.probes import probe_latents, probe_targets
+from lidar_nav_envs.encoder_eval.splits import subset
 from lidar_nav_envs.models import ImageVAE, RangeVAE
 from lidar_nav_envs.preprocessing import OccupancyImageConfig, occupancy_images
 
@@ -58,7 +69,7 @@ def no_test_split(tmp_path_factory):
     return folder
 
 
-# -- encoders for the module:attribute form (importable as test_benchmarks:...) -----------------
+# -- encoders for the module:attribute form (importable as test_encoder_eval:...) --------------
 
 
 def tiny_range_vae():
@@ -171,26 +182,6 @@ def test_reconstruction_errors_reject_bad_inputs():
 # -- Welch's t-test ------------------------------------------------------------------------------
 
 
-def test_incomplete_beta_matches_closed_forms():
-    for x in (1e-6, 0.1, 0.37, 0.5, 0.9, 1 - 1e-9):
-        assert regularized_incomplete_beta(1.0, 1.0, x) == pytest.approx(x, rel=1e-13)
-        assert regularized_incomplete_beta(3.5, 1.0, x) == pytest.approx(x**3.5, rel=1e-12)
-        assert regularized_incomplete_beta(1.0, 2.5, x) == pytest.approx(
-            -math.expm1(2.5 * math.log1p(-x)), rel=1e-12
-        )
-    assert regularized_incomplete_beta(2.0, 3.0, 0.0) == 0.0
-    assert regularized_incomplete_beta(2.0, 3.0, 1.0) == 1.0
-
-
-def test_t_survival_function_matches_closed_forms():
-    for t in (-30.0, -2.0, -0.3, 0.0, 0.7, 1.5, 4.0, 250.0):
-        cauchy = 0.5 - math.atan(t) / math.pi  # df = 1
-        assert student_t_sf(t, 1.0) == pytest.approx(cauchy, rel=1e-12)
-        df2 = 0.5 * (1.0 - t / math.sqrt(t * t + 2.0))  # df = 2
-        assert student_t_sf(t, 2.0) == pytest.approx(df2, rel=1e-11)
-    assert student_t_sf(1.3, math.inf) == pytest.approx(0.5 * math.erfc(1.3 / math.sqrt(2)))
-
-
 WELCH_SAMPLES = [
     ([1.0, 2.0, 3.5], [2.0, 5.0, 7.0, 9.1]),
     (np.random.default_rng(0).normal(0, 1, 40), np.random.default_rng(1).normal(0.4, 3, 11)),
@@ -226,6 +217,20 @@ def test_welch_t_test_degenerate_samples():
     assert math.isnan(same.t) and math.isnan(same.p)
     apart = welch_t_test([3.0, 3.0, 3.0], [4.0, 4.0])
     assert apart.t == -math.inf and apart.p == 0.0
+
+
+def test_welch_t_test_without_scipy_says_how_to_install_it(monkeypatch, tiny, tmp_path):
+    monkeypatch.setitem(sys.modules, "scipy", None)
+    monkeypatch.setitem(sys.modules, "scipy.stats", None)
+    with pytest.raises(BenchmarkError, match=r"needs scipy.*pip install scipy"):
+        welch_t_test([1.0, 2.0, 3.0], [2.0, 4.0, 7.0])
+    # Without scipy only one encoder can be benchmarked; two fail before any work is done.
+    out = tmp_path / "out"
+    with pytest.raises(SystemExit, match=r"^bench-encoders: Welch's t-test needs scipy"):
+        cli(
+            str(tiny), "test_encoder_eval:PerfectImageEncoder,test_encoder_eval:tiny_range_vae", out
+        )
+    assert not out.exists()
 
 
 # -- linear probes -------------------------------------------------------------------------------
@@ -389,16 +394,19 @@ def write_experiment(folder, encoder):
 
 def test_cli_benchmarks_models_and_user_encoders_end_to_end(tiny, tmp_path, capsys):
     experiment = tmp_path / "experiment"
-    write_experiment(experiment, "test_benchmarks:tiny_range_vae")
+    write_experiment(experiment, "test_encoder_eval:tiny_range_vae")
     out = tmp_path / "results"
     names = [
-        "test_benchmarks:tiny_range_vae",
-        "test_benchmarks:tiny_image_vae",
-        "test_benchmarks:PerfectImageEncoder",
-        "test_benchmarks:NearestRangeEncoder",
+        "test_encoder_eval:tiny_range_vae",
+        "test_encoder_eval:tiny_image_vae",
+        "test_encoder_eval:PerfectImageEncoder",
+        "test_encoder_eval:NearestRangeEncoder",
     ]
+    matplotlib = pytest.importorskip("matplotlib")
+    backend = matplotlib.get_backend()
     code = cli(str(tiny), ",".join(names), str(out), "--rl-results", str(experiment), "--seed", "0")
     assert code == 0
+    assert matplotlib.get_backend() == backend  # the figures switch no backend
     printed = capsys.readouterr().out
     assert "| encoder | input | k | FP (mean ± std) |" in printed
     assert "Welch" in printed
@@ -446,7 +454,7 @@ def test_bench_takes_objects_a_success_mapping_and_max_scans(tiny, tmp_path):
     encoder = NearestRangeEncoder()
     results = bench_encoders(
         tiny,
-        [encoder, "test_benchmarks:tiny_range_vae"],
+        [encoder, "test_encoder_eval:tiny_range_vae"],
         tmp_path / "out",
         max_scans=5,
         rl_results={"NearestRangeEncoder": 0.5},
@@ -457,7 +465,7 @@ def test_bench_takes_objects_a_success_mapping_and_max_scans(tiny, tmp_path):
     assert first["name"] == "NearestRangeEncoder"
     assert first["rl"]["success"] == 0.5 and first["rl"]["relative"] is None
     assert second["rl"] is None
-    assert len(results["per_scan"]["test_benchmarks:tiny_range_vae"]["fp"]) == 5
+    assert len(results["per_scan"]["test_encoder_eval:tiny_range_vae"]["fp"]) == 5
     assert results["welch"] == []
     assert "No pair of encoders" in (tmp_path / "out" / "results.md").read_text()
 
@@ -480,35 +488,35 @@ def test_unknown_encoder_name_fails_listing_the_bundled_models(tiny, tmp_path):
 
 
 def test_unimportable_encoder_fails_naming_it(tiny, tmp_path):
-    with pytest.raises(EncoderError, match="test_benchmarks:missing"):
-        bench_encoders(tiny, ["test_benchmarks:missing"], tmp_path / "out", progress=False)
+    with pytest.raises(EncoderError, match="test_encoder_eval:missing"):
+        bench_encoders(tiny, ["test_encoder_eval:missing"], tmp_path / "out", progress=False)
 
 
 def test_range_encoder_for_another_lidar_fails_naming_it(tiny, tmp_path):
-    with pytest.raises(EncoderError, match=r"'test_benchmarks:range_vae_360'.*360 beams.*1080"):
+    with pytest.raises(EncoderError, match=r"'test_encoder_eval:range_vae_360'.*360 beams.*1080"):
         bench_encoders(
             tiny,
-            ["test_benchmarks:NearestRangeEncoder", "test_benchmarks:range_vae_360"],
+            ["test_encoder_eval:NearestRangeEncoder", "test_encoder_eval:range_vae_360"],
             tmp_path / "out",
             progress=False,
         )
     with pytest.raises(SystemExit, match=r"range_vae_360.*360 beams"):
-        cli(str(tiny), "test_benchmarks:range_vae_360", str(tmp_path / "out"))
+        cli(str(tiny), "test_encoder_eval:range_vae_360", str(tmp_path / "out"))
 
 
 def test_dataset_without_a_test_split_fails_clearly(no_test_split, tmp_path):
     with pytest.raises(DatasetError, match="no rooms in its 'test' split"):
         bench_encoders(
-            no_test_split, ["test_benchmarks:NearestRangeEncoder"], tmp_path, progress=False
+            no_test_split, ["test_encoder_eval:NearestRangeEncoder"], tmp_path, progress=False
         )
     with pytest.raises(SystemExit, match="'test' split"):
-        cli(str(no_test_split), "test_benchmarks:NearestRangeEncoder", str(tmp_path))
+        cli(str(no_test_split), "test_encoder_eval:NearestRangeEncoder", str(tmp_path))
 
 
 def test_missing_preset_dataset_says_how_to_collect_it(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     with pytest.raises(SystemExit, match="lidar-nav collect --preset simple --out data/simple"):
-        cli("simple", "test_benchmarks:NearestRangeEncoder", "results")
+        cli("simple", "test_encoder_eval:NearestRangeEncoder", "results")
 
 
 def test_recorded_scans_without_a_pole_leave_the_pole_probe_empty(tmp_path):
@@ -532,3 +540,110 @@ def test_recorded_scans_without_a_pole_leave_the_pole_probe_empty(tmp_path):
     (entry,) = results["encoders"]
     assert entry["probe_target"]["r2"] is None and entry["probe_target"]["n_test"] == 0
     assert entry["probe_obstacle"]["n_test"] > 0
+
+
+# -- extending the probes ------------------------------------------------------------------------
+
+
+def mean_range(dataset):
+    """A probe target for the tests: the mean range of each scan (metres)."""
+    return dataset.ranges.astype(np.float64).mean(axis=1)
+
+
+def test_a_new_probe_target_is_one_more_registry_entry(tiny):
+    splits = {name: load_split(tiny, name) for name in ("train", "validation", "test")}
+    extra = ProbeTarget("mean_range", "mean-range", "Mean range", "mean range (m)", mean_range)
+    targets = (*PROBE_TARGETS, extra)
+    values = probe_targets(splits, targets)
+    assert set(values["test"]) == {"target", "obstacle", "mean_range"}
+    encoder = NearestRangeEncoder()  # latent[1] is the mean range itself
+    latents = {name: encoder.encode(split.ranges)[0] for name, split in splits.items()}
+    probes = probe_latents(latents, values, targets)
+    assert probes["mean_range"].r2 > 0.999 and probes["mean_range"].lambda_source == "validation"
+    assert probes["obstacle"].r2 > 0.95
+    assert extra.key == "probe_mean_range"
+
+
+# -- the report of committed results ---------------------------------------------------------------
+
+COMMITTED = Path(__file__).resolve().parents[1] / "results" / "encoders"
+
+
+@pytest.mark.parametrize("name", ["simple", "cluttered", "real"])
+def test_report_writers_reproduce_the_committed_reports(name):
+    """results.md and results.csv written again from a committed results.json are unchanged."""
+    folder = COMMITTED / name
+    if not (folder / "results.json").exists():
+        pytest.skip(f"no committed results in {folder}")
+    results = json.loads((folder / "results.json").read_text())
+    assert results_markdown(results) == (folder / "results.md").read_text()
+    assert results_csv(results) == (folder / "results.csv").read_text()
+
+
+# -- one implementation each; the old module name --------------------------------------------------
+
+PACKAGE = Path(encoder_eval.__file__).parent
+
+
+def _names_in(tree: ast.AST) -> set[str]:
+    names = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Name):
+            names.add(node.id)
+        elif isinstance(node, ast.Attribute):
+            names.add(node.attr)
+        elif isinstance(node, (ast.Import, ast.ImportFrom)):
+            names.update(alias.name for alias in node.names)
+            if isinstance(node, ast.ImportFrom) and node.module:
+                names.add(node.module)
+    return names
+
+
+@pytest.mark.parametrize("path", sorted(PACKAGE.glob("*.py")), ids=lambda p: p.name)
+def test_the_benchmark_uses_the_shared_helpers_instead_of_its_own_copies(path):
+    """Progress bars through progress.track, figures through plotting, seeds through seeds,
+    Welch's test through scipy: no private tqdm helper, no pyplot or backend switch, no seed
+    salt or generator of its own, no hand-written special functions."""
+    tree = ast.parse(path.read_text())
+    names = _names_in(tree)
+    assert not {"tqdm", "tqdm.auto"} & names, "a progress bar of its own: use progress.track"
+    assert not {"matplotlib.pyplot", "pyplot", "use", "Agg"} & names, "use lidar_nav_envs.plotting"
+    assert "default_rng" not in names, "derive generators with seeds.stream"
+    assert not {"lgamma", "erfc", "betainc"} & names, "use scipy.stats"
+    salts = {seeds.BENCHMARK_SAMPLES, seeds.BENCHMARK_SUBSET, seeds.BENCHMARK_FIGURES}
+    literals = {
+        node.value
+        for node in ast.walk(tree)
+        if isinstance(node, ast.Constant) and type(node.value) is int
+    }
+    assert not salts & literals, "a seed salt written out: use the constant of lidar_nav_envs.seeds"
+
+
+def test_old_module_name_warns_and_is_the_new_package():
+    old_source = Path(encoder_eval.__file__).parents[1] / "benchmarks.py"
+    assert not any(
+        isinstance(node, (ast.FunctionDef, ast.ClassDef))
+        for node in ast.walk(ast.parse(old_source.read_text()))
+    ), "the deprecated alias must only re-export"
+    sys.modules.pop("lidar_nav_envs.benchmarks", None)
+    try:
+        with pytest.warns(DeprecationWarning, match=r"import lidar_nav_envs\.encoder_eval"):
+            old = importlib.import_module("lidar_nav_envs.benchmarks")
+        assert old.bench_encoders is encoder_eval.bench_encoders
+        assert old.welch_t_test is encoder_eval.welch_t_test
+        assert set(old.__all__) == set(encoder_eval.__all__)
+    finally:
+        sys.modules.pop("lidar_nav_envs.benchmarks", None)
+
+
+def test_capped_splits_are_seeded_subsets_in_scan_order(tiny):
+    train, test = load_split(tiny, "train"), load_split(tiny, "test")
+    assert subset(train, 100, seed=0) is train
+    first, again, other = (subset(train, 5, seed=s) for s in (3, 3, 4))
+    rows = {tuple(r): i for i, r in enumerate(map(tuple, train.ranges))}
+    picked = [rows[tuple(r)] for r in first.ranges]
+    assert len(picked) == 5 and picked == sorted(picked)
+    np.testing.assert_array_equal(first.target_relative, train.target_relative[picked])
+    np.testing.assert_array_equal(again.ranges, first.ranges)
+    assert not np.array_equal(other.ranges, first.ranges)
+    assert len(subset(test, 5, seed=3)) == 5

@@ -1,0 +1,288 @@
+"""The benchmark's report: ``results.md``, ``results.csv`` and ``results.json``.
+
+Everything here works on the results mapping that :func:`~lidar_nav_envs.encoder_eval.run.
+bench_encoders` returns (the content of ``results.json``), so a report can be written again
+from a saved ``results.json``.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lidar_nav_envs.encoder_eval.probes import FALLBACK_LAMBDA, PROBE_TARGETS, RIDGE_LAMBDAS
+from lidar_nav_envs.encoder_eval.reconstruction import RECONSTRUCTION_METRICS
+from lidar_nav_envs.io import write_json, write_text
+
+METRIC_DEFINITIONS = {
+    "latent": "z = the posterior MEAN of the encoder (not a posterior sample)",
+    "truth": "occupancy_images(true ranges): bool H x W local image, True = occupied",
+    "sample": (
+        "image VAE: Bernoulli sample of every pixel with p = sigmoid(logits); range VAE: one "
+        "Gaussian sample of every beam's range drawn into an image with occupancy_images; other "
+        "encoders: reconstruct(inputs, rng)[0]"
+    ),
+    "expectation": (
+        "image VAE: per-pixel probabilities sigmoid(logits); range VAE: the mean ranges drawn "
+        "into a (binary) image; other encoders: reconstruct(inputs, rng)[1]"
+    ),
+    "fp": "pixels occupied in the sample but free in the true image (count per scan)",
+    "fn": "pixels free in the sample but occupied in the true image (count per scan)",
+    "mse": (
+        "sum over all H x W pixels of (expectation - truth)^2 per scan: a per-image SUM "
+        "(the paper's 160-620 values), not a per-pixel mean"
+    ),
+    "std": "sample standard deviation over the test scans (ddof=1)",
+    "welch": (
+        "Welch's unequal-variance t-test between two encoders' per-scan values: t, "
+        "Welch-Satterthwaite df, two-sided p"
+    ),
+    "probe": (
+        "ridge regression from standardised posterior means, fit on train, lambda from "
+        f"{list(RIDGE_LAMBDAS)} by validation MSE (fixed {FALLBACK_LAMBDA} without a validation "
+        "split), scored on test"
+    ),
+    **{target.key: target.definition for target in PROBE_TARGETS},
+    "rl_success": (
+        "mean over seeds of the last evaluation's success_rate of the experiment setup whose "
+        "agent used this encoder"
+    ),
+    "rl_relative": "(success - pole_blind) / (scripted_oracle - pole_blind)",
+}
+"""The definitions written into ``results.json`` and ``results.md``."""
+
+CSV_COLUMNS = (
+    "encoder",
+    "input_kind",
+    "latent_dim",
+    "image_size",
+    "test_scans",
+    "reconstruction",
+    *(f"{metric}_{part}" for metric in RECONSTRUCTION_METRICS for part in ("mean", "std")),
+    *(f"{target.key}_{part}" for target in PROBE_TARGETS for part in ("r2", "rmse_m", "lambda")),
+    "rl_setup",
+    "rl_seeds",
+    "rl_success",
+    "rl_relative",
+)
+"""Columns of ``results.csv`` (one row per encoder; empty cells where not available)."""
+
+
+def jsonable(value: Any) -> Any:
+    """``value`` with numpy arrays and scalars as Python ones, paths as strings, NaN as None."""
+    if isinstance(value, Mapping):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return jsonable(value.tolist())
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        number = float(value)
+        return None if math.isnan(number) else number
+    if isinstance(value, Path):
+        return str(value)
+    return value
+
+
+def write_report(out: Path, results: Mapping[str, Any]) -> None:
+    """``results.md``, ``results.csv`` and ``results.json`` in ``out``, each written atomically."""
+    write_text(out / "results.md", results_markdown(results))
+    write_text(out / "results.csv", results_csv(results))
+    write_json(out / "results.json", results)
+
+
+# -- results.md ---------------------------------------------------------------------------------
+
+
+def _number(value: Any, spec: str = ".3f") -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "–"
+    if isinstance(value, float) and math.isinf(value):
+        return "inf" if value > 0 else "-inf"
+    return format(value, spec)
+
+
+def _mean_std(summary: Mapping[str, Any] | None) -> str:
+    if summary is None:
+        return "–"
+    return f"{_number(summary['mean'], '.1f')} ± {_number(summary['std'], '.1f')}"
+
+
+def _input(entry: Mapping[str, Any], num_beams: int) -> str:
+    if entry["input_kind"] == "image":
+        return f"image {entry['image_size']}²"
+    return f"ranges ({entry.get('num_beams') or num_beams})"
+
+
+def _heading_lines(results: Mapping[str, Any]) -> list[str]:
+    dataset = results["dataset"]
+    scans = dataset["scans"]
+    return [
+        f"# Encoder benchmark on {dataset['folder']}",
+        "",
+        f"{dataset.get('env_id')}, {dataset['num_beams']} beams; scans: train {scans['train']}, "
+        f"validation {scans['validation']}, test {scans['test']}"
+        + (f" (at most {dataset['max_scans']} per split)" if dataset.get("max_scans") else "")
+        + f"; seed {dataset['seed']}.",
+        *([f"Command: `{results['command']}`."] if results.get("command") else []),
+        "",
+    ]
+
+
+def _table_lines(results: Mapping[str, Any]) -> list[str]:
+    num_beams = results["dataset"]["num_beams"]
+    probe_headings = "".join(
+        f"probe {t.heading} R² | probe {t.heading} RMSE (m) | " for t in PROBE_TARGETS
+    )
+    lines = [
+        "| encoder | input | k | FP (mean ± std) | FN | MSE (sum over pixels) | "
+        + probe_headings
+        + "RL success | RL (s − blind)/(oracle − blind) |",
+        "|---|---|---:|---:|---:|---:|" + "---:|---:|" * len(PROBE_TARGETS) + "---:|---:|",
+    ]
+    for entry in results["encoders"]:
+        rl = entry.get("rl") or {}
+        probes = "".join(
+            f"{_number(entry[t.key]['r2'])} | {_number(entry[t.key]['rmse_m'])} | "
+            for t in PROBE_TARGETS
+        )
+        lines.append(
+            f"| {entry['name']} | {_input(entry, num_beams)} | {entry['latent_dim']} | "
+            f"{_mean_std(entry['fp'])} | {_mean_std(entry['fn'])} | {_mean_std(entry['mse'])} | "
+            + probes
+            + f"{_number(rl.get('success'), '.2f')} | {_number(rl.get('relative'), '.2f')} |"
+        )
+    return lines
+
+
+def _note_lines(results: Mapping[str, Any], definitions: Mapping[str, str]) -> list[str]:
+    probe_notes = " ".join(f"{t.caption}: {definitions[t.key]}." for t in PROBE_TARGETS)
+    lines = [
+        "",
+        f"FP, FN, MSE on the test split, decoded from {definitions['latent']}. "
+        f"FP: {definitions['fp']}; FN: {definitions['fn']}; both from a sample of the "
+        f"generative model ({definitions['sample']}). MSE: {definitions['mse']}, of the "
+        f"expectation ({definitions['expectation']}). ± is the {definitions['std']}. "
+        "– : not available (an encoder without a decoder or `reconstruct`, or no RL result).",
+        "",
+        f"Probes: {definitions['probe']}. {probe_notes}",
+    ]
+    sizes = {(e["image_size"], e["image_extent_m"]) for e in results["encoders"] if e["fp"]}
+    if len(sizes) > 1:
+        lines += [
+            "",
+            "Note: the encoders' reconstructions use different image geometries "
+            f"{sorted(sizes)}; pixel counts are comparable only within one geometry.",
+        ]
+    return lines
+
+
+def _rl_lines(results: Mapping[str, Any], definitions: Mapping[str, str]) -> list[str]:
+    rl = results.get("rl") or {}
+    if not rl.get("source"):
+        return []
+    references = rl.get("references") or {}
+    named = ", ".join(
+        f"{name} {_number(ref.get('success_rate'), '.2f')}"
+        for name, ref in references.items()
+        if isinstance(ref, Mapping)
+    )
+    return [
+        "",
+        f"RL: {definitions['rl_success']} ({rl['source']}); relative: "
+        f"{definitions['rl_relative']}"
+        + (f"; references: {named}" if references else "; no reference agents recorded")
+        + ".",
+    ]
+
+
+def _welch_lines(results: Mapping[str, Any]) -> list[str]:
+    lines = ["", "## Welch's t-test (unequal variances, two-sided)", ""]
+    if not results["welch"]:
+        return [*lines, "No pair of encoders with reconstructions to compare."]
+    lines += [
+        "| metric | encoder A | encoder B | mean A − mean B | t | df | p |",
+        "|---|---|---|---:|---:|---:|---:|",
+    ]
+    for row in results["welch"]:
+        difference = (
+            None
+            if row["mean_a"] is None or row["mean_b"] is None
+            else row["mean_a"] - row["mean_b"]
+        )
+        lines.append(
+            f"| {row['metric'].upper()} | {row['a']} | {row['b']} | "
+            f"{_number(difference, '.2f')} | {_number(row['t'], '.3f')} | "
+            f"{_number(row['df'], '.1f')} | {_number(row['p'], '.3g')} |"
+        )
+    return lines
+
+
+def results_markdown(results: Mapping[str, Any]) -> str:
+    """The Markdown report of the benchmark's results: the table, then Welch's tests."""
+    definitions = results.get("metric_definitions", METRIC_DEFINITIONS)
+    lines = [
+        *_heading_lines(results),
+        *_table_lines(results),
+        *_note_lines(results, definitions),
+        *_rl_lines(results, definitions),
+        *_welch_lines(results),
+    ]
+    return "\n".join(lines) + "\n"
+
+
+# -- results.csv --------------------------------------------------------------------------------
+
+
+def _csv_row(entry: Mapping[str, Any], test_scans: int) -> dict[str, Any]:
+    rl = entry.get("rl") or {}
+    row: dict[str, Any] = {
+        "encoder": entry["name"],
+        "input_kind": entry["input_kind"],
+        "latent_dim": entry["latent_dim"],
+        "image_size": entry["image_size"],
+        "test_scans": test_scans,
+        "reconstruction": entry["reconstruction"],
+        "rl_setup": rl.get("setup"),
+        "rl_seeds": rl.get("seeds"),
+        "rl_success": rl.get("success"),
+        "rl_relative": rl.get("relative"),
+    }
+    for target in PROBE_TARGETS:
+        for part in ("r2", "rmse_m", "lambda"):
+            row[f"{target.key}_{part}"] = entry[target.key][part]
+    for metric in RECONSTRUCTION_METRICS:
+        summary = entry[metric] or {}
+        row[f"{metric}_mean"] = summary.get("mean")
+        row[f"{metric}_std"] = summary.get("std")
+    return row
+
+
+def results_csv(results: Mapping[str, Any]) -> str:
+    """The ``results.csv`` text: :data:`CSV_COLUMNS`, one row per encoder."""
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=CSV_COLUMNS, lineterminator="\n")
+    writer.writeheader()
+    test_scans = results["dataset"]["scans"]["test"]
+    for entry in results["encoders"]:
+        row = _csv_row(entry, test_scans)
+        writer.writerow({key: "" if value is None else value for key, value in row.items()})
+    return buffer.getvalue()
+
+
+__all__ = [
+    "CSV_COLUMNS",
+    "METRIC_DEFINITIONS",
+    "jsonable",
+    "results_csv",
+    "results_markdown",
+    "write_report",
+]

@@ -1,0 +1,154 @@
+"""RL results beside the encoder benchmark: reading an experiment folder's success rates.
+
+Optional: an experiment folder of :mod:`lidar_nav_envs.experiment` (or a mapping encoder name ->
+final success rate) adds the agent's success rate and ``(success - pole_blind) / (oracle -
+pole_blind)`` (the reference agents' success rates, when known) beside each encoder.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lidar_nav_envs.encoder_eval.errors import BenchmarkError
+
+
+def _final_success(path: Path) -> float | None:
+    with path.open() as handle:
+        rows = [row for row in csv.DictReader(handle) if row.get("success_rate") not in (None, "")]
+    if not rows:
+        return None
+    last = max(rows, key=lambda row: int(row["epoch"]))
+    return float(last["success_rate"])
+
+
+def _setup_results(folder: Path, setup: str, config: Mapping[str, Any] | None) -> dict[str, Any]:
+    per_seed = {}
+    for run in sorted((folder / setup).glob("seed-*")):
+        evaluations = run / "evaluations.csv"
+        if evaluations.exists():
+            success = _final_success(evaluations)
+            if success is not None:
+                per_seed[run.name] = success
+    return {
+        "setup": setup,
+        "observation": (config or {}).get("observation"),
+        "encoder": (config or {}).get("encoder"),
+        "success": float(np.mean(list(per_seed.values()))) if per_seed else math.nan,
+        "seeds": len(per_seed),
+        "per_seed": per_seed,
+    }
+
+
+def _references(folder: Path) -> dict[str, Any]:
+    references: dict[str, Any] = {}
+    summary = folder / "summary.json"
+    if summary.exists():
+        references = json.loads(summary.read_text()).get("references", {}) or {}
+    if not references:
+        for candidate in sorted(folder.glob("*/seed-*/references.json")):
+            references = json.loads(candidate.read_text())
+            break
+    return references
+
+
+def read_rl_experiment(folder: str | os.PathLike) -> dict[str, Any]:
+    """Final success rates per encoder of an RL experiment (:mod:`lidar_nav_envs.experiment`).
+
+    ``experiment.json`` maps setups to agent configs; a setup whose ``encoder`` is set (e.g.
+    ``{"observation": "latent", "encoder": "image-vae-simple-k16"}``) belongs to that encoder.
+    A setup's success is the mean over its seeds of the last evaluation's ``success_rate``
+    (the row with the highest epoch of ``<folder>/<setup>/seed-*/evaluations.csv``). The
+    reference agents come from ``summary.json`` (else the first run's ``references.json``).
+
+    Returns:
+        ``{"encoders": {encoder: {"setup", "success", "seeds", "per_seed"}}, "setups": {...}
+        (all setups, also those without an encoder), "references": {name: {...,
+        "success_rate"}}}``. The first setup of an encoder wins where several share one.
+
+    Raises:
+        BenchmarkError: ``folder`` has no (readable) ``experiment.json``.
+    """
+    folder = Path(folder)
+    path = folder / "experiment.json"
+    if not path.exists():
+        raise BenchmarkError(
+            f"{path} not found: is {folder} an RL experiment folder (lidar-nav experiment)?"
+        )
+    try:
+        setups = json.loads(path.read_text())["setups"]
+    except (json.JSONDecodeError, KeyError, TypeError) as error:
+        raise BenchmarkError(f"{path} is not an experiment description: {error}") from error
+    results = {setup: _setup_results(folder, setup, config) for setup, config in setups.items()}
+    by_encoder: dict[str, dict[str, Any]] = {}
+    for entry in results.values():
+        if entry["encoder"] and entry["seeds"] and entry["encoder"] not in by_encoder:
+            by_encoder[entry["encoder"]] = entry
+    return {"encoders": by_encoder, "setups": results, "references": _references(folder)}
+
+
+def relative_success(success: float, references: Mapping[str, Any]) -> float:
+    """``(success - pole_blind) / (scripted_oracle - pole_blind)``; NaN where not defined."""
+
+    def rate(name: str) -> float:
+        value = references.get(name, {})
+        return (
+            float(value.get("success_rate", math.nan)) if isinstance(value, Mapping) else math.nan
+        )
+
+    blind, oracle = rate("pole-blind"), rate("scripted-oracle")
+    if not (oracle > blind) or math.isnan(success):
+        return math.nan
+    return (success - blind) / (oracle - blind)
+
+
+@dataclass(frozen=True)
+class RLLookup:
+    """The RL results the benchmark shows beside its encoders.
+
+    Attributes:
+        by_encoder: ``{encoder label: {"setup", "success", "seeds", "per_seed"}}``.
+        references: the reference agents' results (``{name: {"success_rate", ...}}``).
+        source: the experiment folder, ``"mapping"``, or ``None`` without RL results.
+    """
+
+    by_encoder: dict[str, dict[str, Any]] = field(default_factory=dict)
+    references: dict[str, Any] = field(default_factory=dict)
+    source: str | None = None
+
+    def entry(self, label: str) -> dict[str, Any] | None:
+        """The ``rl`` entry of one encoder's results (``None`` without a result for it)."""
+        rl = self.by_encoder.get(label)
+        if rl is None:
+            return None
+        return {
+            "setup": rl["setup"],
+            "seeds": rl["seeds"],
+            "success": rl["success"],
+            "relative": relative_success(rl["success"], self.references),
+        }
+
+
+def rl_lookup(rl_results: str | os.PathLike | Mapping[str, float] | None) -> RLLookup:
+    """The :class:`RLLookup` of an experiment folder, a mapping label -> success, or nothing."""
+    if rl_results is None:
+        return RLLookup()
+    if isinstance(rl_results, Mapping):
+        entries = {
+            str(name): {"setup": None, "success": float(value), "seeds": None, "per_seed": {}}
+            for name, value in rl_results.items()
+        }
+        return RLLookup(entries, {}, "mapping")
+    experiment = read_rl_experiment(rl_results)
+    return RLLookup(experiment["encoders"], experiment["references"], str(rl_results))
+
+
+__all__ = ["RLLookup", "read_rl_experiment", "relative_success", "rl_lookup"]

@@ -1,0 +1,397 @@
+"""The benchmark run: :func:`bench_encoders`, a sequence of named steps.
+
+1. :func:`~lidar_nav_envs.encoder_eval.splits.load_splits`: the dataset's (capped) splits;
+2. :func:`resolve_encoders`: label, import and check every encoder on two test scans;
+3. :func:`~lidar_nav_envs.encoder_eval.rl_results.rl_lookup`: the RL results, where given;
+4. :func:`score_encoder`, per encoder: reconstruction metrics on test
+   (:mod:`~lidar_nav_envs.encoder_eval.reconstruction`), latents of every split
+   (:func:`split_latents`) and their probes (:mod:`~lidar_nav_envs.encoder_eval.probes`), and
+   its RL entry;
+5. :func:`welch_rows`: Welch's t-test of every pair (:mod:`~lidar_nav_envs.encoder_eval.stats`);
+6. :func:`~lidar_nav_envs.encoder_eval.figures.write_figures` and
+   :func:`~lidar_nav_envs.encoder_eval.report.write_report`: the figures and the report.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lidar_nav_envs import seeds
+from lidar_nav_envs._validation import check_integer
+from lidar_nav_envs.datasets import ScanDataset
+from lidar_nav_envs.encoder_eval.errors import EncoderError
+from lidar_nav_envs.encoder_eval.figures import FIGURE_SCANS, FigureInputs, write_figures
+from lidar_nav_envs.encoder_eval.latents import (
+    DEFAULT_BATCH_SIZE,
+    encode_dataset,
+    latent_pipeline,
+)
+from lidar_nav_envs.encoder_eval.probes import PROBE_TARGETS, probe_latents, probe_targets
+from lidar_nav_envs.encoder_eval.reconstruction import (
+    RECONSTRUCTION_METRICS,
+    FloatArray,
+    ReconstructionResult,
+    reconstruction_metrics,
+)
+from lidar_nav_envs.encoder_eval.report import METRIC_DEFINITIONS, jsonable, write_report
+from lidar_nav_envs.encoder_eval.rl_results import RLLookup, rl_lookup
+from lidar_nav_envs.encoder_eval.splits import Splits, load_splits, resolve_dataset
+from lidar_nav_envs.encoder_eval.stats import require_scipy, summarize, welch_t_test
+from lidar_nav_envs.encoders import Encoder, encode_checked, resolve_encoder
+from lidar_nav_envs.preprocessing import DEFAULT_IMAGE_CONFIG, OccupancyImageConfig
+
+# -- step 2: the encoders -----------------------------------------------------------------------
+
+
+def _label(spec: Any, used: set[str]) -> str:
+    if isinstance(spec, str):
+        label = spec
+    else:
+        name = getattr(spec, "name", None)
+        metadata = getattr(spec, "metadata", None)
+        if not isinstance(name, str) and isinstance(metadata, Mapping):
+            name = metadata.get("name")
+        label = name if isinstance(name, str) and name else type(spec).__name__
+    unique, count = label, 2
+    while unique in used:
+        unique, count = f"{label}#{count}", count + 1
+    used.add(unique)
+    return unique
+
+
+def _resolve(spec: Any, label: str) -> Encoder:
+    try:
+        return resolve_encoder(spec)
+    except KeyError as error:
+        message = error.args[0] if error.args else str(error)
+        raise KeyError(
+            f"encoder {label!r}: {message} (or name one as 'package.module:attribute')"
+        ) from error
+    except (ValueError, TypeError, ImportError) as error:
+        raise EncoderError(f"encoder {label!r}: {error}") from error
+
+
+def _check_fit(encoder: Encoder, label: str, dataset: ScanDataset, folder: Path) -> None:
+    lidar = dataset.lidar_config()
+    kind = encoder.input_kind
+    beams = getattr(encoder, "num_beams", None)
+    if kind == "ranges" and beams is not None and int(beams) != lidar.num_beams:
+        raise EncoderError(
+            f"encoder {label!r} takes range scans of {beams} beams, but the dataset {folder} "
+            f"has {lidar.num_beams}-beam scans; benchmark it on a dataset from its own lidar"
+        )
+    try:
+        pipeline = latent_pipeline(encoder, lidar)
+        encode_checked(pipeline.encoder, pipeline.inputs(dataset.ranges[:2]))
+    except (ValueError, TypeError, RuntimeError) as error:
+        raise EncoderError(
+            f"encoder {label!r} (input {kind!r}) does not fit the dataset {folder} "
+            f"({lidar.num_beams} beams): {error}"
+        ) from error
+
+
+def resolve_encoders(specs: Sequence[Any], splits: Splits) -> list[tuple[str, Encoder]]:
+    """``(label, encoder)`` of every spec, each checked on two test scans.
+
+    Strings label themselves; objects by their ``name`` attribute (or ``metadata["name"]``) or
+    class name; a repeated label gets ``#2``, ``#3``.
+
+    Raises:
+        KeyError: an unknown bundled model name (the message lists the bundled models).
+        EncoderError: an encoder cannot be imported or does not fit the dataset.
+    """
+    used: set[str] = set()
+    labels = [_label(spec, used) for spec in specs]
+    resolved = [(label, _resolve(spec, label)) for spec, label in zip(specs, labels, strict=True)]
+    for label, encoder in resolved:
+        _check_fit(encoder, label, splits.test, splits.folder)
+    return resolved
+
+
+# -- step 4: one encoder -------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """The settings every encoder of one run is scored with (see :func:`bench_encoders`)."""
+
+    seed: int
+    batch_size: int
+    image_config: OccupancyImageConfig
+    progress: bool
+    figure_scans: tuple[int, ...]
+
+
+def figure_scans(test: ScanDataset, seed: int) -> tuple[int, ...]:
+    """The test scans the figures show: :data:`FIGURE_SCANS` of them, seeded, in order."""
+    rng = seeds.stream(seed, seeds.BENCHMARK_FIGURES)
+    chosen = rng.choice(len(test), min(FIGURE_SCANS, len(test)), replace=False)
+    return tuple(sorted(int(i) for i in chosen))
+
+
+def split_latents(
+    encoder: Encoder,
+    label: str,
+    splits: Splits,
+    test_latents: np.ndarray,
+    settings: RunSettings,
+) -> dict[str, np.ndarray]:
+    """``{split: posterior means}``: train (and validation) encoded here, test as measured."""
+    latents = {
+        name: encode_dataset(
+            encoder,
+            split,
+            batch_size=settings.batch_size,
+            progress=settings.progress,
+            label=label,
+        )
+        for name, split in splits.named()
+        if name != "test"
+    }
+    latents["test"] = test_latents
+    return latents
+
+
+@dataclass(frozen=True, eq=False)
+class EncoderScore:
+    """One encoder's results: its ``results.json`` entry and its reconstruction on test."""
+
+    entry: dict[str, Any]
+    reconstruction: ReconstructionResult
+
+
+def score_encoder(
+    encoder: Encoder,
+    label: str,
+    splits: Splits,
+    targets: Mapping[str, Mapping[str, FloatArray]],
+    rl: RLLookup,
+    settings: RunSettings,
+) -> EncoderScore:
+    """Reconstruction on test, the probes on every split's latents, the RL result."""
+    result = reconstruction_metrics(
+        encoder,
+        splits.test,
+        image_config=settings.image_config,
+        batch_size=settings.batch_size,
+        seed=settings.seed,
+        keep=settings.figure_scans,
+        progress=settings.progress,
+        label=label,
+    )
+    latents = split_latents(encoder, label, splits, result.latents, settings)
+    probes = probe_latents(latents, targets)
+    entry = {
+        "name": label,
+        "input_kind": encoder.input_kind,
+        "latent_dim": int(encoder.latent_dim),
+        "num_beams": getattr(encoder, "num_beams", None),
+        "image_size": result.image_config.size,
+        "image_extent_m": result.image_config.extent,
+        "reconstruction": result.method,
+        **{
+            metric: (summarize(result.errors[metric]) if result.errors is not None else None)
+            for metric in RECONSTRUCTION_METRICS
+        },
+        **{target.key: probes[target.name].as_dict() for target in PROBE_TARGETS},
+        "rl": rl.entry(label),
+    }
+    return EncoderScore(entry, result)
+
+
+# -- step 5: Welch's tests ----------------------------------------------------------------------
+
+
+def welch_rows(per_scan: Mapping[str, Mapping[str, FloatArray]]) -> list[dict[str, Any]]:
+    """Welch's t-test per reconstruction metric between every pair of ``per_scan``'s encoders
+    (in their order: metric, then first encoder, then second)."""
+    labels = list(per_scan)
+    rows = []
+    for metric in RECONSTRUCTION_METRICS:
+        for i, first in enumerate(labels):
+            for second in labels[i + 1 :]:
+                test = welch_t_test(per_scan[first][metric], per_scan[second][metric])
+                rows.append(
+                    {
+                        "metric": metric,
+                        "a": first,
+                        "b": second,
+                        "mean_a": test.mean_a,
+                        "mean_b": test.mean_b,
+                        "t": test.t,
+                        "df": test.df,
+                        "p": test.p,
+                    }
+                )
+    return rows
+
+
+# -- step 6: the results -------------------------------------------------------------------------
+
+
+def dataset_entry(splits: Splits, max_scans: int | None, seed: int) -> dict[str, Any]:
+    """The ``dataset`` entry of ``results.json``."""
+    return {
+        "folder": str(splits.folder),
+        "env_id": splits.test.collection.get("env_id"),
+        "num_beams": splits.test.lidar_config().num_beams,
+        "scans": {
+            "train": len(splits.train),
+            "validation": 0 if splits.validation is None else len(splits.validation),
+            "test": len(splits.test),
+        },
+        "max_scans": max_scans,
+        "seed": seed,
+    }
+
+
+def per_scan_errors(scores: Sequence[EncoderScore]) -> dict[str, dict[str, FloatArray]]:
+    """``{label: {"fp", "fn", "mse": (N,)}}`` of the encoders with reconstructions, in order."""
+    return {
+        score.entry["name"]: score.reconstruction.errors
+        for score in scores
+        if score.reconstruction.errors is not None
+    }
+
+
+def figure_inputs(
+    splits: Splits, scores: Sequence[EncoderScore], settings: RunSettings
+) -> FigureInputs:
+    """What the figures show of the scored encoders (those with reconstructions)."""
+    decoded = [score for score in scores if score.reconstruction.errors is not None]
+    return FigureInputs(
+        test=splits.test,
+        kept={score.entry["name"]: score.reconstruction.kept for score in decoded},
+        per_scan=per_scan_errors(scores),
+        figure_scans=settings.figure_scans,
+        labels=[score.entry["name"] for score in decoded],
+        configs={score.entry["name"]: score.reconstruction.image_config for score in scores},
+        default_config=settings.image_config,
+    )
+
+
+def _check_arguments(
+    encoders: Sequence[Any], seed: int, batch_size: int, max_scans: int | None
+) -> None:
+    check_integer("bench_encoders", "seed", seed, low=0, high=2**63 - 1)
+    check_integer("bench_encoders", "batch_size", batch_size, low=1)
+    if max_scans is not None:
+        check_integer("bench_encoders", "max_scans", max_scans, low=2)
+    if len(encoders) == 0:
+        raise ValueError("bench_encoders needs at least one encoder")
+
+
+def bench_encoders(
+    dataset_folder: str | os.PathLike,
+    encoders: Sequence[Any],
+    out_dir: str | os.PathLike,
+    *,
+    max_scans: int | None = None,
+    rl_results: str | os.PathLike | Mapping[str, float] | None = None,
+    seed: int = 0,
+    batch_size: int = DEFAULT_BATCH_SIZE,
+    image_config: OccupancyImageConfig = DEFAULT_IMAGE_CONFIG,
+    progress: bool = True,
+    command: str | None = None,
+) -> dict[str, Any]:
+    """Benchmark encoders on a dataset's splits and write the results into ``out_dir``.
+
+    Per encoder: the reconstruction metrics FP, FN, MSE on the test split (mean and sample std
+    over its scans; see :mod:`~lidar_nav_envs.encoder_eval.reconstruction` for their exact
+    definitions), the linear probes of :data:`~lidar_nav_envs.encoder_eval.probes.PROBE_TARGETS`
+    (pole position, nearest-obstacle distance: fit on train, lambda chosen on validation,
+    scored on test), and where given the RL agent's final success rate; between every pair of
+    encoders Welch's t-test per reconstruction metric.
+
+    Args:
+        dataset_folder: a folder made by ``lidar-nav collect`` (or a preset name, see
+            :func:`~lidar_nav_envs.encoder_eval.splits.resolve_dataset`); it needs train and
+            test splits.
+        encoders: bundled model names, ``"module:attribute"`` strings, protocol objects or
+            torch modules. Strings label themselves; objects by their ``name`` attribute or
+            class name.
+        out_dir: created if needed; ``results.md``, ``results.csv``, ``results.json``,
+            ``reconstructions.png`` and ``errors.png`` are written (atomically) into it.
+        max_scans: at most this many scans per split (a seeded random subset), for quick runs.
+        rl_results: an RL experiment folder
+            (:func:`~lidar_nav_envs.encoder_eval.rl_results.read_rl_experiment`) or a mapping
+            encoder label -> final success rate.
+        seed: seeds the subsets, the reconstruction samples and the figure's scans (the streams
+            ``BENCHMARK_*`` of :mod:`lidar_nav_envs.seeds`).
+        batch_size: scans per encoder/decoder call.
+        image_config: the true images' geometry for range encoders (image encoders use their
+            own ``image_config``); the paper's 320 x 320 pixels over 20 m by default.
+        progress: tqdm bars over the batches (on stderr); nothing is printed otherwise.
+        command: the command line that ran the benchmark, recorded in the results.
+
+    Returns:
+        The content of ``results.json`` (NaN as ``None``): ``dataset``, ``encoders`` (one entry
+        per encoder), ``welch``, ``rl``, ``metric_definitions``, ``per_scan``, ``files``.
+
+    Raises:
+        KeyError: an unknown bundled model name (the message lists the bundled models).
+        EncoderError: an encoder cannot be imported or does not fit the dataset (input kind,
+            beam count, image shape), naming it.
+        DatasetError: the dataset is missing, damaged, or lacks a train or test split.
+        BenchmarkError: ``rl_results`` is not an experiment folder, or two encoders are to be
+            compared without scipy installed.
+    """
+    _check_arguments(encoders, seed, batch_size, max_scans)
+    splits = load_splits(resolve_dataset(dataset_folder), max_scans, seed)
+    resolved = resolve_encoders(encoders, splits)
+    rl = rl_lookup(rl_results)
+    if len(resolved) > 1:
+        require_scipy()
+    settings = RunSettings(
+        seed, batch_size, image_config, progress, figure_scans(splits.test, seed)
+    )
+    targets = probe_targets(dict(splits.named()))
+    scores = [
+        score_encoder(encoder, label, splits, targets, rl, settings) for label, encoder in resolved
+    ]
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    figures = write_figures(out, figure_inputs(splits, scores, settings))
+    results = {
+        "dataset": dataset_entry(splits, max_scans, seed),
+        "encoders": [score.entry for score in scores],
+        "welch": welch_rows(per_scan_errors(scores)),
+        "rl": {"source": rl.source, "references": rl.references},
+        "metric_definitions": METRIC_DEFINITIONS,
+        "per_scan": {
+            label: {metric: values.tolist() for metric, values in errors.items()}
+            for label, errors in per_scan_errors(scores).items()
+        },
+        "figure_scans": list(settings.figure_scans),
+        "command": command,
+        "files": {
+            "markdown": str(out / "results.md"),
+            "csv": str(out / "results.csv"),
+            "json": str(out / "results.json"),
+            **figures,
+        },
+    }
+    results = jsonable(results)
+    write_report(out, results)
+    return results
+
+
+__all__ = [
+    "EncoderScore",
+    "RunSettings",
+    "bench_encoders",
+    "dataset_entry",
+    "figure_inputs",
+    "figure_scans",
+    "per_scan_errors",
+    "resolve_encoders",
+    "score_encoder",
+    "split_latents",
+    "welch_rows",
+]
