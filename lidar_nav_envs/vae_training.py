@@ -12,7 +12,7 @@ generator seeded with ``(seed, e, b)``. A checkpoint stores the position, so ``r
 continues the same sequence of batches: a resumed run ends with the same weights as an
 uninterrupted one (on the same machine and thread count).
 
-Speed on the CPU (see ``benchmarks/vae_training_speed.py``): bf16 autocast (AMX kernels where the
+Speed on the CPU (see ``speed/vae_training_speed.py``): bf16 autocast (AMX kernels where the
 CPU has them; losses in float32), channels-last memory format for the image VAE, transparent
 huge pages for torch's allocator (``THP_MEM_ALLOC_ENABLE=1``, which must be set before torch is
 imported), jemalloc keeping freed memory (the ``lidar-nav`` command sets both, restarting itself

@@ -151,8 +151,9 @@ def test_wheel_contains_the_weights_and_no_top_level_wrappers(tmp_path):
     names = zipfile.ZipFile(wheel).namelist()
     assert "lidar_nav_envs/wrappers/__init__.py" in names
     assert "lidar_nav_envs/pretrained/__init__.py" in names
+    assert "lidar_nav_envs/encoder_eval/run.py" in names
     for model in EXPECTED:
         assert f"lidar_nav_envs/pretrained/{model}.safetensors" in names
         assert f"lidar_nav_envs/pretrained/{model}.json" in names
     top_level = {name.split("/")[0] for name in names}
-    assert not {"wrappers", "pretrained", "tests", "benchmarks"} & top_level
+    assert not {"wrappers", "pretrained", "tests", "benchmarks", "speed"} & top_level

@@ -28,7 +28,7 @@ mean and std, the decoder's distribution parameters and every loss term are comp
 float32 whatever the autocast state. The image VAE's transposed convolutions compute their bias
 gradient as a plain sum (:class:`ConvTranspose2dSummedBiasGrad`) and its first ReLU follows the
 max pooling: the same function, parameters and gradients as the paper's layers, faster on the
-CPU (``benchmarks/vae_training_speed.py``, "lean layers").
+CPU (``speed/vae_training_speed.py``, "lean layers").
 """
 
 from __future__ import annotations
@@ -217,7 +217,7 @@ class ConvTranspose2dSummedBiasGrad(nn.ConvTranspose2d):
     slower than the convolution's own gradients (the image VAE's 160 -> 320 layer, batch 32:
     380 ms with the bias gradient, 124 ms without, 16 ms for the bias gradient as a sum). Other
     devices, inference and bias-free layers take the stock path.
-    ``benchmarks/vae_training_speed.py`` measures the effect ("lean layers");
+    ``speed/vae_training_speed.py`` measures the effect ("lean layers");
     ``tests/test_models.py`` checks outputs and gradients against the stock layer.
     """
 

@@ -1,4 +1,9 @@
-"""What every benchmark records beside its figures: machine, command line, date; atomic writes."""
+"""What every speed script records beside its figures: machine, command line, date; atomic writes.
+
+The scripts in this folder import it as a sibling module: run them from the repository root as
+``python speed/<script>.py`` (Python puts the script's folder first on ``sys.path``); they use the
+installed ``lidar_nav_envs`` (``pip install -e .``), not the source tree by path.
+"""
 
 from __future__ import annotations
 
@@ -10,10 +15,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from lidar_nav_envs.io import write_json, write_text
 
-from lidar_nav_envs.io import write_json, write_text  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def machine() -> str:

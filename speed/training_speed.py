@@ -2,8 +2,8 @@
 
 Usage::
 
-    python benchmarks/training_speed.py            # writes results/training_speed.{md,json}
-    python benchmarks/training_speed.py --quick    # fewer steps, prints only
+    python speed/training_speed.py            # writes results/training_speed.{md,json}
+    python speed/training_speed.py --quick    # fewer steps, prints only
 
 For each setup of ``lidar-nav experiment`` (the same :class:`AgentConfig` as ``lidar-nav
 train``: 4 vector envs, batch 256, one gradient update per env step, one torch thread) it
@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import datetime as dt
-import sys
 import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -31,9 +30,9 @@ import numpy as np
 
 import lidar_nav_envs  # noqa: F401
 
+from _record import command_line, machine, write_results
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks"))
-from _record import command_line, machine, write_results  # noqa: E402
 
 SETUPS = {  # the names of lidar-nav experiment, plus the end-to-end image encoder
     "raw-vae": {"observation": "latent", "encoder": "raw-vae-simple-k16"},

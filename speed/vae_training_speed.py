@@ -2,8 +2,8 @@
 
 Usage::
 
-    python benchmarks/vae_training_speed.py            # writes results/vae_training_speed.{md,json}
-    python benchmarks/vae_training_speed.py --quick    # fewer steps, prints only
+    python speed/vae_training_speed.py            # writes results/vae_training_speed.{md,json}
+    python speed/vae_training_speed.py --quick    # fewer steps, prints only
 
 Each variant runs in its own process (allocator settings only take effect at start-up) and
 trains the paper's image VAE (k = 16) on the same batches of SimpleRoom occupancy images, from
@@ -22,12 +22,11 @@ import sys
 import time
 from pathlib import Path
 
+from lidar_nav_envs._runtime import fast_environment
+
+from _record import command_line, machine, write_results
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks"))
-
-from _record import command_line, machine, write_results  # noqa: E402
-
-from lidar_nav_envs._runtime import fast_environment  # noqa: E402
 
 SETTINGS = ("thp", "channels_last", "bf16", "jemalloc", "lean_layers")
 """Each variant adds the next setting to the ones before it."""

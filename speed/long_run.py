@@ -2,9 +2,9 @@
 
 Usage::
 
-    python benchmarks/long_run.py            # writes results/long_run.{md,json}
-    python benchmarks/long_run.py --quick    # 1/20 of the steps, prints only
-    python benchmarks/long_run.py --case simple-pybullet   # rerun one case, keep the others
+    python speed/long_run.py            # writes results/long_run.{md,json}
+    python speed/long_run.py --quick    # 1/20 of the steps, prints only
+    python speed/long_run.py --case simple-pybullet   # rerun one case, keep the others
 
 Reported: resident memory (RSS) before and after, pybullet bodies held and collision shapes
 created (after warm-up and at 10 %, 50 %, 100 % of the steps), the date, command and wall
@@ -29,9 +29,9 @@ import numpy as np
 import lidar_nav_envs  # noqa: F401
 from lidar_nav_envs.io import write_json, write_text
 
+from _record import command_line, machine
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks"))
-from _record import command_line, machine  # noqa: E402
 
 
 def rss_mb() -> float:

@@ -2,8 +2,8 @@
 
 Usage::
 
-    python benchmarks/throughput.py            # full run, writes results/throughput.{md,json}
-    python benchmarks/throughput.py --quick    # a few seconds, prints only
+    python speed/throughput.py            # full run, writes results/throughput.{md,json}
+    python speed/throughput.py --quick    # a few seconds, prints only
 
 Each case runs a fixed, seeded action sequence (uniform in [-0.5, 0.5] m, so episodes last a
 realistic number of steps) with automatic resets, pinned to one core, after a warm-up. Reported:
@@ -26,9 +26,9 @@ import numpy as np
 import lidar_nav_envs  # noqa: F401
 from lidar_nav_envs._runtime import enable_huge_pages
 
+from _record import command_line, machine, write_results
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks"))
-from _record import command_line, machine, write_results  # noqa: E402
 
 
 @dataclass
