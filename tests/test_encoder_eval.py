@@ -7,6 +7,7 @@ import csv
 import importlib
 import json
 import math
+import subprocess
 import sys
 from pathlib import Path
 
@@ -647,3 +648,13 @@ def test_capped_splits_are_seeded_subsets_in_scan_order(tiny):
     np.testing.assert_array_equal(again.ranges, first.ranges)
     assert not np.array_equal(other.ranges, first.ranges)
     assert len(subset(test, 5, seed=3)) == 5
+
+
+def test_importing_the_benchmark_loads_neither_torch_nor_scipy_nor_matplotlib():
+    code = (
+        "import sys, lidar_nav_envs.encoder_eval\n"
+        "loaded = {'torch', 'scipy', 'matplotlib'} & {m.split('.')[0] for m in sys.modules}\n"
+        "assert not loaded, loaded\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-2000:]
