@@ -238,3 +238,42 @@ def test_goal_observation_is_the_target_in_the_robot_frame():
     obs, info = env.reset(seed=2)
     np.testing.assert_allclose(obs["goal"], info["target_relative"], rtol=1e-6)
     assert env.observation_space.contains(obs)
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("backend", ["analytic", "pybullet"])
+def test_target_left_out_of_the_scan_is_still_reached(env_id, backend):
+    """target_in_scan=False: the beams that hit the pole see past it; reaching it still pays."""
+    seen = gym.make(env_id, backend=backend, lidar=NOISELESS).unwrapped
+    blind = gym.make(env_id, backend=backend, lidar=NOISELESS, target_in_scan=False).unwrapped
+    scan_seen, info = seen.reset(seed=3)
+    scan_blind, info_blind = blind.reset(seed=3)
+    assert info["robot_pose"].tolist() == info_blind["robot_pose"].tolist()
+    scan_seen = scan_seen["scan"] if isinstance(scan_seen, dict) else scan_seen
+    scan_blind = scan_blind["scan"] if isinstance(scan_blind, dict) else scan_blind
+    changed = ~np.isclose(scan_blind, scan_seen)
+    assert changed.sum() >= 2, "the pole hides some beams' view of what stands behind it"
+    assert np.all(scan_blind[changed] > scan_seen[changed])  # they see past it now
+    target = info["target_relative"]
+    if env_id == "SimpleRoom-v0":  # the only pole: every changed beam ended on it (0.1 m)
+        angles = seen.lidar.beam_angles
+        ends = scan_seen[:, None] * np.stack([np.cos(angles), np.sin(angles)], axis=1)
+        assert np.all(np.linalg.norm(ends[changed] - target, axis=1) < 0.1 + 1e-3)
+    # Drive straight at the pole: reached, rewarded, with or without seeing it.
+    for env in (seen, blind):
+        env.reset(seed=3)
+        distance = float(np.linalg.norm(target))
+        step = target * min(1.0, 1.9 / distance) if distance > 0 else target
+        for _ in range(10):
+            _, reward, terminated, _, step_info = env.step(step.astype(np.float32))
+            if terminated:
+                break
+            step = step_info["target_relative"] * min(
+                1.0, 1.9 / np.linalg.norm(step_info["target_relative"])
+            )
+        assert step_info["event"] == "reached" and reward == env.task.reach_reward
+
+
+def test_target_in_scan_must_be_a_bool():
+    with pytest.raises(TypeError, match="target_in_scan must be a bool"):
+        gym.make("SimpleRoom-v0", target_in_scan="no")

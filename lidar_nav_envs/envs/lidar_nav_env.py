@@ -52,6 +52,7 @@ class LidarNavEnv(gym.Env):
         task: TaskConfig | Mapping[str, Any] | None = None,
         backend: str | LidarBackend = "pybullet",
         goal_in_observation: bool | None = None,
+        target_in_scan: bool = True,
         render_mode: str | None = None,
     ) -> None:
         self.room = coerce_config(self.room_type, room, "room")
@@ -69,6 +70,9 @@ class LidarNavEnv(gym.Env):
         if not isinstance(goal_in_observation, bool):
             raise TypeError(f"goal_in_observation must be a bool, got {goal_in_observation!r}")
         self.goal_in_observation = goal_in_observation
+        if not isinstance(target_in_scan, bool):
+            raise TypeError(f"target_in_scan must be a bool, got {target_in_scan!r}")
+        self.target_in_scan = target_in_scan
 
         limit = self.task.action_limit
         self.action_space = spaces.Box(-limit, limit, shape=(2,), dtype=np.float32)
@@ -118,7 +122,7 @@ class LidarNavEnv(gym.Env):
         world, room_seed, pose = self._draw_episode(options)
         self._world, self._room_seed, self._pose = world, room_seed, pose
         self._space = configuration_space(world, self.task)
-        self.backend.load(world.obstacles, self._space.primitives)
+        self.backend.load(self._scene(world), self._space.primitives)
         self._targets_proposed = 0
         self._episode_over = False
         self._last_path = None
@@ -208,6 +212,13 @@ class LidarNavEnv(gym.Env):
         super().close()
 
     # -- helpers --------------------------------------------------------------------------------
+    def _scene(self, world: World):
+        """What the lidar sees: every obstacle, or all but the target (``target_in_scan``)."""
+        if self.target_in_scan:
+            return world.obstacles
+        others = [i for i in range(len(world.obstacles)) if i != world.target]
+        return world.obstacles.subset(others)
+
     def _check_action(self, action) -> tuple[tuple[float, float], bool]:
         raw = np.asarray(action)
         if raw.dtype.kind not in "iuf":

@@ -62,6 +62,10 @@ class SimpleRoomEnv(LidarNavEnv):
     - ``backend``: ``"pybullet"`` (default) or ``"analytic"`` (exact and about 30x faster), or a
       :class:`~lidar_nav_envs.sim.LidarBackend` instance.
     - ``goal_in_observation``: add the pole position to the observation (default ``False``).
+    - ``target_in_scan``: whether the lidar sees the target pole (default ``True``). With
+      ``False`` the pole is left out of the scan only: it is still reached (and rewarded) and
+      drawn by ``render``. A *pole-blind control*: an agent trained so can only learn to
+      explore the room, so an encoder whose agent does better than it carries the pole.
     - ``render_mode``: ``None`` or ``"rgb_array"`` (a top-down picture: walls, pole, robot, lidar
       end points, last path).
 
