@@ -171,6 +171,7 @@ def _train_vae(args: argparse.Namespace) -> int:
         seed=args.seed,
         precision=args.precision,
         init_from=args.init_from,
+        small_object_weight=args.small_object_weight,
         snapshot_every_images=args.snapshot_every,
     )
     result = train_vae(
@@ -409,6 +410,12 @@ def build_parser() -> argparse.ArgumentParser:
     train_vae.add_argument(
         "--init-from",
         help="start from these weights: a bundled model name or a run folder (fine-tuning)",
+    )
+    train_vae.add_argument(
+        "--small-object-weight",
+        type=float,
+        default=1.0,
+        help="weight of small obstacles' beams/pixels in the likelihood (1: the paper's ELBO)",
     )
     train_vae.add_argument(
         "--snapshot-every",

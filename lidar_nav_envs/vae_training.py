@@ -82,6 +82,13 @@ class TrainingConfig:
         init_from: start from these weights instead of a fresh initialisation: a bundled
             model's name (``lidar-nav models``) or a run folder of this trainer; the
             architecture and its parameters must match (the optimiser starts fresh).
+        small_object_weight: factor on the likelihood terms of small foreground objects
+            (the beams, or the image pixels drawn by the beams, that
+            :func:`~lidar_nav_envs.scan_segments.small_object_beams` marks: poles and boxes in
+            front of walls); 1 is the paper's ELBO. Above 1, a *weighted* ELBO that lets the
+            few beams or pixels of a pole count against the hundreds of a wall (a deviation
+            from the paper, named in the bundled model). Validation losses are always the
+            paper's unweighted ELBO, so runs stay comparable.
         snapshot_every_images: also keep the weights every this many training images, as
             ``snapshots/images-<n>.safetensors`` in the run folder (``None``: no snapshots), so
             that metrics can be traced over training (``lidar-nav bench-encoders`` takes a
@@ -101,6 +108,7 @@ class TrainingConfig:
     validation_scans: int = 2000
     checkpoint_every: int = 200
     init_from: str | None = None
+    small_object_weight: float = 1.0
     snapshot_every_images: int | None = None
 
     def __post_init__(self) -> None:
@@ -130,6 +138,7 @@ class TrainingConfig:
                 f"{name}.init_from must be a bundled model name or a run folder, got "
                 f"{self.init_from!r}"
             )
+        check_number(name, "small_object_weight", self.small_object_weight, low=0.0, high=1e6)
         if self.snapshot_every_images is not None:
             check_integer(
                 name, "snapshot_every_images", self.snapshot_every_images, low=1, high=10**12
@@ -177,6 +186,28 @@ class _Inputs:
         self.lidar = dataset.lidar_config()
         self.image_config = OccupancyImageConfig()
         self.draw = ImageDrawer(self.lidar, self.image_config)
+
+    def weights(self, ranges: np.ndarray, weight: float):
+        """Likelihood weights for a batch: ``weight`` on small-object beams or on the pixels
+        they draw, 1 elsewhere (the model input's shape), or ``None`` for ``weight == 1``."""
+        import torch
+
+        from lidar_nav_envs.scan_segments import small_object_beams
+
+        if weight == 1.0:
+            return None
+        small = small_object_beams(ranges, self.lidar)
+        if self.kind == "raw":
+            marked = small
+        else:
+            size = self.image_config.size
+            marked = np.zeros((len(ranges), size, size), dtype=np.bool_)
+            self.draw(np.where(small, ranges, 0.0).astype(np.float32), marked)
+            marked = marked[:, None]
+        batch = torch.from_numpy(np.where(marked, np.float32(weight), np.float32(1.0)))
+        if self.channels_last:
+            batch = batch.contiguous(memory_format=torch.channels_last)
+        return batch
 
     def __call__(self, ranges: np.ndarray):
         import torch
@@ -446,9 +477,14 @@ def train_vae(
                     break
                 index = np.sort(order[b * config.batch_size : (b + 1) * config.batch_size])
                 x = inputs(train.ranges[index])
+                weights = inputs.weights(train.ranges[index], config.small_object_weight)
                 with _autocast(config):
                     loss, parts = negative_elbo(
-                        model, x, config.beta, generator=_generator(config.seed, epoch, b)
+                        model,
+                        x,
+                        config.beta,
+                        generator=_generator(config.seed, epoch, b),
+                        weights=weights,
                     )
                 optimizer.zero_grad(set_to_none=True)
                 loss.backward()
@@ -598,6 +634,8 @@ def export_pretrained(
             "learning_rate": training["learning_rate"],
             "precision": training["precision"],
             "seed": training["seed"],
+            "init_from": training.get("init_from"),
+            "small_object_weight": training.get("small_object_weight", 1.0),
             "machine": f"{platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}",
         },
         "losses": {

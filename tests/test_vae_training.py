@@ -197,3 +197,37 @@ def test_init_from_refuses_unknown_names_and_other_architectures(dataset, tmp_pa
     with pytest.raises(RunError, match="choose matching"):
         train_vae(replace(RAW, init_from="raw-vae-simple-k16"), dataset, tmp_path / "b")
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+def test_small_object_weights_mark_the_pole_beams_and_pixels(dataset):
+    from lidar_nav_envs.datasets import load_split
+    from lidar_nav_envs.vae_training import _Inputs
+
+    train = load_split(dataset, "train")
+    ranges = train.ranges[:8]
+    for model in ("raw", "image"):
+        inputs = _Inputs(TrainingConfig(model=model), train)
+        assert inputs.weights(ranges, 1.0) is None  # the paper's ELBO: no weights at all
+        weights = inputs.weights(ranges, 20.0)
+        assert tuple(weights.shape) == tuple(inputs(ranges).shape)
+        assert set(torch.unique(weights).tolist()) == {1.0, 20.0}
+        if model == "image":  # weighted pixels are occupied pixels of the true image
+            assert bool((inputs(ranges)[weights == 20.0] == 1.0).all())
+
+
+def test_weighted_likelihood_scales_the_marked_terms():
+    from lidar_nav_envs.models import RangeVAE, negative_elbo
+
+    torch.manual_seed(0)
+    model = RangeVAE(latent_dim=4, num_beams=72)
+    x = torch.rand(3, 72) * 5 + 1
+    plain, parts = negative_elbo(model, x, generator=torch.Generator().manual_seed(1))
+    ones, ones_parts = negative_elbo(
+        model, x, generator=torch.Generator().manual_seed(1), weights=torch.ones(3, 72)
+    )
+    twice, twice_parts = negative_elbo(
+        model, x, generator=torch.Generator().manual_seed(1), weights=torch.full((3, 72), 2.0)
+    )
+    assert torch.allclose(plain, ones)
+    assert torch.allclose(twice_parts.reconstruction, 2 * parts.reconstruction)
+    assert torch.allclose(twice_parts.kl, parts.kl)

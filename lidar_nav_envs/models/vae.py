@@ -266,8 +266,14 @@ class VAE(nn.Module):
         """The decoder's distribution parameters for latents ``z`` (``(N, k)``), float32."""
         raise NotImplementedError
 
-    def reconstruction_log_likelihood(self, recon: tuple[Tensor, ...], target: Tensor) -> Tensor:
-        """``log p(target | z)`` per input, summed over pixels or beams: shape ``(N,)``."""
+    def reconstruction_log_likelihood(
+        self, recon: tuple[Tensor, ...], target: Tensor, weights: Tensor | None = None
+    ) -> Tensor:
+        """``log p(target | z)`` per input, summed over pixels or beams: shape ``(N,)``.
+
+        ``weights``, of the target's shape, multiplies each pixel's or beam's term (``None``:
+        the plain likelihood).
+        """
         raise NotImplementedError
 
     def config(self) -> dict[str, Any]:
@@ -463,10 +469,17 @@ class ImageVAE(VAE):
         """
         return torch.sigmoid(self.decode(z).float())
 
-    def reconstruction_log_likelihood(self, recon: tuple[Tensor, ...], target: Tensor) -> Tensor:
-        """Bernoulli ``log p(image | z)`` summed over the pixels of each image: ``(N,)`` nats."""
+    def reconstruction_log_likelihood(
+        self, recon: tuple[Tensor, ...], target: Tensor, weights: Tensor | None = None
+    ) -> Tensor:
+        """Bernoulli ``log p(image | z)`` summed over the pixels of each image: ``(N,)`` nats.
+
+        ``weights`` (the target's shape) multiplies each pixel's term before the sum.
+        """
         (logits,) = recon
         bce = F.binary_cross_entropy_with_logits(logits.float(), target.float(), reduction="none")
+        if weights is not None:
+            bce = bce * weights.float()
         return -bce.sum(dim=(1, 2, 3))
 
     def config(self) -> dict[str, Any]:
@@ -670,11 +683,19 @@ class RangeVAE(VAE):
         ranges = reparameterize(beam_mean, beam_std, generator) if sample else beam_mean
         return ranges * self.max_range
 
-    def reconstruction_log_likelihood(self, recon: tuple[Tensor, ...], target: Tensor) -> Tensor:
-        """Gaussian ``log p(scan | z)`` over normalised ranges, summed over beams: ``(N,)`` nats."""
+    def reconstruction_log_likelihood(
+        self, recon: tuple[Tensor, ...], target: Tensor, weights: Tensor | None = None
+    ) -> Tensor:
+        """Gaussian ``log p(scan | z)`` over normalised ranges, summed over beams: ``(N,)`` nats.
+
+        ``weights`` (the target's shape) multiplies each beam's term before the sum.
+        """
         beam_mean, beam_std = (part.float() for part in recon)
         z_score = (target.float() - beam_mean) / beam_std
-        return (-0.5 * z_score.square() - beam_std.log() - _LOG_SQRT_2PI).sum(dim=-1)
+        per_beam = -0.5 * z_score.square() - beam_std.log() - _LOG_SQRT_2PI
+        if weights is not None:
+            per_beam = per_beam * weights.float()
+        return per_beam.sum(dim=-1)
 
     def config(self) -> dict[str, Any]:
         return {
@@ -686,7 +707,12 @@ class RangeVAE(VAE):
 
 
 def negative_elbo(
-    model: VAE, x: Tensor, beta: float = 1.0, *, generator: torch.Generator | None = None
+    model: VAE,
+    x: Tensor,
+    beta: float = 1.0,
+    *,
+    generator: torch.Generator | None = None,
+    weights: Tensor | None = None,
 ) -> tuple[Tensor, ELBOParts]:
     """The paper's Eq. 1 negated: ``-E_q[log p(x|z)] + beta * KL(q(z|x) || N(0, I))``.
 
@@ -700,6 +726,11 @@ def negative_elbo(
         model: an :class:`ImageVAE` or :class:`RangeVAE` (train or eval mode as you set it).
         x: a batch the model's ``encode`` takes.
         beta: the KL weight (Higgins et al.; 1 = the plain VAE; the paper tried up to 5).
+        weights: ``None`` for the paper's ELBO, else factors on the per-pixel or per-beam
+            log-likelihood terms, of the target's shape (``(N, 1, H, W)`` images, ``(N,
+            num_beams)`` scans): a *weighted* likelihood, e.g. one that lets small obstacles
+            count (:mod:`lidar_nav_envs.scan_segments`). The reconstruction part is then the
+            weighted sum.
 
     Returns:
         ``(loss, parts)``: the 0-d loss to minimise (nats per input) and the detached
@@ -708,7 +739,9 @@ def negative_elbo(
     check_number("negative_elbo", "beta", beta, low=0.0, high=1e6)
     output = model(x, generator=generator)
     with torch.autocast(device_type=output.mean.device.type, enabled=False):
-        reconstruction = -model.reconstruction_log_likelihood(output.recon, output.target).mean()
+        reconstruction = -model.reconstruction_log_likelihood(
+            output.recon, output.target, weights
+        ).mean()
         kl = gaussian_kl(output.mean.float(), output.std.float()).mean()
         loss = reconstruction + beta * kl
     return loss, ELBOParts(reconstruction.detach(), kl.detach())
