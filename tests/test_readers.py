@@ -14,7 +14,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lidar_nav_envs import readers
 from lidar_nav_envs.readers import (
     ReaderError,
     ReaderWarning,
@@ -24,6 +23,8 @@ from lidar_nav_envs.readers import (
     read_g2o,
     read_rosbag,
     read_scans,
+    ros1_records,
+    rosbag,
 )
 from lidar_nav_envs.sensor import INVALID_RANGE
 
@@ -32,7 +33,8 @@ REAL_SCANS = Path(__file__).resolve().parents[2] / "shared" / "data" / "real-sca
 # ---------------------------------------------------------------------------------------------
 # CARMEN
 
-# Two FLASER scans of 4 beams (at -90, -45, 0, 45 deg); 81.83 is the no-return code (the
+# Two FLASER scans of 4 beams (at -90, -30, 30, 90 deg: a beam count outside CARMEN's SICK
+# table spans the 180 degrees); 81.83 is the no-return code (the
 # largest range in the file), -1 and nan are no return too. The corrected pose comes first,
 # then the raw odometry (different on purpose), then timestamp, host, logger timestamp.
 CARMEN_LOG = """\
@@ -45,7 +47,7 @@ FLASER 4 3 nan 0.75 81.83 -0.5 1.5 -3.0 9 9 9 11.25 pippo 101.25
 """
 CARMEN_RANGES = [[1.5, 0.0, 2.25, 0.0], [3.0, 0.0, 0.75, 0.0]]
 CARMEN_POSES = [[0.5, 0.25, 0.1], [-0.5, 1.5, -3.0]]
-CARMEN_ANGLES_DEG = [-90.0, -45.0, 0.0, 45.0]
+CARMEN_ANGLES_DEG = [-90.0, -30.0, 30.0, 90.0]
 
 
 def write(path: Path, text: str) -> Path:
@@ -65,7 +67,8 @@ def test_carmen_flaser_exact_ranges_angles_poses_times(tmp_path):
     assert scans.source == "run.log" and scans.skipped == 0
     config = scans.lidar_config()
     assert (config.num_beams, config.max_range, config.min_range) == (4, 81.83, 0.0)
-    assert config.fov_deg == pytest.approx(135.0) and config.mount_yaw_deg == pytest.approx(-22.5)
+    assert config.fov_deg == pytest.approx(180.0)
+    assert config.mount_yaw_deg == pytest.approx(0.0, abs=1e-12)
     assert config.noiseless
     np.testing.assert_allclose(config.beam_angles, scans.angles, rtol=0, atol=1e-12)
 
@@ -78,7 +81,7 @@ def test_carmen_max_range_argument_invalidates_at_and_above_it(tmp_path):
 
 ROBOTLASER_LINE = (
     # type start fov res maxrange accuracy remission_mode n ranges
-    "ROBOTLASER1 0 -1.570796 3.141593 0.785398 8.0 0.1 0 4 1.0 8.0 9.5 7.99 "
+    "ROBOTLASER1 0 -1.570796 3.141593 1.047198 8.0 0.1 0 4 1.0 8.0 9.5 7.99 "
     # 2 remissions, laser pose, robot pose (different), tv rv fsafety ssafety turnaxis
     "2 0.5 0.5 1.1 2.2 0.3 1.0 2.0 0.3 0 0 0 0 0 "
     # timestamp host logger_timestamp
@@ -88,7 +91,7 @@ ROBOTLASER_LINE = (
 
 def test_carmen_robotlaser1_uses_stated_geometry_and_laser_pose(tmp_path):
     scans = read_carmen(write(tmp_path / "rl.log", ROBOTLASER_LINE + "\n"))
-    # start and resolution (printed with 6 decimals) are taken as exactly -90 and 45 deg.
+    # start and resolution (printed with 6 decimals) are taken as exactly -90 and 60 deg.
     np.testing.assert_allclose(np.degrees(scans.angles), CARMEN_ANGLES_DEG, rtol=0, atol=1e-12)
     np.testing.assert_array_equal(scans.ranges, np.float32([[1.0, 0.0, 0.0, 7.99]]))
     assert scans.max_range == 8.0
@@ -592,7 +595,8 @@ def test_real_recordings(real):
     if has_poses:
         assert scans.poses is not None and np.all(np.isfinite(scans.poses))
         assert scans.max_range == max_range
-        # CARMEN FLASER: from -90 deg counter-clockwise in steps of 180/n deg.
+        # CARMEN FLASER with 180 or 360 beams: from -90 deg in 1 or 0.5 deg steps (the last
+        # beam of the 181 or 361 of the scanner dropped).
         step = 180.0 / num_beams
         expected = -90.0 + step * np.arange(num_beams)
         np.testing.assert_allclose(np.degrees(scans.angles), expected, rtol=0, atol=1e-9)
@@ -617,9 +621,9 @@ def test_real_bag_fails_clearly_without_the_index_walk(monkeypatch):
         pass
 
     def fail(*args, **kwargs):
-        raise readers._BagFormatError("walk disabled in this test")
+        raise ros1_records.BagFormatError("walk disabled in this test")
 
-    monkeypatch.setattr(readers, "_read_ros1_without_index", fail)
+    monkeypatch.setattr(rosbag, "read_unindexed", fail)
     with pytest.raises(ReaderError, match=r"laser_scan_matcher_demo\.bag: rosbags cannot read"):
         read_rosbag(path)
 
