@@ -131,13 +131,42 @@ def _models(args: argparse.Namespace) -> int:
 
 
 def _import_scans(args: argparse.Namespace) -> int:
-    from lidar_nav_envs.datasets import import_recording, read_manifest
-    from lidar_nav_envs.readers import load_killian, read_scans
+    """Read a recording and store it as a dataset; user errors are one line, exit 2."""
+    from gymnasium.error import DependencyNotInstalled
 
-    recording = load_killian() if args.source == "killian" else read_scans(args.source)
-    import_recording(
-        recording, args.out, block_scans=args.block_scans, seed=args.seed, max_range=args.max_range
-    )
+    from lidar_nav_envs.datasets import DatasetError, import_recording, read_manifest
+    from lidar_nav_envs.readers import ReaderError, load_killian, read_scans
+
+    options = {
+        name: value
+        for name, value in (
+            ("topic", args.topic),
+            ("messages", args.message),
+            ("max_range", args.sensor_max_range),
+        )
+        if value is not None
+    }
+    try:
+        if args.source == "killian":
+            if options:
+                raise ValueError(
+                    "killian: --topic, --message and --sensor-max-range do not apply "
+                    "(Killian Court states its geometry and maximum range)"
+                )
+            recording = load_killian(on_error=args.on_error)
+        else:
+            recording = read_scans(args.source, on_error=args.on_error, **options)
+        import_recording(
+            recording,
+            args.out,
+            block_scans=args.block_scans,
+            seed=args.seed,
+            max_range=args.max_range,
+        )
+    except (ReaderError, DatasetError, ValueError, OSError, DependencyNotInstalled) as error:
+        message = " ".join(str(error).split())
+        print(f"lidar-nav import-scans: error: {message}", file=sys.stderr)
+        return 2
     manifest = read_manifest(args.out)
     print(
         f"{manifest['num_scans']} scans of {recording.source} in {args.out}, "
@@ -377,17 +406,47 @@ def build_parser() -> argparse.ArgumentParser:
     models.set_defaults(run=_models)
 
     import_scans = commands.add_parser(
-        "import-scans", help="store a real recording as a dataset (split by trajectory blocks)"
+        "import-scans",
+        help="store a real recording as a dataset (split by trajectory blocks)",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     import_scans.add_argument(
         "--source",
         default="killian",
         help="'killian' (rtb-data) or a g2o / CARMEN log / ROS bag path",
     )
-    import_scans.add_argument("--out", required=True)
-    import_scans.add_argument("--block-scans", type=int, default=100)
-    import_scans.add_argument("--max-range", type=float, default=10.0)
-    import_scans.add_argument("--seed", type=int, default=0)
+    import_scans.add_argument("--out", required=True, help="the dataset folder to write")
+    import_scans.add_argument(
+        "--block-scans", type=int, default=100, help="scans per block (a block is a 'room')"
+    )
+    import_scans.add_argument(
+        "--max-range",
+        type=float,
+        default=10.0,
+        help="metres; longer ranges become no return (at most 65.535: stored as uint16 mm)",
+    )
+    import_scans.add_argument("--seed", type=int, default=0, help="seeds the split of blocks")
+    import_scans.add_argument(
+        "--topic", help="ROS bags: the sensor_msgs/LaserScan topic (the reader's default: /scan)"
+    )
+    import_scans.add_argument(
+        "--message",
+        action="append",
+        choices=["FLASER", "ROBOTLASER1"],
+        help="CARMEN logs: read only this scan message (repeat for both; default: both)",
+    )
+    import_scans.add_argument(
+        "--sensor-max-range",
+        type=float,
+        help="CARMEN FLASER: metres at and above which a range is the scanner's no-return "
+        "code (default: the lowest of the log's top cluster of codes)",
+    )
+    import_scans.add_argument(
+        "--on-error",
+        choices=["raise", "skip"],
+        default="raise",
+        help="malformed lines or messages: fail naming the first, or skip and count them",
+    )
     import_scans.set_defaults(run=_import_scans)
 
     train_vae = commands.add_parser("train-vae", help="train an image or raw-range VAE")

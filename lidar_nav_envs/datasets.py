@@ -432,6 +432,10 @@ def load_split(folder: str | os.PathLike, split: str = "train") -> ScanDataset:
     )
 
 
+MAX_STORED_RANGE = np.iinfo(np.uint16).max / MM
+"""The longest range a dataset stores (metres): ``ranges_mm`` is uint16 millimetres."""
+
+
 def import_recording(
     recording,
     folder: str | os.PathLike,
@@ -446,25 +450,40 @@ def import_recording(
     The trajectory is cut into contiguous blocks of ``block_scans`` scans; each block is a shard
     (a "room" of the split), and blocks are assigned to train, validation and test by a seeded
     permutation, so test scans are not the neighbours of training scans (except at block
-    boundaries). Ranges beyond ``max_range`` become no return; poses are stored, the target
-    positions (there is no pole in a recording) are NaN. Returns the manifest path.
+    boundaries). Ranges at or beyond ``max_range`` (metres) become no return; poses are
+    stored, the target positions (there is no pole in a recording) are NaN. Returns the
+    manifest path.
+
+    Refused with a :class:`DatasetError`, before anything is written: a recording too short to
+    give every split with a non-zero fraction at least one block (the message names the block
+    counts per split), and valid ranges longer than :data:`MAX_STORED_RANGE` (65.535 m, the
+    uint16 millimetres of ``ranges_mm``): import those with a ``max_range`` of at most that.
+    Poses that look like raw odometry (:func:`~lidar_nav_envs.readers.pose_consistency`) are
+    stored with a :class:`~lidar_nav_envs.readers.PoseWarning`.
     """
+    from lidar_nav_envs.readers import check_poses
+
     check_integer("import_recording", "block_scans", block_scans, low=1, high=10**7)
+    check_number("import_recording", "max_range", max_range, low=0.0, low_inclusive=False)
     if max_range < recording.max_range:
         recording = recording.with_max_range(max_range)
-    folder = Path(folder)
     count = len(recording)
     blocks = math.ceil(count / block_scans)
     splits = CollectionConfig(
         rooms=blocks, split_fractions=split_fractions, seed=seed
     ).room_splits()
+    _check_import_splits(recording.source, count, block_scans, split_fractions, splits)
+    ranges_mm = _stored_millimetres(recording.ranges, recording.source)
+    if recording.poses is not None:
+        check_poses(recording, action="warn", what="replaying or mapping the dataset")
+    folder = Path(folder)
     shards = {}
     for block in range(blocks):
         part = slice(block * block_scans, min(count, (block + 1) * block_scans))
         n = part.stop - part.start
         poses = recording.poses[part] if recording.poses is not None else np.full((n, 3), np.nan)
         arrays = {
-            "ranges_mm": np.round(recording.ranges[part] * MM).astype(np.uint16),
+            "ranges_mm": ranges_mm[part],
             "poses": poses.astype(np.float32),
             "target_relative": np.full((n, 2), np.nan, dtype=np.float32),
             "trajectory": np.zeros(n, dtype=np.int32),
@@ -494,3 +513,83 @@ def import_recording(
         "num_scans": count,
     }
     return write_json(folder / "manifest.json", manifest)
+
+
+def _check_import_splits(
+    source: str,
+    count: int,
+    block_scans: int,
+    split_fractions: Sequence[float],
+    splits: dict[str, list[int]],
+) -> None:
+    empty = [
+        split
+        for split, fraction in zip(SPLITS, split_fractions, strict=True)
+        if fraction > 0 and not splits[split]
+    ]
+    if empty:
+        sizes = ", ".join(f"{split} {len(splits[split])}" for split in SPLITS)
+        blocks = sum(len(rooms) for rooms in splits.values())
+        raise DatasetError(
+            f"{source or 'the recording'}: {count} scans make {blocks} "
+            f"block(s) of {block_scans} scans, split as {sizes} block(s): the "
+            f"{' and '.join(empty)} split(s) would be empty; every split needs a block, so use "
+            f"at least 3 blocks (block_scans <= {max(count // 3, 1)}) or a longer recording"
+        )
+
+
+def _stored_millimetres(ranges: np.ndarray, source: str) -> np.ndarray:
+    """Ranges (metres) as the uint16 millimetres of ``ranges_mm``; refuses what cannot fit."""
+    millimetres = np.round(ranges * MM)  # float32 arithmetic, as the datasets were written
+    too_long = millimetres > np.iinfo(np.uint16).max
+    if too_long.any():
+        raise DatasetError(
+            f"{source or 'the recording'}: {int(too_long.sum())} valid range(s) above "
+            f"{MAX_STORED_RANGE:g} m (the longest {float(ranges.max()):.3f} m) do not fit a "
+            f"dataset's ranges_mm (uint16 millimetres); import with max_range <= "
+            f"{MAX_STORED_RANGE:g} (lidar-nav import-scans --max-range)"
+        )
+    return millimetres.astype(np.uint16)
+
+
+def load_recording(folder: str | os.PathLike):
+    """The whole recording stored in a dataset folder made by :func:`import_recording`.
+
+    Returns a :class:`~lidar_nav_envs.readers.RecordedScans` with every block in recording
+    order (all splits), ranges in metres (millimetre resolution), the beam angles of the
+    manifest's lidar, and the poses (``None`` where the recording had none). A folder
+    collected in simulation (its rooms are not one trajectory) is a :class:`DatasetError`.
+    """
+    from lidar_nav_envs.readers import RecordedScans
+    from lidar_nav_envs.sensor import LidarConfig
+
+    folder = Path(folder)
+    manifest = read_manifest(folder)
+    collection = manifest["collection"]
+    if collection.get("env_id") != "RealScanReplay-v0" or "block_scans" not in collection:
+        raise DatasetError(
+            f"{folder} was collected in {collection.get('env_id')!r}, not imported from a "
+            "recording (lidar-nav import-scans): its rooms are not one trajectory"
+        )
+    blocks = int(collection["rooms"])
+    missing = [block for block in range(blocks) if str(block) not in manifest["shards"]]
+    if missing:
+        raise DatasetError(f"{folder}: the blocks {missing} of the recording are missing")
+    shards = [
+        _read_shard(
+            folder / manifest["shards"][str(block)]["file"],
+            manifest["shards"][str(block)]["sha256"],
+        )
+        for block in range(blocks)
+    ]
+    ranges = np.concatenate([shard["ranges_mm"] for shard in shards]).astype(np.float32)
+    ranges /= np.float32(MM)
+    poses = np.concatenate([shard["poses"] for shard in shards]).astype(np.float64)
+    lidar = LidarConfig(**manifest["lidar"])
+    return RecordedScans(
+        ranges=ranges,
+        angles=lidar.beam_angles,
+        max_range=max(lidar.max_range, float(ranges.max(initial=0.0))),
+        poses=None if np.isnan(poses).any() else poses,
+        source=str(collection.get("source", folder.name)),
+    )

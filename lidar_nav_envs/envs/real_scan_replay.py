@@ -1,4 +1,4 @@
-"""RealScanReplay-v0: the navigation task on real recorded scans (MIT Killian Court)."""
+"""RealScanReplay-v0: the navigation task on real recorded scans (by default MIT Killian Court)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 import numpy as np
 
@@ -21,6 +21,9 @@ from lidar_nav_envs.io import atomic_write
 from lidar_nav_envs.occupancy_map import OccupancyMap, build_map
 from lidar_nav_envs.task import TaskConfig
 from lidar_nav_envs.worlds.world import World, WorldGenerationError, make_world
+
+if TYPE_CHECKING:
+    from lidar_nav_envs.readers import RecordedScans
 
 START_CANDIDATES = 50
 POLE_CANDIDATES = 40
@@ -33,8 +36,12 @@ class ReplayConfig:
     """Which recording is replayed, and how episodes are drawn on it.
 
     Attributes:
-        dataset: ``"killian"`` (MIT Killian Court from the ``rtb-data`` package) or the path of
-            a recording with poses (g2o, CARMEN log); see :mod:`lidar_nav_envs.readers`.
+        dataset: the recording to replay, with poses: ``"killian"`` (MIT Killian Court from the
+            ``rtb-data`` package); the path of a recording file of any format
+            :func:`~lidar_nav_envs.readers.read_scans` reads (g2o, CARMEN log); the path of a
+            dataset folder made by ``lidar-nav import-scans``
+            (:func:`~lidar_nav_envs.datasets.load_recording`); or a
+            :class:`~lidar_nav_envs.readers.RecordedScans` built in Python.
         max_range: ranges beyond this are no return (metres; the paper's images use 10 m).
         map_resolution: cell size of the map built from all scans and poses (metres).
         max_offset: the nearest recorded pose may be at most this far (metres plus
@@ -47,9 +54,14 @@ class ReplayConfig:
             reachable from the start.
         pole_clearance: free space around the pole (metres).
         cache_dir: where built maps are kept (default: ``$XDG_CACHE_HOME/lidar_nav_envs``).
+        pose_check: what to do with poses that look like raw odometry (revisits that disagree,
+            see :mod:`lidar_nav_envs.readers.poses`; the map would be blurred and doubled):
+            ``"raise"`` (default) refuses the recording with a ``ReaderError``, ``"warn"``
+            replays it with a ``PoseWarning``. The bundled Killian Court is not checked (its
+            poses are optimised; the test suite checks them).
     """
 
-    dataset: str = "killian"
+    dataset: str | RecordedScans = "killian"
     max_range: float = 10.0
     map_resolution: float = 0.1
     max_offset: float = 1.0
@@ -58,9 +70,23 @@ class ReplayConfig:
     pole_distance: tuple[float, float] = (1.5, 5.0)
     pole_clearance: float = 0.3
     cache_dir: str | None = None
+    pose_check: Literal["raise", "warn"] = "raise"
 
     def __post_init__(self) -> None:
+        from lidar_nav_envs.readers import RecordedScans
+
         name = type(self).__name__
+        if isinstance(self.dataset, os.PathLike):
+            object.__setattr__(self, "dataset", os.fspath(self.dataset))
+        if not isinstance(self.dataset, (str, RecordedScans)):
+            raise TypeError(
+                f"{name}.dataset must be 'killian', a path or a RecordedScans, "
+                f"got {type(self.dataset).__name__}"
+            )
+        if self.pose_check not in ("raise", "warn"):
+            raise ValueError(
+                f"{name}.pose_check must be 'raise' or 'warn', got {self.pose_check!r}"
+            )
         check_number(name, "max_range", self.max_range, low=0.5, high=1000.0)
         check_number(name, "map_resolution", self.map_resolution, low=0.01, high=1.0)
         check_number(name, "max_offset", self.max_offset, low=0.0, high=100.0, low_inclusive=False)
@@ -76,12 +102,24 @@ class ReplayConfig:
 
 
 @lru_cache(maxsize=4)
-def _recording(dataset: str, max_range: float):
-    from lidar_nav_envs.readers import load_killian, read_scans
+def _recording(dataset: str | RecordedScans, max_range: float, pose_check: str):
+    """The recording of ``dataset`` (see :class:`ReplayConfig`), cut at ``max_range``."""
+    from lidar_nav_envs.readers import check_poses, load_killian, read_scans
 
-    recording = load_killian() if dataset == "killian" else read_scans(dataset)
+    if not isinstance(dataset, str):
+        recording = dataset
+    elif dataset == "killian":
+        recording = load_killian()
+    elif (Path(dataset) / "manifest.json").is_file():
+        from lidar_nav_envs.datasets import load_recording
+
+        recording = load_recording(dataset)
+    else:
+        recording = read_scans(dataset)
     if recording.poses is None:
         raise ValueError(f"{recording.source} has no poses: the replay env needs them")
+    if dataset != "killian":
+        check_poses(recording, action=pose_check, what="RealScanReplay-v0")
     return recording.with_max_range(max_range) if max_range < recording.max_range else recording
 
 
@@ -95,7 +133,7 @@ def _cache_folder(config: ReplayConfig) -> Path:
 @lru_cache(maxsize=4)
 def _occupancy(config: ReplayConfig) -> OccupancyMap:
     """The map for a config: built once, then read from the cache folder."""
-    recording = _recording(config.dataset, config.max_range)
+    recording = _recording(config.dataset, config.max_range, config.pose_check)
     digest = hashlib.sha256()
     for array in (recording.ranges, recording.angles, recording.poses):
         digest.update(np.ascontiguousarray(array).tobytes())
@@ -139,7 +177,9 @@ def _occupancy(config: ReplayConfig) -> OccupancyMap:
 class RealScanReplayEnv(LidarNavEnv):
     """## Description
     The paper's navigation task on real 2D-lidar recordings: by default MIT Killian Court
-    (3873 scans of a 180 degree laser, 1 degree steps, with globally consistent poses). Each
+    (3873 scans of a 180 degree laser, 1 degree steps, with globally consistent poses), or
+    any recording with poses (``room={"dataset": ...}``: a file, an imported dataset folder
+    or a ``RecordedScans``). Each
     step the robot moves along a straight path to the proposed target; it sees the recorded scan
     taken nearest to its pose, re-projected into its actual pose (see
     :mod:`lidar_nav_envs.sim.replay`), with a virtual target pole drawn in. A map built from all
@@ -150,8 +190,9 @@ class RealScanReplayEnv(LidarNavEnv):
 
     ## Observation Space
     ``Dict(scan=Box(0, 10, (180,), float32), goal=Box(-64, 64, (2,), float32))``: the recorded
-    ranges (180 beams from -90 to +89 degrees, 0.0 = no return; only the front half circle is
-    seen) and the pole's centre in the robot frame; ``goal_in_observation=False`` leaves the scan.
+    ranges (Killian: 180 beams from -90 to +89 degrees, 0.0 = no return; only the front half
+    circle is seen; another recording: its own beams) and the pole's centre in the robot frame;
+    ``goal_in_observation=False`` leaves the scan.
 
     ## Rewards
     As SimpleRoom: +1 for reaching the pole (gap 0.1 m) before any collision with the map, -1
@@ -172,12 +213,13 @@ class RealScanReplayEnv(LidarNavEnv):
     ``in_coverage``. ``room_seed`` names the episode's start and pole.
 
     ## Arguments
-    ``room``: :class:`ReplayConfig` (dataset, range, map resolution, coverage tolerance, pole);
+    ``room``: :class:`ReplayConfig` (dataset, range, map resolution, coverage tolerance, pole,
+    what to do with odometry-only poses);
     ``task``, ``goal_in_observation`` (default True) and ``render_mode`` as SimpleRoom. The lidar
     is the recording's (noise off: the scans are real); ``backend`` is always the replay.
 
     ## Version History
-    - v0: initial release.
+    - v0: initial release; any recording as ``dataset``, odometry-only poses refused.
     """
 
     room_type: ClassVar[type] = ReplayConfig
@@ -196,7 +238,7 @@ class RealScanReplayEnv(LidarNavEnv):
 
         config = coerce_config(ReplayConfig, room, "room")
         task_config = coerce_config(TaskConfig, task, "task")
-        recording = _recording(config.dataset, config.max_range)
+        recording = _recording(config.dataset, config.max_range, config.pose_check)
         self._recording_data = recording
         backend = ReplayBackend(
             recording.ranges,
