@@ -4,6 +4,7 @@ the real logs in ../shared/data/real-scans/ (skipped where absent) and Killian C
 from __future__ import annotations
 
 import gzip
+import itertools
 import math
 import struct
 import sys
@@ -15,10 +16,16 @@ import numpy as np
 import pytest
 
 from lidar_nav_envs.readers import (
+    PoseConsistency,
+    PoseWarning,
     ReaderError,
     ReaderWarning,
     RecordedScans,
+    check_poses,
+    flaser_geometry,
     load_killian,
+    no_return_threshold,
+    pose_consistency,
     read_carmen,
     read_g2o,
     read_rosbag,
@@ -600,7 +607,7 @@ def test_real_recordings(real):
         step = 180.0 / num_beams
         expected = -90.0 + step * np.arange(num_beams)
         np.testing.assert_allclose(np.degrees(scans.angles), expected, rtol=0, atol=1e-9)
-    else:
+        assert not pose_consistency(scans).odometry_like  # corrected poses
         assert scans.poses is None
         span = math.degrees(scans.angles[-1] - scans.angles[0])
         assert span == pytest.approx(239.0, abs=0.5)
@@ -635,3 +642,133 @@ def test_real_bag_missing_topic_lists_the_topics():
     pytest.importorskip("rosbags")
     with pytest.raises(ReaderError, match=r"no topic '/base_scan'; topics present: /scan \("):
         read_rosbag(path, topic="/base_scan")
+
+
+# ---------------------------------------------------------------------------------------------
+# FLASER beam angles, no-return codes, old bags, options, pose consistency
+
+
+def flaser_line(ranges, stamp: float = 1.0) -> str:
+    values = " ".join(f"{r:g}" for r in ranges)
+    return f"FLASER {len(ranges)} {values} 0 0 0 0 0 0 {stamp} host {stamp}"
+
+
+@pytest.mark.parametrize(
+    ("beams", "first_deg", "last_deg"),
+    [
+        (181, -90.0, 90.0),  # SICK LMS, 1 deg: the full 180 degrees
+        (361, -90.0, 90.0),  # SICK LMS, 0.5 deg: the full 180 degrees
+        (180, -90.0, 89.0),  # the same scanners with the last beam dropped
+        (360, -90.0, 89.5),
+        (401, -50.0, 50.0),  # SICK in its 100 deg mode, 0.25 deg
+        (400, -50.0, 49.75),
+        (91, -90.0, 90.0),  # outside CARMEN's table: 180 degrees evenly
+    ],
+)
+def test_flaser_beam_angles_follow_the_scanner_geometry(tmp_path, beams, first_deg, last_deg):
+    scans = read_carmen(write(tmp_path / "fan.log", flaser_line([1.0] * beams) + "\n"))
+    degrees = np.degrees(scans.angles)
+    assert degrees[0] == pytest.approx(first_deg, abs=1e-9)
+    assert degrees[-1] == pytest.approx(last_deg, abs=1e-9)
+    np.testing.assert_allclose(np.diff(degrees), (last_deg - first_deg) / (beams - 1), atol=1e-9)
+    first, step = flaser_geometry(beams)
+    np.testing.assert_allclose(scans.angles, first + step * np.arange(beams), rtol=0, atol=0)
+    np.testing.assert_allclose(scans.lidar_config().beam_angles, scans.angles, atol=1e-9)
+
+
+def clustered_log(rng: np.random.Generator, codes, longest: float) -> tuple[str, np.ndarray]:
+    """A FLASER log of 300 scans of 181 beams: real returns spread over 0.5 m to ``longest``
+    (cm resolution), and 10 % of the beams reading one of the no-return ``codes``."""
+    ranges = np.round(rng.uniform(0.5, longest, size=(300, 181)), 2)
+    missing = rng.random(ranges.shape) < 0.1
+    ranges[missing] = rng.choice(codes, size=int(missing.sum()))
+    text = "\n".join(flaser_line(row, stamp=i) for i, row in enumerate(ranges)) + "\n"
+    return text, ranges
+
+
+def test_a_cluster_of_no_return_codes_is_detected(tmp_path):
+    rng = np.random.default_rng(5)
+    # Killian's codes as a FLASER log states them, 51.05-51.16 m, and one rare long return
+    # above them (51.16, read once) that the old rule "largest value" took as the only code.
+    codes = np.array([51.05, 51.06, 51.06, 51.06, 51.07, 51.11, 51.12])
+    text, ranges = clustered_log(rng, codes, longest=45.0)
+    text += flaser_line([51.16] + [1.0] * 180, stamp=999) + "\n"
+    scans = read_carmen(write(tmp_path / "codes.log", text))
+    assert scans.max_range == 51.05
+    np.testing.assert_array_equal(scans.ranges[:-1] == 0.0, np.isin(ranges, codes))
+    np.testing.assert_array_equal(scans.ranges[:-1][ranges < 50], np.float32(ranges[ranges < 50]))
+    assert scans.ranges[-1, 0] == 0.0
+    # Millimetre codes of a scanner reaching 30 m.
+    mm_codes = np.array([32.759, 32.761, 32.765])
+    text, ranges = clustered_log(rng, mm_codes, longest=30.0)
+    assert read_carmen(write(tmp_path / "mm.log", text)).max_range == 32.759
+    # Stated explicitly, the threshold wins.
+    assert read_carmen(tmp_path / "mm.log", max_range=30.0).max_range == 30.0
+
+
+def test_a_log_without_no_return_codes_keeps_every_range(tmp_path):
+    ranges = np.round(np.random.default_rng(2).uniform(0.5, 45.0, size=(200, 181)), 2)
+    text = "\n".join(flaser_line(row, stamp=i) for i, row in enumerate(ranges)) + "\n"
+    scans = read_carmen(write(tmp_path / "clean.log", text))
+    assert no_return_threshold(ranges) is None
+    assert scans.max_range == ranges.max() and scans.valid_fraction == 1.0
+    np.testing.assert_array_equal(scans.ranges, np.float32(ranges))
+
+
+@pytest.mark.parametrize("magic", [b"#ROSRECORD V1.2\n", b"#ROSLOG V1.1\n", b"#ROSRECORD V1.1\n"])
+def test_old_bag_formats_are_refused_naming_the_version_and_the_conversion(tmp_path, magic):
+    for name in ("old.bag", "old.dat"):  # by content as well as by suffix
+        path = tmp_path / name
+        path.write_bytes(magic + b"op=\x02" + b" " * 100)
+        version = magic[1:-1].decode()
+        with pytest.raises(
+            ReaderError, match=rf"{name}: a ROS bag of format {version};.*rosbag fix"
+        ):
+            read_scans(path)
+
+
+def test_read_scans_refuses_options_of_another_format(tmp_path):
+    path = write(tmp_path / "run.log", CARMEN_LOG)
+    with pytest.raises(ValueError, match=r"run\.log: is a CARMEN log; the option\(s\) topic"):
+        read_scans(path, topic="/scan")
+    graph = write(tmp_path / "graph.g2o", G2O_TEXT)
+    with pytest.raises(ValueError, match=r"is a g2o graph; the option\(s\) max_range"):
+        read_scans(graph, max_range=10.0)
+
+
+def drifting(poses: np.ndarray, degrees_per_metre: float) -> np.ndarray:
+    """Poses as an odometry whose heading drifts by ``degrees_per_metre`` of travel would
+    give them (each step's motion kept in the robot frame, the heading error accumulating)."""
+    out = [poses[0].copy()]
+    for before, after in itertools.pairwise(poses):
+        c, s = math.cos(before[2]), math.sin(before[2])
+        dx, dy = after[0] - before[0], after[1] - before[1]
+        local = np.array([c * dx + s * dy, -s * dx + c * dy])
+        turn = after[2] - before[2] + math.radians(degrees_per_metre) * float(np.hypot(*local))
+        x, y, yaw = out[-1]
+        c, s = math.cos(yaw), math.sin(yaw)
+        out.append(
+            np.array([x + c * local[0] - s * local[1], y + s * local[0] + c * local[1], yaw + turn])
+        )
+    return np.array(out)
+
+
+def test_corrected_poses_pass_and_odometry_drift_is_detected_from_revisits(killian):
+    good = pose_consistency(killian)
+    assert good.revisits > 10 and not good.odometry_like
+    assert good.misaligned_fraction < 0.15 and good.misalignment < 0.06
+    odometry = RecordedScans(
+        ranges=killian.ranges,
+        angles=killian.angles,
+        max_range=killian.max_range,
+        poses=drifting(killian.poses, 0.5),
+        source="odometry.g2o",
+    )
+    bad = pose_consistency(odometry)
+    assert bad.odometry_like and bad.misaligned_fraction > 0.2
+    with pytest.raises(ReaderError, match=r"odometry\.g2o: the poses look like raw odometry"):
+        check_poses(odometry, action="raise", what="this test")
+    with pytest.warns(PoseWarning, match="of the wall points lie over 0.2 m"):
+        check_poses(odometry, action="warn", what="this test")
+    single_pass = killian.subset(np.arange(20))  # no revisit: nothing to check
+    assert pose_consistency(single_pass) == PoseConsistency(None, None, 0)

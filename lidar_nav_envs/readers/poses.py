@@ -8,15 +8,18 @@ drifts, and the walls of a revisit lie 0.1-2 m apart. :func:`pose_consistency` m
   :data:`REVISIT_TURN` radians of each other, with at least :data:`REVISIT_PATH` metres of
   travelled path between them (the robot went away and came back).
 * For up to :data:`REVISIT_PAIRS` revisits, evenly spread over all of them, the end points
-  of both scans within :data:`NEAR_RANGE` metres are put in the world frame with their poses;
-  the pair's misalignment is the median distance from each end point of the first scan to the
-  nearest end point of the second.
-* The recording's misalignment is the median over the pairs (metres). It is
-  2-4 cm on the corrected Intel, ACES, Freiburg 079 logs and Killian Court; poses drifting by
-  0.2-1 degree of heading per metre travelled give 0.1-0.7 m.
+  of both scans within :data:`NEAR_RANGE` metres are put in the world frame with their poses,
+  and each end point of the first scan is measured to the nearest end point of the second.
+  A pair's *misaligned fraction* is the fraction of those distances above
+  :data:`MISALIGNED_DISTANCE`; its *misalignment* their median (metres).
+* The recording's values are the medians over the pairs. On the corrected Intel, ACES,
+  Freiburg 079 logs and Killian Court the misaligned fraction is 5-11 % (occlusions and what
+  only one visit sees) and the misalignment 2-4 cm; the same logs with poses drifting by
+  0.1-2 degrees of heading per metre travelled give 24-90 % and 0.07-1 m.
 
-Poses are taken as raw odometry when the misalignment exceeds :data:`MAX_MISALIGNMENT`.
-A recording without revisits (a single pass) cannot be checked and is not flagged.
+Poses are taken as raw odometry when the misaligned fraction exceeds
+:data:`MAX_MISALIGNED_FRACTION`. A recording without revisits (a single pass) cannot be
+checked and is not flagged.
 """
 
 from __future__ import annotations
@@ -40,8 +43,10 @@ REVISIT_PAIRS = 64
 """Revisits measured, at most."""
 NEAR_RANGE = 8.0
 """End points farther than this (metres) from the sensor are left out (sparse, noisy)."""
-MAX_MISALIGNMENT = 0.1
-"""Metres of median misalignment above which poses are taken as raw odometry."""
+MISALIGNED_DISTANCE = 0.2
+"""An end point this far (metres) from every end point of the other visit is misaligned."""
+MAX_MISALIGNED_FRACTION = 0.2
+"""Median misaligned fraction above which poses are taken as raw odometry."""
 _MAX_POSES = 1500  # poses compared pairwise, at most (a regular subsample of longer logs)
 
 
@@ -54,25 +59,32 @@ class PoseConsistency:
     """How well a recording's revisits agree.
 
     Attributes:
-        misalignment: median distance between the walls of revisits (metres), or ``None``
-            where the recording has no revisits.
+        misaligned_fraction: median over the revisits of the fraction of end points farther
+            than :data:`MISALIGNED_DISTANCE` from the other visit's, or ``None`` where the
+            recording has no revisits.
+        misalignment: median over the revisits of the median end-point distance (metres), or
+            ``None``.
         revisits: number of revisit pairs measured.
     """
 
+    misaligned_fraction: float | None
     misalignment: float | None
     revisits: int
 
     @property
     def odometry_like(self) -> bool:
-        """Whether the poses look like raw odometry (misalignment above the limit)."""
-        return self.misalignment is not None and self.misalignment > MAX_MISALIGNMENT
+        """Whether the poses look like raw odometry (misaligned fraction above the limit)."""
+        fraction = self.misaligned_fraction
+        return fraction is not None and fraction > MAX_MISALIGNED_FRACTION
 
     def describe(self) -> str:
-        if self.misalignment is None:
+        if self.misaligned_fraction is None or self.misalignment is None:
             return "no revisits to check the poses on"
         return (
-            f"the walls of {self.revisits} revisits lie {self.misalignment:.2f} m apart "
-            f"(median; corrected poses give a few cm, the limit is {MAX_MISALIGNMENT:g} m)"
+            f"in {self.revisits} revisits {self.misaligned_fraction:.0%} of the wall points lie "
+            f"over {MISALIGNED_DISTANCE:g} m from the other visit's, {self.misalignment:.2f} m "
+            f"apart in the median (corrected poses: about 10 % and a few cm; the limit is "
+            f"{MAX_MISALIGNED_FRACTION:.0%})"
         )
 
 
@@ -97,18 +109,19 @@ def pose_consistency(recording: RecordedScans) -> PoseConsistency:
     )
     first, second = np.nonzero(revisit)
     if not first.size:
-        return PoseConsistency(None, 0)
+        return PoseConsistency(None, None, 0)
     chosen = np.unique(np.linspace(0, first.size - 1, min(REVISIT_PAIRS, first.size)).astype(int))
-    errors = []
+    fractions, distances = [], []
     for a, b in zip(index[first[chosen]], index[second[chosen]], strict=True):
         points_a, points_b = _end_points(recording, a), _end_points(recording, b)
         if len(points_a) < 10 or len(points_b) < 10:
             continue
         gaps = np.sqrt(((points_a[:, None, :] - points_b[None, :, :]) ** 2).sum(-1)).min(1)
-        errors.append(float(np.median(gaps)))
-    if not errors:
-        return PoseConsistency(None, 0)
-    return PoseConsistency(float(np.median(errors)), len(errors))
+        fractions.append(float(np.mean(gaps > MISALIGNED_DISTANCE)))
+        distances.append(float(np.median(gaps)))
+    if not fractions:
+        return PoseConsistency(None, None, 0)
+    return PoseConsistency(float(np.median(fractions)), float(np.median(distances)), len(fractions))
 
 
 def check_poses(
