@@ -608,6 +608,7 @@ def test_real_recordings(real):
         expected = -90.0 + step * np.arange(num_beams)
         np.testing.assert_allclose(np.degrees(scans.angles), expected, rtol=0, atol=1e-9)
         assert not pose_consistency(scans).odometry_like  # corrected poses
+    else:
         assert scans.poses is None
         span = math.degrees(scans.angles[-1] - scans.angles[0])
         assert span == pytest.approx(239.0, abs=0.5)
