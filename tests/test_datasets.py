@@ -8,8 +8,12 @@ import numpy as np
 import pytest
 
 from lidar_nav_envs.datasets import (
+    MAX_STORED_RANGE,
+    SPLITS,
     DatasetError,
     collect,
+    import_recording,
+    load_recording,
     load_split,
     preset,
     read_manifest,
@@ -155,6 +159,10 @@ def test_imported_recording_is_split_by_blocks(tmp_path):
         source="synthetic",
     )
     import_recording(recording, tmp_path, block_scans=25, seed=1)
+    whole = load_recording(tmp_path)  # the recording back, in order, from all splits
+    np.testing.assert_array_equal(whole.ranges, np.where(ranges <= 10.0, np.round(ranges, 3), 0))
+    np.testing.assert_allclose(whole.angles, recording.angles, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(whole.poses, recording.poses, rtol=0, atol=1e-5)
     manifest = read_manifest(tmp_path)
     assert manifest["collection"]["rooms"] == 10 and manifest["lidar"]["num_beams"] == 180
     parts = {s: load_split(tmp_path, s) for s in ("train", "validation", "test")}
@@ -196,3 +204,101 @@ def test_cli_collect_and_import_scans(tmp_path, capsys):
     assert main(["import-scans", "--source", "killian", "--out", str(tmp_path / "real")]) == 0
     assert "3873 scans" in capsys.readouterr().out
     assert len(load_split(tmp_path / "real", "test")) > 0
+
+
+def straight_recording(ranges, source="synthetic"):
+    from lidar_nav_envs.readers import RecordedScans
+
+    ranges = np.asarray(ranges, dtype=np.float32)
+    n = len(ranges)
+    return RecordedScans(
+        ranges=ranges,
+        angles=np.radians(np.linspace(-90.0, 90.0, ranges.shape[1])),
+        max_range=100.0,
+        poses=np.column_stack([np.arange(n) * 0.5, np.zeros(n), np.zeros(n)]),
+        source=source,
+    )
+
+
+def test_ranges_above_the_storable_maximum_are_refused_and_the_longest_stored_exactly(tmp_path):
+    assert MAX_STORED_RANGE == 65.535
+    ranges = np.full((30, 4), 5.0)
+    ranges[7, 2] = 65.535  # exactly storable
+    import_recording(straight_recording(ranges), tmp_path / "ok", block_scans=10, max_range=100)
+    stored = load_recording(tmp_path / "ok").ranges
+    assert stored[7, 2] == np.float32(65.535) and np.all(np.delete(stored.ravel(), 30) == 5.0)
+    ranges[3, 1] = 81.83  # overflowed uint16 millimetres to 16.3 m before
+    with pytest.raises(DatasetError, match=r"1 valid range\(s\) above 65.535 m.*max_range <="):
+        import_recording(straight_recording(ranges), tmp_path / "no", block_scans=10, max_range=100)
+    assert not (tmp_path / "no").exists()  # refused before anything is written
+    import_recording(straight_recording(ranges), tmp_path / "cut", block_scans=10, max_range=60)
+    assert load_recording(tmp_path / "cut").ranges[3, 1] == 0.0
+
+
+def test_a_recording_too_short_for_the_splits_fails_at_import_naming_the_sizes(tmp_path):
+    short = straight_recording(np.full((123, 4), 2.0), source="short.log")
+    with pytest.raises(
+        DatasetError,
+        match=r"short\.log: 123 scans make 2 block\(s\) of 100 scans, split as train 2, "
+        r"validation 0, test 0 block\(s\).*block_scans <= 41",
+    ):
+        import_recording(short, tmp_path / "short")
+    assert not (tmp_path / "short").exists()
+    import_recording(short, tmp_path / "short", block_scans=41)
+    assert all(len(load_split(tmp_path / "short", split)) for split in SPLITS)
+
+
+def test_load_recording_refuses_a_simulated_dataset(tmp_path):
+    collect(TINY, tmp_path)
+    with pytest.raises(DatasetError, match="not imported from a recording"):
+        load_recording(tmp_path)
+
+
+CLI_LOG = "".join(f"FLASER 4 1 2 3 4 {i * 0.5} 0 0 0 0 0 {i} host {i}\n" for i in range(40))
+
+
+def test_cli_import_options_reach_the_reader(tmp_path, monkeypatch, capsys):
+    import lidar_nav_envs.readers as readers
+    from lidar_nav_envs.cli import main
+
+    seen = {}
+    real_read_scans = readers.read_scans
+
+    def spy(path, **options):
+        seen.update(options)
+        return real_read_scans(path, on_error=options["on_error"])
+
+    monkeypatch.setattr(readers, "read_scans", spy)
+    log = tmp_path / "run.log"
+    log.write_text(CLI_LOG)
+    argv = ["import-scans", "--source", str(log), "--out", str(tmp_path / "a"), "--block-scans"]
+    assert main([*argv, "10", "--topic", "/base_scan", "--on-error", "skip"]) == 0
+    assert seen == {"topic": "/base_scan", "on_error": "skip"}
+    seen.clear()
+    options = ["--message", "FLASER", "--sensor-max-range", "3.5", "--max-range", "20"]
+    assert main([*argv, "10", *options]) == 0
+    assert seen == {"messages": ["FLASER"], "max_range": 3.5, "on_error": "raise"}
+    assert "40 scans of run.log" in capsys.readouterr().out
+
+
+def test_cli_import_errors_are_one_line_naming_file_and_line_exit_2(tmp_path, capsys):
+    from lidar_nav_envs.cli import main
+
+    lines = CLI_LOG.splitlines()
+    lines.insert(6, "FLASER 4 1 x 3 4 0 0 0 0 0 0 1.0 h 1.0")  # line 7
+    log = tmp_path / "bad.log"
+    log.write_text("\n".join(lines) + "\n")
+    argv = ["import-scans", "--source", str(log), "--block-scans", "10", "--out"]
+    assert main([*argv, str(tmp_path / "a")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert (
+        err.startswith("lidar-nav import-scans: error: ") and "bad.log: line 7: range: 'x'" in err
+    )
+    with pytest.warns(UserWarning, match=r"skipped 1 malformed line\(s\)"):
+        assert main([*argv, str(tmp_path / "b"), "--on-error", "skip"]) == 0
+    assert "40 scans" in capsys.readouterr().out
+    assert main([*argv, str(tmp_path / "c"), "--topic", "/scan"]) == 2
+    assert "the option(s) topic do not apply" in capsys.readouterr().err
+    assert main(["import-scans", "--source", str(tmp_path / "none.log"), "--out", "x"]) == 2
+    assert "none.log" in capsys.readouterr().err
