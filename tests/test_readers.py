@@ -4,7 +4,6 @@ the real logs in ../shared/data/real-scans/ (skipped where absent) and Killian C
 from __future__ import annotations
 
 import gzip
-import itertools
 import math
 import struct
 import sys
@@ -14,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from recordings_for_tests import drifting
 
 from lidar_nav_envs.readers import (
     PoseConsistency,
@@ -735,23 +735,6 @@ def test_read_scans_refuses_options_of_another_format(tmp_path):
     graph = write(tmp_path / "graph.g2o", G2O_TEXT)
     with pytest.raises(ValueError, match=r"is a g2o graph; the option\(s\) max_range"):
         read_scans(graph, max_range=10.0)
-
-
-def drifting(poses: np.ndarray, degrees_per_metre: float) -> np.ndarray:
-    """Poses as an odometry whose heading drifts by ``degrees_per_metre`` of travel would
-    give them (each step's motion kept in the robot frame, the heading error accumulating)."""
-    out = [poses[0].copy()]
-    for before, after in itertools.pairwise(poses):
-        c, s = math.cos(before[2]), math.sin(before[2])
-        dx, dy = after[0] - before[0], after[1] - before[1]
-        local = np.array([c * dx + s * dy, -s * dx + c * dy])
-        turn = after[2] - before[2] + math.radians(degrees_per_metre) * float(np.hypot(*local))
-        x, y, yaw = out[-1]
-        c, s = math.cos(yaw), math.sin(yaw)
-        out.append(
-            np.array([x + c * local[0] - s * local[1], y + s * local[0] + c * local[1], yaw + turn])
-        )
-    return np.array(out)
 
 
 def test_corrected_poses_pass_and_odometry_drift_is_detected_from_revisits(killian):

@@ -171,3 +171,71 @@ def test_render(env):
 def test_unknown_keyword_names_the_accepted_ones():
     with pytest.raises(TypeError, match=r"unknown keyword argument\(s\) \['backend'\].*accepts"):
         gym.make("RealScanReplay-v0", backend="pybullet")
+
+
+@pytest.fixture(scope="module")
+def killian_part():
+    from lidar_nav_envs.readers import load_killian
+
+    return load_killian().subset(np.arange(600))
+
+
+def check_replays(room) -> None:
+    """An env on ``room`` starts at a recorded pose whose observation is that recording."""
+    env = gym.make("RealScanReplay-v0", room=room, goal_in_observation=False)
+    try:
+        obs, info = env.reset(seed=1)
+        recording = env.unwrapped._recording_data
+        assert len(recording) == 600 and info["recording_offset"] == 0.0
+        differs = np.abs(obs - recording.ranges[info["recording_index"]]) > 1e-4
+        assert differs.sum() <= 20  # only the beams that see the pole
+        env.step(np.array([0.3, 0.0], dtype=np.float32))
+    finally:
+        env.close()
+
+
+def test_replay_accepts_a_recording_built_in_python(killian_part, tmp_path):
+    from lidar_nav_envs.readers import RecordedScans
+
+    custom = RecordedScans(  # as a reader of another format would build it
+        ranges=killian_part.ranges,
+        angles=killian_part.angles,
+        max_range=killian_part.max_range,
+        poses=killian_part.poses,
+        source="my-format",
+    )
+    check_replays({"dataset": custom, "cache_dir": str(tmp_path)})
+
+
+def test_replay_accepts_an_imported_dataset_folder(killian_part, tmp_path):
+    from lidar_nav_envs.datasets import import_recording
+
+    import_recording(killian_part, tmp_path / "data", block_scans=50)
+    check_replays({"dataset": str(tmp_path / "data"), "cache_dir": str(tmp_path)})
+    check_replays({"dataset": tmp_path / "data", "cache_dir": str(tmp_path)})  # a Path too
+
+
+def test_replay_refuses_odometry_poses_unless_told_to_warn(tmp_path):
+    from recordings_for_tests import drifting
+
+    from lidar_nav_envs.readers import PoseWarning, ReaderError, RecordedScans, load_killian
+
+    whole = load_killian()
+    odometry = RecordedScans(
+        ranges=whole.ranges,
+        angles=whole.angles,
+        max_range=whole.max_range,
+        poses=drifting(whole.poses, 2.0),
+    )
+    room = {"dataset": odometry, "cache_dir": str(tmp_path)}
+    with pytest.raises(
+        ReaderError,
+        match=r"look like raw odometry: .*; RealScanReplay-v0 needs globally consistent",
+    ):
+        gym.make("RealScanReplay-v0", room=room)
+    with pytest.warns(PoseWarning, match="raw odometry"):
+        gym.make("RealScanReplay-v0", room={**room, "pose_check": "warn"}).close()
+    with pytest.raises(ValueError, match="pose_check must be 'raise' or 'warn'"):
+        gym.make("RealScanReplay-v0", room={**room, "pose_check": "ignore"})
+    with pytest.raises(TypeError, match="dataset must be 'killian', a path or a RecordedScans"):
+        gym.make("RealScanReplay-v0", room={"dataset": 3})
