@@ -13,17 +13,25 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from recordings_for_tests import drifting
 
-from lidar_nav_envs import readers
 from lidar_nav_envs.readers import (
+    PoseConsistency,
+    PoseWarning,
     ReaderError,
     ReaderWarning,
     RecordedScans,
+    check_poses,
+    flaser_geometry,
     load_killian,
+    no_return_threshold,
+    pose_consistency,
     read_carmen,
     read_g2o,
     read_rosbag,
     read_scans,
+    ros1_records,
+    rosbag,
 )
 from lidar_nav_envs.sensor import INVALID_RANGE
 
@@ -32,7 +40,8 @@ REAL_SCANS = Path(__file__).resolve().parents[2] / "shared" / "data" / "real-sca
 # ---------------------------------------------------------------------------------------------
 # CARMEN
 
-# Two FLASER scans of 4 beams (at -90, -45, 0, 45 deg); 81.83 is the no-return code (the
+# Two FLASER scans of 4 beams (at -90, -30, 30, 90 deg: a beam count outside CARMEN's SICK
+# table spans the 180 degrees); 81.83 is the no-return code (the
 # largest range in the file), -1 and nan are no return too. The corrected pose comes first,
 # then the raw odometry (different on purpose), then timestamp, host, logger timestamp.
 CARMEN_LOG = """\
@@ -45,7 +54,7 @@ FLASER 4 3 nan 0.75 81.83 -0.5 1.5 -3.0 9 9 9 11.25 pippo 101.25
 """
 CARMEN_RANGES = [[1.5, 0.0, 2.25, 0.0], [3.0, 0.0, 0.75, 0.0]]
 CARMEN_POSES = [[0.5, 0.25, 0.1], [-0.5, 1.5, -3.0]]
-CARMEN_ANGLES_DEG = [-90.0, -45.0, 0.0, 45.0]
+CARMEN_ANGLES_DEG = [-90.0, -30.0, 30.0, 90.0]
 
 
 def write(path: Path, text: str) -> Path:
@@ -65,7 +74,8 @@ def test_carmen_flaser_exact_ranges_angles_poses_times(tmp_path):
     assert scans.source == "run.log" and scans.skipped == 0
     config = scans.lidar_config()
     assert (config.num_beams, config.max_range, config.min_range) == (4, 81.83, 0.0)
-    assert config.fov_deg == pytest.approx(135.0) and config.mount_yaw_deg == pytest.approx(-22.5)
+    assert config.fov_deg == pytest.approx(180.0)
+    assert config.mount_yaw_deg == pytest.approx(0.0, abs=1e-12)
     assert config.noiseless
     np.testing.assert_allclose(config.beam_angles, scans.angles, rtol=0, atol=1e-12)
 
@@ -78,7 +88,7 @@ def test_carmen_max_range_argument_invalidates_at_and_above_it(tmp_path):
 
 ROBOTLASER_LINE = (
     # type start fov res maxrange accuracy remission_mode n ranges
-    "ROBOTLASER1 0 -1.570796 3.141593 0.785398 8.0 0.1 0 4 1.0 8.0 9.5 7.99 "
+    "ROBOTLASER1 0 -1.570796 3.141593 1.047198 8.0 0.1 0 4 1.0 8.0 9.5 7.99 "
     # 2 remissions, laser pose, robot pose (different), tv rv fsafety ssafety turnaxis
     "2 0.5 0.5 1.1 2.2 0.3 1.0 2.0 0.3 0 0 0 0 0 "
     # timestamp host logger_timestamp
@@ -88,7 +98,7 @@ ROBOTLASER_LINE = (
 
 def test_carmen_robotlaser1_uses_stated_geometry_and_laser_pose(tmp_path):
     scans = read_carmen(write(tmp_path / "rl.log", ROBOTLASER_LINE + "\n"))
-    # start and resolution (printed with 6 decimals) are taken as exactly -90 and 45 deg.
+    # start and resolution (printed with 6 decimals) are taken as exactly -90 and 60 deg.
     np.testing.assert_allclose(np.degrees(scans.angles), CARMEN_ANGLES_DEG, rtol=0, atol=1e-12)
     np.testing.assert_array_equal(scans.ranges, np.float32([[1.0, 0.0, 0.0, 7.99]]))
     assert scans.max_range == 8.0
@@ -592,10 +602,12 @@ def test_real_recordings(real):
     if has_poses:
         assert scans.poses is not None and np.all(np.isfinite(scans.poses))
         assert scans.max_range == max_range
-        # CARMEN FLASER: from -90 deg counter-clockwise in steps of 180/n deg.
+        # CARMEN FLASER with 180 or 360 beams: from -90 deg in 1 or 0.5 deg steps (the last
+        # beam of the 181 or 361 of the scanner dropped).
         step = 180.0 / num_beams
         expected = -90.0 + step * np.arange(num_beams)
         np.testing.assert_allclose(np.degrees(scans.angles), expected, rtol=0, atol=1e-9)
+        assert not pose_consistency(scans).odometry_like  # corrected poses
     else:
         assert scans.poses is None
         span = math.degrees(scans.angles[-1] - scans.angles[0])
@@ -617,9 +629,9 @@ def test_real_bag_fails_clearly_without_the_index_walk(monkeypatch):
         pass
 
     def fail(*args, **kwargs):
-        raise readers._BagFormatError("walk disabled in this test")
+        raise ros1_records.BagFormatError("walk disabled in this test")
 
-    monkeypatch.setattr(readers, "_read_ros1_without_index", fail)
+    monkeypatch.setattr(rosbag, "read_unindexed", fail)
     with pytest.raises(ReaderError, match=r"laser_scan_matcher_demo\.bag: rosbags cannot read"):
         read_rosbag(path)
 
@@ -631,3 +643,116 @@ def test_real_bag_missing_topic_lists_the_topics():
     pytest.importorskip("rosbags")
     with pytest.raises(ReaderError, match=r"no topic '/base_scan'; topics present: /scan \("):
         read_rosbag(path, topic="/base_scan")
+
+
+# ---------------------------------------------------------------------------------------------
+# FLASER beam angles, no-return codes, old bags, options, pose consistency
+
+
+def flaser_line(ranges, stamp: float = 1.0) -> str:
+    values = " ".join(f"{r:g}" for r in ranges)
+    return f"FLASER {len(ranges)} {values} 0 0 0 0 0 0 {stamp} host {stamp}"
+
+
+@pytest.mark.parametrize(
+    ("beams", "first_deg", "last_deg"),
+    [
+        (181, -90.0, 90.0),  # SICK LMS, 1 deg: the full 180 degrees
+        (361, -90.0, 90.0),  # SICK LMS, 0.5 deg: the full 180 degrees
+        (180, -90.0, 89.0),  # the same scanners with the last beam dropped
+        (360, -90.0, 89.5),
+        (401, -50.0, 50.0),  # SICK in its 100 deg mode, 0.25 deg
+        (400, -50.0, 49.75),
+        (91, -90.0, 90.0),  # outside CARMEN's table: 180 degrees evenly
+    ],
+)
+def test_flaser_beam_angles_follow_the_scanner_geometry(tmp_path, beams, first_deg, last_deg):
+    scans = read_carmen(write(tmp_path / "fan.log", flaser_line([1.0] * beams) + "\n"))
+    degrees = np.degrees(scans.angles)
+    assert degrees[0] == pytest.approx(first_deg, abs=1e-9)
+    assert degrees[-1] == pytest.approx(last_deg, abs=1e-9)
+    np.testing.assert_allclose(np.diff(degrees), (last_deg - first_deg) / (beams - 1), atol=1e-9)
+    first, step = flaser_geometry(beams)
+    np.testing.assert_allclose(scans.angles, first + step * np.arange(beams), rtol=0, atol=0)
+    np.testing.assert_allclose(scans.lidar_config().beam_angles, scans.angles, atol=1e-9)
+
+
+def clustered_log(rng: np.random.Generator, codes, longest: float) -> tuple[str, np.ndarray]:
+    """A FLASER log of 300 scans of 181 beams: real returns spread over 0.5 m to ``longest``
+    (cm resolution), and 10 % of the beams reading one of the no-return ``codes``."""
+    ranges = np.round(rng.uniform(0.5, longest, size=(300, 181)), 2)
+    missing = rng.random(ranges.shape) < 0.1
+    ranges[missing] = rng.choice(codes, size=int(missing.sum()))
+    text = "\n".join(flaser_line(row, stamp=i) for i, row in enumerate(ranges)) + "\n"
+    return text, ranges
+
+
+def test_a_cluster_of_no_return_codes_is_detected(tmp_path):
+    rng = np.random.default_rng(5)
+    # Killian's codes as a FLASER log states them, 51.05-51.16 m, and one rare long return
+    # above them (51.16, read once) that the old rule "largest value" took as the only code.
+    codes = np.array([51.05, 51.06, 51.06, 51.06, 51.07, 51.11, 51.12])
+    text, ranges = clustered_log(rng, codes, longest=45.0)
+    text += flaser_line([51.16] + [1.0] * 180, stamp=999) + "\n"
+    scans = read_carmen(write(tmp_path / "codes.log", text))
+    assert scans.max_range == 51.05
+    np.testing.assert_array_equal(scans.ranges[:-1] == 0.0, np.isin(ranges, codes))
+    np.testing.assert_array_equal(scans.ranges[:-1][ranges < 50], np.float32(ranges[ranges < 50]))
+    assert scans.ranges[-1, 0] == 0.0
+    # Millimetre codes of a scanner reaching 30 m.
+    mm_codes = np.array([32.759, 32.761, 32.765])
+    text, ranges = clustered_log(rng, mm_codes, longest=30.0)
+    assert read_carmen(write(tmp_path / "mm.log", text)).max_range == 32.759
+    # Stated explicitly, the threshold wins.
+    assert read_carmen(tmp_path / "mm.log", max_range=30.0).max_range == 30.0
+
+
+def test_a_log_without_no_return_codes_keeps_every_range(tmp_path):
+    ranges = np.round(np.random.default_rng(2).uniform(0.5, 45.0, size=(200, 181)), 2)
+    text = "\n".join(flaser_line(row, stamp=i) for i, row in enumerate(ranges)) + "\n"
+    scans = read_carmen(write(tmp_path / "clean.log", text))
+    assert no_return_threshold(ranges) is None
+    assert scans.max_range == ranges.max() and scans.valid_fraction == 1.0
+    np.testing.assert_array_equal(scans.ranges, np.float32(ranges))
+
+
+@pytest.mark.parametrize("magic", [b"#ROSRECORD V1.2\n", b"#ROSLOG V1.1\n", b"#ROSRECORD V1.1\n"])
+def test_old_bag_formats_are_refused_naming_the_version_and_the_conversion(tmp_path, magic):
+    for name in ("old.bag", "old.dat"):  # by content as well as by suffix
+        path = tmp_path / name
+        path.write_bytes(magic + b"op=\x02" + b" " * 100)
+        version = magic[1:-1].decode()
+        with pytest.raises(
+            ReaderError, match=rf"{name}: a ROS bag of format {version};.*rosbag fix"
+        ):
+            read_scans(path)
+
+
+def test_read_scans_refuses_options_of_another_format(tmp_path):
+    path = write(tmp_path / "run.log", CARMEN_LOG)
+    with pytest.raises(ValueError, match=r"run\.log: is a CARMEN log; the option\(s\) topic"):
+        read_scans(path, topic="/scan")
+    graph = write(tmp_path / "graph.g2o", G2O_TEXT)
+    with pytest.raises(ValueError, match=r"is a g2o graph; the option\(s\) max_range"):
+        read_scans(graph, max_range=10.0)
+
+
+def test_corrected_poses_pass_and_odometry_drift_is_detected_from_revisits(killian):
+    good = pose_consistency(killian)
+    assert good.revisits > 10 and not good.odometry_like
+    assert good.misaligned_fraction < 0.15 and good.misalignment < 0.06
+    odometry = RecordedScans(
+        ranges=killian.ranges,
+        angles=killian.angles,
+        max_range=killian.max_range,
+        poses=drifting(killian.poses, 0.5),
+        source="odometry.g2o",
+    )
+    bad = pose_consistency(odometry)
+    assert bad.odometry_like and bad.misaligned_fraction > 0.2
+    with pytest.raises(ReaderError, match=r"odometry\.g2o: the poses look like raw odometry"):
+        check_poses(odometry, action="raise", what="this test")
+    with pytest.warns(PoseWarning, match="of the wall points lie over 0.2 m"):
+        check_poses(odometry, action="warn", what="this test")
+    single_pass = killian.subset(np.arange(20))  # no revisit: nothing to check
+    assert pose_consistency(single_pass) == PoseConsistency(None, None, 0)
