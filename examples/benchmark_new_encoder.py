@@ -15,7 +15,7 @@ It writes ``results.md`` / ``.csv`` / ``.json``, ``reconstructions.png`` and ``e
 with the loader's message. The CLI does the same for named encoders::
 
     lidar-nav bench-encoders --dataset data/simple \\
-        --encoders image-vae-simple-k16,raw-vae-simple-k16 --out results/encoders/simple
+        --encoders image-vae-simple-k16,range-vae-simple-k16 --out results/encoders/simple
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ from lidar_nav_envs.datasets import collect, load_split, preset
 from lidar_nav_envs.preprocessing import fill_invalid_ranges, occupancy_images
 from lidar_nav_envs.sensor import LidarConfig
 
-BUNDLED = ("image-vae-simple-k16", "raw-vae-simple-k16")
+BUNDLED = ("image-vae-simple-k16", "range-vae-simple-k16")
 
 
 class PCARangeEncoder:

@@ -3,11 +3,26 @@
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Mapping
 from dataclasses import fields, is_dataclass
 from typing import Any, TypeVar
 
 T = TypeVar("T")
+
+
+def renamed(what: str, old: str, new: str, *, stacklevel: int = 2) -> str:
+    """``new``, after a ``DeprecationWarning`` that ``what`` ``old`` is now called ``new``.
+
+    ``stacklevel`` counts from the function calling this one, as in ``warnings.warn``: the
+    warning points at the user's line that used the old name.
+    """
+    warnings.warn(
+        f"{what} {old!r} is now called {new!r}; the old name will be removed",
+        DeprecationWarning,
+        stacklevel=stacklevel + 1,
+    )
+    return new
 
 
 def check_number(

@@ -1,16 +1,304 @@
-"""``lidar-nav``: thin command-line faces over the library (nothing imports this module)."""
+"""``lidar-nav``: the command line of lidar-nav-envs (nothing imports this module).
+
+Each subcommand is a thin face over one library function. User errors (unknown names, missing
+or damaged files, bad values) end in one line on stderr and exit code 2; anything else is a bug
+and ends in a traceback with a request to report it (exit code 1).
+"""
 
 from __future__ import annotations
 
 import argparse
+import os
+import re
 import shlex
 import sys
+import textwrap
+import traceback
 from collections import Counter
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from lidar_nav_envs.io import write_gif
+
+PROGRAM = "lidar-nav"
+DESCRIPTION = (
+    "lidar-nav: gymnasium environments for 2D-lidar robot navigation, after the paper 'The "
+    "Pitfall of More Powerful Autoencoders in Lidar-Based Navigation'. Record scan datasets, "
+    "train occupancy-image and range VAEs on them, train TD3 agents on the VAEs' latents (or "
+    "end to end), run the paper's experiment and benchmark encoders."
+)
+EPILOG = """\
+a session from scans to agents:
+  lidar-nav rollout --agent scripted-oracle          # watch a reference agent
+  lidar-nav collect --preset simple --out data/simple
+  lidar-nav train-vae --model image --data data/simple --run-dir runs/image-vae
+  lidar-nav train --obs latent --encoder image-vae-simple-k16
+  lidar-nav experiment --seeds 3
+
+'lidar-nav COMMAND --help' describes a command, its flags and their defaults."""
+
+COMMANDS: dict[str, tuple[str, str]] = {
+    "rollout": (
+        "Play a reference agent (random, pole-blind or the scripted oracle) for some episodes, "
+        "print every episode's outcome and render the first episode as a GIF.",
+        "lidar-nav rollout --env ClutteredRoom-v0 --agent pole-blind --episodes 10",
+    ),
+    "collect": (
+        "Record a scan dataset by random driving in generated rooms; the rooms are split into "
+        "train, validation and test. Resumable (run it again on the same --out) and parallel.",
+        "lidar-nav collect --preset cluttered --out data/cluttered --workers 2",
+    ),
+    "models": (
+        "List the bundled encoders as a Markdown table: input, latent size, beta, training data, "
+        "budget and validation loss.",
+        "lidar-nav models range-vae-simple-k16 image-vae-simple-k16",
+    ),
+    "import-scans": (
+        "Store a real lidar recording (the Killian Court log, a g2o or CARMEN log, a ROS bag) as "
+        "a dataset, split by blocks of consecutive scans.",
+        "lidar-nav import-scans --source killian --out data/real",
+    ),
+    "train-vae": (
+        "Train an occupancy-image VAE or a range VAE on a collected dataset (seeded and "
+        "resumable; bf16 on the CPU by default). Export the run with 'lidar-nav export-vae'.",
+        "lidar-nav train-vae --model range --data data/simple --run-dir runs/range-vae --latent 16",
+    ),
+    "export-vae": (
+        "Write a VAE training run as a bundled model: float16 safetensors weights and a JSON "
+        "sidecar (architecture, data, budget, losses, sha256).",
+        "lidar-nav export-vae --run-dir runs/range-vae --name my-range-vae-k16 --out pretrained",
+    ),
+    "train": (
+        "Train a TD3 agent (the paper's RL setup) on one observation: a frozen encoder's latent, "
+        "an untrained encoder trained end to end, normalised ranges or the privileged oracle "
+        "state; evaluated on seeded episodes after every epoch, beside the reference agents.",
+        "lidar-nav train --obs latent --encoder range-vae-simple-k16 --steps 30000 --seed 1",
+    ),
+    "experiment": (
+        "The paper's RL experiment: every setup x seed trains in its own run folder (resumable), "
+        "in parallel workers or on a Ray cluster; writes curves, a figure and a summary.",
+        "lidar-nav experiment --setups range-vae,image-vae --seeds 3 --out runs/experiment",
+    ),
+    "bench-encoders": (
+        "Benchmark encoders on a dataset's test scans: reconstruction FP/FN/MSE with Welch "
+        "tests, linear probes of the pole and obstacles, and RL success from an experiment.",
+        "lidar-nav bench-encoders --dataset data/simple --encoders image-vae-simple-k16,"
+        "range-vae-simple-k16 --out results/encoders",
+    ),
+}
+"""Each command's description and example, as its ``--help`` shows them."""
+
+
+class CliError(Exception):
+    """A user error a command found: printed as one line, exit code 2."""
+
+
+USER_ERRORS: tuple[type[BaseException], ...] = (
+    CliError,
+    ValueError,  # the library's bad-input errors (configs, run folders, datasets, weights)
+    OSError,  # missing, unreadable or unwritable files
+    ImportError,  # an optional dependency that is not installed (the message says which)
+    FloatingPointError,  # a training run that diverged (the message says what to change)
+)
+"""What a command raises for bad input or a bad environment, rather than for a bug."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, with a usage error as one line on stderr (exit code 2)."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
+class _HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Help with every flag's default shown (flags without one say in words what happens)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        default = action.default
+        if (
+            "%(default)" in text
+            or not action.option_strings
+            or default is None
+            or default is False
+            or default == []
+            or default is argparse.SUPPRESS
+        ):
+            return text
+        return f"{text} (default: %(default)s)"
+
+
+def _one_line(error: BaseException) -> str:
+    """The error's message on one line."""
+    if isinstance(error, OSError) and error.strerror and error.filename:
+        message = f"{error.strerror}: {error.filename}"
+    else:
+        message = str(error) or type(error).__name__
+    return " ".join(message.split())
+
+
+def _notice(message: str) -> None:
+    print(f"{PROGRAM}: {message}", file=sys.stderr)
+
+
+# -- argument types: a bad value is a one-line usage error ------------------------------------
+
+
+def _integer(low: int) -> Callable[[str], int]:
+    def convert(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = None
+        if value is None or value < low:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {low}, got {text!r}")
+        return value
+
+    convert.__name__ = f"integer >= {low}"
+    return convert
+
+
+def _number(low: float, *, inclusive: bool) -> Callable[[str], float]:
+    def convert(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            value = float("nan")
+        if not (value >= low if inclusive else value > low) or value == float("inf"):
+            bound = f">= {low:g}" if inclusive else f"> {low:g}"
+            raise argparse.ArgumentTypeError(f"expected a finite number {bound}, got {text!r}")
+        return value
+
+    convert.__name__ = "number"
+    return convert
+
+
+POSITIVE = _integer(1)
+NON_NEGATIVE = _integer(0)
+POSITIVE_NUMBER = _number(0.0, inclusive=False)
+NON_NEGATIVE_NUMBER = _number(0.0, inclusive=True)
+
+
+def _renamed(flag: str, renames: dict[str, str]) -> Callable[[str], str]:
+    """A type that turns an old (deprecated) value of ``flag`` into its new one, with a notice."""
+
+    def convert(text: str) -> str:
+        if text in renames:
+            _notice(f"{flag} {text} is deprecated; use {flag} {renames[text]}")
+            return renames[text]
+        return text
+
+    convert.__name__ = flag
+    return convert
+
+
+def _env_id(text: str) -> str:
+    from lidar_nav_envs.registration import ENV_IDS
+
+    if text not in ENV_IDS:
+        raise argparse.ArgumentTypeError(
+            f"unknown env id {text!r}; choose one of {', '.join(ENV_IDS)}"
+        )
+    return text
+
+
+def _bundled_name(text: str) -> str:
+    """A bundled model's name (an old name becomes the new one, with a notice)."""
+    from lidar_nav_envs.pretrained import canonical_name, list_models
+
+    current = canonical_name(text)
+    if current not in list_models():
+        raise argparse.ArgumentTypeError(
+            f"unknown bundled model {text!r}; bundled: {', '.join(list_models())} "
+            "('lidar-nav models' describes them)"
+        )
+    if current != text:
+        _notice(f"the bundled model {text} is now called {current}; use that name")
+    return current
+
+
+def _encoder(text: str) -> str:
+    """A bundled model's name or ``package.module:attribute`` (imported when training starts)."""
+    if ":" in text:
+        module, _, attribute = text.partition(":")
+        if not module or not attribute:
+            raise argparse.ArgumentTypeError(
+                f"expected package.module:attribute or a bundled name, got {text!r}"
+            )
+        return text
+    return _bundled_name(text)
+
+
+def _folder(text: str) -> str:
+    """An existing folder."""
+    if not Path(text).is_dir():
+        what = "is not a folder" if Path(text).exists() else "does not exist"
+        raise argparse.ArgumentTypeError(f"{text} {what}")
+    return text
+
+
+MODEL_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*")
+
+
+def _model_name(text: str) -> str:
+    if not MODEL_NAME.fullmatch(text):
+        raise argparse.ArgumentTypeError(
+            f"a model name is letters, digits, '.', '_' and '-' (no path), got {text!r}"
+        )
+    return text
+
+
+def _setup_names(text: str) -> list[str]:
+    """Comma-separated setup names of the paper's experiment (old names with a notice)."""
+    names = [name.strip() for name in text.split(",") if name.strip()]
+    if not names:
+        raise argparse.ArgumentTypeError("names no setup")
+    return [_setup(name) for name in names]
+
+
+def _setup(name: str) -> str:
+    from lidar_nav_envs.experiment import DEPRECATED_SETUPS, PAPER_SETUPS
+
+    if name in DEPRECATED_SETUPS:
+        _notice(f"the setup {name} is now called {DEPRECATED_SETUPS[name]}; use that name")
+        name = DEPRECATED_SETUPS[name]
+    if name not in PAPER_SETUPS:
+        raise argparse.ArgumentTypeError(
+            f"unknown setup {name!r}; choose from {', '.join(PAPER_SETUPS)}"
+        )
+    return name
+
+
+def _setup_steps(text: str) -> tuple[str, int]:
+    setup, _, steps = text.partition("=")
+    if not steps.isdigit() or int(steps) < 1:
+        raise argparse.ArgumentTypeError(f"expected SETUP=STEPS (STEPS >= 1), got {text!r}")
+    return _setup(setup), int(steps)
+
+
+def _portable(argv: Iterable[str]) -> list[str]:
+    """``argv`` with absolute paths made relative to the working folder (for records)."""
+
+    def relative(word: str) -> str:
+        flag, equals, value = word.partition("=") if word.startswith("--") else ("", "", word)
+        if os.path.isabs(value):
+            value = os.path.relpath(value)
+        return f"{flag}{equals}{value}"
+
+    return [relative(word) for word in argv]
+
+
+def _set_torch_threads(threads: int | None) -> None:
+    if threads:
+        import torch
+
+        torch.set_num_threads(threads)
+
+
+# -- commands ---------------------------------------------------------------------------------
 
 
 def _rollout(args: argparse.Namespace) -> int:
@@ -54,19 +342,19 @@ def _rollout(args: argparse.Namespace) -> int:
     return 0
 
 
-def _progress_bar(description: str):
-    """A tqdm progress bar factory ``(total, initial) -> bar``, or None without tqdm."""
+def _tracked(items: Iterable[Any], bar) -> Iterator[Any]:
+    """``items``, advancing ``bar`` by one per item; the bar is closed at the end."""
     try:
-        from tqdm.auto import tqdm
-    except ImportError:
-        return None
-    return lambda total, initial=0: tqdm(
-        total=total, initial=initial, desc=description, dynamic_ncols=True
-    )
+        for item in items:
+            bar.update(1)
+            yield item
+    finally:
+        bar.close()
 
 
 def _collect(args: argparse.Namespace) -> int:
     from lidar_nav_envs.datasets import collect, preset, read_manifest
+    from lidar_nav_envs.progress import progress_bar
 
     overrides = {
         key: value
@@ -80,22 +368,10 @@ def _collect(args: argparse.Namespace) -> int:
         if value is not None
     }
     config = preset(args.preset, **overrides)
-    bar_factory = _progress_bar(f"collect {args.preset}")
 
     def progress(results, total):
-        if bar_factory is None:
-            return results
-        bar = bar_factory(total)
-
-        def stream():
-            try:
-                for item in results:
-                    bar.update(1)
-                    yield item
-            finally:
-                bar.close()
-
-        return stream()
+        bar = progress_bar(total, description=f"collect {args.preset}", unit="room")
+        return results if bar is None else _tracked(results, bar)
 
     manifest_path = collect(config, args.out, workers=args.workers, progress=progress)
     manifest = read_manifest(args.out)
@@ -115,7 +391,7 @@ def _models(args: argparse.Namespace) -> int:
         "| name | input | k | beta | trained on | images seen (full epochs) | validation -ELBO "
         "(nats/scan) |\n|---|---|---:|---:|---|---:|---:|"
     )
-    for name in list_models():
+    for name in args.names or list_models():
         meta = metadata(name)
         data, training = meta["dataset"], meta["training"]
         source = data.get("source") or (
@@ -152,14 +428,12 @@ def _train_vae(args: argparse.Namespace) -> int:
     from lidar_nav_envs._runtime import enable_huge_pages, reexec_with_fast_allocator
 
     if not args.no_fast_cpu:
-        reexec_with_fast_allocator("lidar_nav_envs.cli", sys.argv[1:])
+        reexec_with_fast_allocator("lidar_nav_envs.cli", args.argv)
         enable_huge_pages()
-    import torch
-
+    from lidar_nav_envs.progress import bar_factory
     from lidar_nav_envs.vae_training import TrainingConfig, train_vae
 
-    if args.threads:
-        torch.set_num_threads(args.threads)
+    _set_torch_threads(args.threads)
     config = TrainingConfig(
         model=args.model,
         latent_dim=args.latent,
@@ -178,7 +452,7 @@ def _train_vae(args: argparse.Namespace) -> int:
         args.data,
         args.run_dir,
         resume=args.resume,
-        progress=_progress_bar(f"train {args.model} VAE"),
+        progress=bar_factory(f"train {args.model} VAE", unit="batch"),
     )
     print(
         f"{result.images_seen} images seen, {result.epochs_done} epochs; final train loss "
@@ -191,48 +465,38 @@ def _train_vae(args: argparse.Namespace) -> int:
 def _export_vae(args: argparse.Namespace) -> int:
     from lidar_nav_envs.vae_training import export_pretrained
 
-    command = "lidar-nav " + " ".join(sys.argv[1:])
-    path = export_pretrained(args.run_dir, args.name, args.out, command=command, notes=args.notes)
+    path = export_pretrained(
+        args.run_dir, args.name, args.out, command=args.command_line, notes=args.notes
+    )
     print(f"exported {args.name} to {path} and its weights beside it")
     return 0
 
 
-def _same_run(run_dir: str, config) -> bool:
-    """Whether ``run_dir`` holds a run with exactly ``config``."""
-    import json
-    from dataclasses import asdict
+def _agent_config(args: argparse.Namespace, **fields: Any):
+    """The :class:`~lidar_nav_envs.rl.AgentConfig` of the shared agent flags, plus ``fields``."""
+    from lidar_nav_envs.rl import AgentConfig
 
-    path = Path(run_dir) / "config.json"
-    if not path.exists():
-        return False
-    try:
-        return json.loads(path.read_text()) == json.loads(json.dumps(asdict(config)))
-    except (OSError, json.JSONDecodeError):
-        return False
+    return AgentConfig(
+        env_id=args.env,
+        total_steps=args.steps,
+        epoch_steps=args.epoch_steps,
+        eval_episodes=args.eval_episodes,
+        num_envs=args.envs,
+        goal_in_observation=args.goal,
+        **fields,
+    )
 
 
 def _train(args: argparse.Namespace) -> int:
     from lidar_nav_envs._runtime import enable_huge_pages
 
     enable_huge_pages()
-    import torch
+    from lidar_nav_envs.rl import holds_this_run, summarize, train_agent
 
-    from lidar_nav_envs.rl import AgentConfig, summarize, train_agent
-
-    if args.threads:
-        torch.set_num_threads(args.threads)
+    _set_torch_threads(args.threads)
     encoder = args.encoder if args.obs == "latent" else None
-    config = AgentConfig(
-        env_id=args.env,
-        observation=args.obs,
-        encoder=encoder,
-        total_steps=args.steps,
-        epoch_steps=args.epoch_steps,
-        eval_episodes=args.eval_episodes,
-        num_envs=args.envs,
-        seed=args.seed,
-        backend=args.backend,
-        goal_in_observation=args.goal,
+    config = _agent_config(
+        args, observation=args.obs, encoder=encoder, seed=args.seed, backend=args.backend
     )
     run_dir = args.run_dir or f"runs/td3-{args.env.split('-')[0].lower()}-{args.obs}-s{args.seed}"
     print(
@@ -243,7 +507,7 @@ def _train(args: argparse.Namespace) -> int:
         f"{args.eval_episodes} seeded episodes); run folder {run_dir}",
         flush=True,
     )
-    resume = args.resume or _same_run(run_dir, config)
+    resume = args.resume or holds_this_run(config, run_dir)
     if resume and not args.resume:
         print(f"{run_dir} holds this very run: resuming it (finished runs just report)")
     result = train_agent(config, run_dir, resume=resume)
@@ -256,34 +520,23 @@ def _train(args: argparse.Namespace) -> int:
 
 def _experiment(args: argparse.Namespace) -> int:
     from lidar_nav_envs.experiment import PAPER_SETUPS, run_experiment
-    from lidar_nav_envs.rl import AgentConfig
 
-    names = args.setups.split(",") if args.setups else list(PAPER_SETUPS)
-    unknown = sorted(set(names) - set(PAPER_SETUPS))
-    if unknown:
-        raise SystemExit(f"unknown setup(s) {unknown}; choose from {sorted(PAPER_SETUPS)}")
-    base = AgentConfig(
-        env_id=args.env,
-        total_steps=args.steps,
-        epoch_steps=args.epoch_steps,
-        eval_episodes=args.eval_episodes,
-        num_envs=args.envs,
-        goal_in_observation=args.goal,
-    )
+    names = args.setups or list(PAPER_SETUPS)
+    setups = {name: dict(PAPER_SETUPS[name]) for name in names}
+    for setup, steps in args.setup_steps:
+        if setup not in setups:
+            raise CliError(
+                f"--setup-steps names {setup!r}, which is not among the chosen setups "
+                f"({', '.join(setups)}); add it to --setups"
+            )
+        setups[setup]["total_steps"] = steps
+    base = _agent_config(args)
     seeds = list(range(args.seeds))
     print(
         f"{len(names)} setups x {len(seeds)} seeds, {args.steps} steps each, "
         f"{args.workers} workers; results in {args.out}",
         flush=True,
     )
-    setups = {n: dict(PAPER_SETUPS[n]) for n in names}
-    for item in args.setup_steps:
-        setup, _, steps = item.partition("=")
-        if setup not in setups or not steps.isdigit():
-            raise SystemExit(
-                f"--setup-steps takes SETUP=STEPS for one of {sorted(setups)}, got {item!r}"
-            )
-        setups[setup]["total_steps"] = int(steps)
     summary = run_experiment(
         args.out,
         setups=setups,
@@ -306,13 +559,12 @@ def _bench_encoders(args: argparse.Namespace) -> int:
     )
     from lidar_nav_envs.datasets import DatasetError
 
-    if args.threads:
-        import torch
-
-        torch.set_num_threads(args.threads)
+    _set_torch_threads(args.threads)
     encoders = [name.strip() for name in args.encoders.split(",") if name.strip()]
     if not encoders:
-        raise SystemExit("bench-encoders: --encoders names no encoder")
+        raise CliError(
+            "--encoders names no encoder: give bundled names or package.module:attribute"
+        )
     try:
         results = bench_encoders(
             resolve_dataset(args.dataset),
@@ -325,9 +577,9 @@ def _bench_encoders(args: argparse.Namespace) -> int:
             command=args.command_line,
         )
     except KeyError as error:
-        raise SystemExit(f"bench-encoders: {error.args[0] if error.args else error}") from error
+        raise CliError(str(error.args[0]) if error.args else str(error)) from error
     except (DatasetError, BenchmarkError) as error:
-        raise SystemExit(f"bench-encoders: {error}") from error
+        raise CliError(str(error)) from error
     print(results_markdown(results))
     files = results["files"]
     print(
@@ -342,42 +594,99 @@ def _bench_encoders(args: argparse.Namespace) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="lidar-nav", description=__doc__)
-    commands = parser.add_subparsers(dest="command", required=True)
+def _add_agent_arguments(parser: argparse.ArgumentParser) -> None:
+    """The flags ``train`` and ``experiment`` share (one :func:`_agent_config` reads them)."""
+    parser.add_argument(
+        "--env", type=_env_id, default="SimpleRoom-v0", help="the env id to train in"
+    )
+    parser.add_argument(
+        "--steps", type=POSITIVE, default=30_000, help="environment steps per training run"
+    )
+    parser.add_argument(
+        "--epoch-steps",
+        type=POSITIVE,
+        default=2_000,
+        help="environment steps between evaluations (summed over the vector envs)",
+    )
+    parser.add_argument(
+        "--eval-episodes",
+        type=POSITIVE,
+        default=20,
+        help="seeded evaluation episodes after every epoch",
+    )
+    parser.add_argument(
+        "--envs", type=POSITIVE, default=4, help="vector envs stepped (and encoded) together"
+    )
+    parser.add_argument(
+        "--goal",
+        action="store_true",
+        help="also observe the pole's position (robot frame, metres) beside the input "
+        "(default: the input alone, as in the paper)",
+    )
 
+
+def _add_rollout(commands) -> None:
     rollout = commands.add_parser(
         "rollout", help="play a reference agent's episodes, print their outcomes, render the first"
     )
-    rollout.add_argument("--env", default="SimpleRoom-v0")
-    rollout.add_argument("--backend", default="pybullet", choices=["pybullet", "analytic"])
+    rollout.add_argument("--env", type=_env_id, default="SimpleRoom-v0", help="the env id")
+    rollout.add_argument(
+        "--backend", default="pybullet", choices=["pybullet", "analytic"], help="lidar backend"
+    )
     rollout.add_argument(
         "--agent",
         default="random",
         choices=["random", "pole-blind", "scripted-oracle"],
         help="a reference agent (lidar_nav_envs.agents)",
     )
-    rollout.add_argument("--episodes", type=int, default=20)
-    rollout.add_argument("--seed", type=int, default=0)
-    rollout.add_argument("--output", default="outputs/rollout.gif")
+    rollout.add_argument("--episodes", type=POSITIVE, default=20, help="episodes to play")
+    rollout.add_argument(
+        "--seed", type=NON_NEGATIVE, default=0, help="episode i is reset with seed + i"
+    )
+    rollout.add_argument(
+        "--output", default="outputs/rollout.gif", help="the GIF of the first episode"
+    )
     rollout.set_defaults(run=_rollout)
 
+
+def _add_collect(commands) -> None:
     collect = commands.add_parser(
         "collect", help="record a scan dataset by random driving (resumable, parallel)"
     )
-    collect.add_argument("--preset", default="simple", choices=["simple", "cluttered"])
+    collect.add_argument(
+        "--preset", default="simple", choices=["simple", "cluttered"], help="room generator"
+    )
     collect.add_argument("--out", required=True, help="dataset folder (created or resumed)")
-    collect.add_argument("--rooms", type=int)
-    collect.add_argument("--trajectories", type=int, help="trajectories per room")
-    collect.add_argument("--max-steps", type=int, help="scans per trajectory at most")
-    collect.add_argument("--seed", type=int)
-    collect.add_argument("--backend", choices=["analytic", "pybullet"])
-    collect.add_argument("--workers", type=int, default=1)
+    collect.add_argument("--rooms", type=POSITIVE, help="rooms to generate (default: the preset's)")
+    collect.add_argument(
+        "--trajectories", type=POSITIVE, help="trajectories per room (default: the preset's)"
+    )
+    collect.add_argument(
+        "--max-steps", type=POSITIVE, help="scans per trajectory at most (default: the preset's)"
+    )
+    collect.add_argument(
+        "--seed", type=NON_NEGATIVE, help="seed of rooms, walks and splits (default: the preset's)"
+    )
+    collect.add_argument(
+        "--backend", choices=["analytic", "pybullet"], help="lidar backend (default: the preset's)"
+    )
+    collect.add_argument("--workers", type=POSITIVE, default=1, help="parallel processes")
     collect.set_defaults(run=_collect)
 
+
+def _add_models(commands) -> None:
     models = commands.add_parser("models", help="list the bundled encoders (Markdown table)")
+    models.add_argument(
+        "names",
+        nargs="*",
+        type=_bundled_name,
+        metavar="NAME",
+        help="only these bundled models (default: all)",
+    )
     models.set_defaults(run=_models)
 
+
+def _add_import_scans(commands) -> None:
     import_scans = commands.add_parser(
         "import-scans", help="store a real recording as a dataset (split by trajectory blocks)"
     )
@@ -392,89 +701,148 @@ def build_parser() -> argparse.ArgumentParser:
     import_scans.add_argument("--seed", type=int, default=0)
     import_scans.set_defaults(run=_import_scans)
 
-    train_vae = commands.add_parser("train-vae", help="train an image or raw-range VAE")
-    train_vae.add_argument("--model", default="image", choices=["image", "raw"])
-    train_vae.add_argument("--data", required=True, help="a folder made by lidar-nav collect")
-    train_vae.add_argument("--run-dir", required=True)
-    train_vae.add_argument("--latent", type=int, default=16)
-    train_vae.add_argument("--beta", type=float, default=1.0)
-    train_vae.add_argument("--epochs", type=int, default=10)
-    train_vae.add_argument("--max-images", type=int)
-    train_vae.add_argument("--batch-size", type=int, default=32)
-    train_vae.add_argument("--lr", type=float, default=1e-3)
-    train_vae.add_argument("--seed", type=int, default=0)
-    train_vae.add_argument("--precision", default="bf16", choices=["bf16", "fp32"])
-    train_vae.add_argument("--threads", type=int, help="torch threads (default: torch's choice)")
-    train_vae.add_argument("--resume", action="store_true", help="continue the run in --run-dir")
+
+def _add_train_vae(commands) -> None:
+    from lidar_nav_envs.vae_training import DEPRECATED_MODEL_KINDS, MODEL_KINDS
+
+    train_vae = commands.add_parser("train-vae", help="train an image or range VAE")
+    train_vae.add_argument(
+        "--model",
+        default="image",
+        type=_renamed("--model", DEPRECATED_MODEL_KINDS),
+        choices=MODEL_KINDS,
+        help="image: the occupancy-image VAE; range: the range VAE on the scan itself "
+        "('raw' is its deprecated old name)",
+    )
+    train_vae.add_argument(
+        "--data", required=True, type=_folder, help="a folder made by lidar-nav collect"
+    )
+    train_vae.add_argument(
+        "--run-dir", required=True, help="the run folder (new or empty, or the run to --resume)"
+    )
+    train_vae.add_argument("--latent", type=POSITIVE, default=16, help="latent size k")
+    train_vae.add_argument(
+        "--beta", type=NON_NEGATIVE_NUMBER, default=1.0, help="KL weight (1: a plain VAE)"
+    )
+    train_vae.add_argument(
+        "--epochs", type=POSITIVE, default=10, help="passes over the training split"
+    )
+    train_vae.add_argument(
+        "--max-images", type=POSITIVE, help="stop after this many images (default: all epochs)"
+    )
+    train_vae.add_argument("--batch-size", type=POSITIVE, default=32, help="images per step")
+    train_vae.add_argument("--lr", type=POSITIVE_NUMBER, default=1e-3, help="Adam's step size")
+    train_vae.add_argument(
+        "--seed", type=NON_NEGATIVE, default=0, help="initialisation, data order, latent noise"
+    )
+    train_vae.add_argument(
+        "--precision",
+        default="bf16",
+        choices=["bf16", "fp32"],
+        help="bf16 autocast (fast on CPUs with AMX) or fp32",
+    )
+    train_vae.add_argument(
+        "--threads", type=POSITIVE, help="torch threads (default: torch's choice)"
+    )
+    train_vae.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the run in --run-dir (default: start a new run)",
+    )
     train_vae.add_argument(
         "--init-from",
-        help="start from these weights: a bundled model name or a run folder (fine-tuning)",
+        help="start from these weights: a bundled model name or a run folder (fine-tuning; "
+        "default: a fresh initialisation)",
     )
     train_vae.add_argument(
         "--snapshot-every",
-        type=int,
-        help="keep the weights every this many images in <run-dir>/snapshots/",
+        type=POSITIVE,
+        help="keep the weights every this many images in <run-dir>/snapshots/ (default: none)",
     )
     train_vae.add_argument(
-        "--no-fast-cpu", action="store_true", help="no jemalloc restart and no huge pages"
+        "--no-fast-cpu",
+        action="store_true",
+        help="no jemalloc restart and no huge pages (default: both where available)",
     )
     train_vae.set_defaults(run=_train_vae)
 
+
+def _add_train(commands) -> None:
+    from lidar_nav_envs.rl import DEPRECATED_OBSERVATIONS, OBSERVATIONS
+
     train = commands.add_parser("train", help="train a TD3 agent (the paper's RL setup)")
-    train.add_argument("--env", default="SimpleRoom-v0")
+    _add_agent_arguments(train)
     train.add_argument(
-        "--obs", default="latent", choices=["latent", "raw", "image", "oracle", "ranges"]
+        "--obs",
+        default="latent",
+        type=_renamed("--obs", DEPRECATED_OBSERVATIONS),
+        choices=OBSERVATIONS,
+        help="latent: a frozen encoder's latent (--encoder); range-encoder / image-encoder: an "
+        "untrained range / image VAE encoder trained end to end (the paper's no-pretraining "
+        "agent); ranges: normalised ranges; oracle: privileged state ('raw' and 'image' are "
+        "deprecated old names)",
     )
     train.add_argument(
         "--encoder",
+        type=_encoder,
         default="image-vae-simple-k16",
-        help="bundled model name or module:attribute (with --obs latent)",
+        help="with --obs latent: a bundled model name (lidar-nav models) or "
+        "package.module:attribute",
     )
-    train.add_argument("--steps", type=int, default=30_000, help="environment steps")
     train.add_argument(
-        "--epoch-steps", type=int, default=2_000, help="environment steps between evaluations"
+        "--seed", type=NON_NEGATIVE, default=0, help="the agent's and the training envs' seed"
     )
-    train.add_argument("--eval-episodes", type=int, default=20)
-    train.add_argument("--envs", type=int, default=4, help="vector envs")
-    train.add_argument("--seed", type=int, default=0)
-    train.add_argument("--backend", default="analytic", choices=["analytic", "pybullet"])
     train.add_argument(
-        "--goal",
+        "--backend", default="analytic", choices=["analytic", "pybullet"], help="lidar backend"
+    )
+    train.add_argument("--threads", type=POSITIVE, default=1, help="torch threads")
+    train.add_argument(
+        "--run-dir",
+        help="the run folder (default: runs/td3-<room>-<obs>-s<seed>); a folder holding this "
+        "very run is resumed",
+    )
+    train.add_argument(
+        "--resume",
         action="store_true",
-        help="observe the pole's position (robot frame) beside the latent/scan",
+        help="continue the run in --run-dir (default: only when it holds this very run)",
     )
-    train.add_argument("--threads", type=int, default=1, help="torch threads")
-    train.add_argument("--run-dir")
-    train.add_argument("--resume", action="store_true")
     train.set_defaults(run=_train)
 
+
+def _add_experiment(commands) -> None:
     experiment = commands.add_parser(
         "experiment", help="the paper's RL experiment: setups x seeds, curves and summary"
     )
-    experiment.add_argument("--out", default="runs/experiment")
-    experiment.add_argument("--env", default="SimpleRoom-v0")
-    experiment.add_argument("--setups", help="comma-separated subset of the paper's setups")
-    experiment.add_argument("--seeds", type=int, default=3)
-    experiment.add_argument("--steps", type=int, default=30_000)
-    experiment.add_argument("--epoch-steps", type=int, default=2_000)
-    experiment.add_argument("--eval-episodes", type=int, default=20)
-    experiment.add_argument("--envs", type=int, default=4)
-    experiment.add_argument("--workers", type=int, default=2)
-    experiment.add_argument("--ray-address", help="run the seeds as tasks on this Ray cluster")
     experiment.add_argument(
-        "--goal",
-        action="store_true",
-        help="every setup also observes the pole position (relative, metres) beside its input",
+        "--out", default="runs/experiment", help="the experiment folder (created or resumed)"
+    )
+    _add_agent_arguments(experiment)
+    experiment.add_argument(
+        "--setups",
+        type=_setup_names,
+        help="comma-separated subset of the paper's setups (default: all of no-pretraining, "
+        "range-vae, image-vae, image-beta-vae, oracle-observation)",
+    )
+    experiment.add_argument("--seeds", type=POSITIVE, default=3, help="seeds 0..N-1 per setup")
+    experiment.add_argument(
+        "--workers", type=POSITIVE, default=2, help="runs trained at the same time"
+    )
+    experiment.add_argument(
+        "--ray-address",
+        help="run the seeds as tasks on this Ray cluster (default: local worker processes)",
     )
     experiment.add_argument(
         "--setup-steps",
+        type=_setup_steps,
         action="append",
         default=[],
         metavar="SETUP=STEPS",
-        help="another budget for one setup (repeatable)",
+        help="another budget for one setup (repeatable; default: --steps for every setup)",
     )
     experiment.set_defaults(run=_experiment)
 
+
+def _add_bench_encoders(commands) -> None:
     bench = commands.add_parser(
         "bench-encoders",
         help="benchmark encoders on a dataset: FP/FN/MSE, Welch tests, linear probes, RL",
@@ -490,27 +858,102 @@ def build_parser() -> argparse.ArgumentParser:
         help="comma-separated bundled model names and/or package.module:attribute",
     )
     bench.add_argument("--out", required=True, help="folder for results.md/csv/json and figures")
-    bench.add_argument("--max-scans", type=int, help="at most this many scans per split")
-    bench.add_argument("--rl-results", help="an RL experiment folder (lidar-nav experiment)")
-    bench.add_argument("--seed", type=int, default=0)
-    bench.add_argument("--batch-size", type=int, default=64, help="scans per model call")
-    bench.add_argument("--threads", type=int, help="torch threads (default: torch's choice)")
+    bench.add_argument(
+        "--max-scans", type=POSITIVE, help="at most this many scans per split (default: all)"
+    )
+    bench.add_argument(
+        "--rl-results",
+        type=_folder,
+        help="an RL experiment folder (lidar-nav experiment) for the RL column (default: none)",
+    )
+    bench.add_argument(
+        "--seed", type=NON_NEGATIVE, default=0, help="seed of samples, subsets and figures"
+    )
+    bench.add_argument("--batch-size", type=POSITIVE, default=64, help="scans per model call")
+    bench.add_argument("--threads", type=POSITIVE, help="torch threads (default: torch's choice)")
     bench.set_defaults(run=_bench_encoders)
 
+
+def _add_export_vae(commands) -> None:
     export = commands.add_parser("export-vae", help="write a run as a bundled model")
-    export.add_argument("--run-dir", required=True)
-    export.add_argument("--name", required=True)
-    export.add_argument("--out", default="pretrained")
-    export.add_argument("--notes", default="")
+    export.add_argument(
+        "--run-dir", required=True, type=_folder, help="a run folder of lidar-nav train-vae"
+    )
+    export.add_argument(
+        "--name", required=True, type=_model_name, help="the model's name, e.g. my-vae-k16"
+    )
+    export.add_argument(
+        "--out", default="pretrained", help="folder for <name>.safetensors and <name>.json"
+    )
+    export.add_argument("--notes", default="", help="free text kept in the sidecar")
     export.set_defaults(run=_export_vae)
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("lidar-nav-envs")
+    except PackageNotFoundError:
+        return "unknown (not installed)"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``lidar-nav`` parser: one subcommand per job, each described with an example."""
+    parser = _Parser(
+        prog=PROGRAM,
+        description=textwrap.fill(DESCRIPTION, width=88),
+        epilog=EPILOG,
+        formatter_class=_HelpFormatter,
+    )
+    parser.add_argument(
+        "--version", action="version", version=f"%(prog)s {_version()}", help="show the version"
+    )
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    _add_rollout(commands)
+    _add_collect(commands)
+    _add_models(commands)
+    _add_import_scans(commands)
+    _add_train_vae(commands)
+    _add_train(commands)
+    _add_experiment(commands)
+    _add_bench_encoders(commands)
+    _add_export_vae(commands)
+    _describe(commands)
     return parser
 
 
+def _describe(commands) -> None:
+    """Give every subcommand its description, example and help layout (from :data:`COMMANDS`)."""
+    for name, command in commands.choices.items():
+        description, example = COMMANDS[name]
+        command.description = textwrap.fill(description, width=88)
+        command.epilog = f"example:\n  {example}"
+        command.formatter_class = _HelpFormatter
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run ``lidar-nav`` with ``argv`` (default: the process's arguments); the exit code."""
     argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(argv)
-    args.command_line = "lidar-nav " + shlex.join(argv)  # recorded by commands that report
-    return int(args.run(args))
+    args.argv = argv  # a command that restarts itself restarts with these
+    args.command_line = f"{PROGRAM} " + shlex.join(_portable(argv))  # recorded by some commands
+    try:
+        return int(args.run(args))
+    except USER_ERRORS as error:
+        print(f"{PROGRAM} {args.command}: error: {_one_line(error)}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{PROGRAM} {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except Exception:
+        traceback.print_exc()
+        print(
+            f"{PROGRAM} {args.command}: this is a bug in lidar-nav-envs, not a problem with "
+            "your input; please report it with the command line and the traceback above",
+            file=sys.stderr,
+        )
+        return 1
 
 
 if __name__ == "__main__":

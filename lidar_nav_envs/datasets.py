@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from lidar_nav_envs import seeds
 from lidar_nav_envs._validation import check_integer, check_number
 from lidar_nav_envs.io import atomic_write, write_json
 
@@ -110,7 +111,7 @@ class CollectionConfig:
         A split with a non-zero fraction gets at least one room (where there are enough rooms),
         so small datasets still have validation and test rooms.
         """
-        order = np.random.default_rng([self.seed, 0xD5]).permutation(self.rooms)
+        order = np.random.default_rng([self.seed, seeds.SPLIT_ROOMS]).permutation(self.rooms)
         _, val_fraction, test_fraction = self.split_fractions
         n_val = round(val_fraction * self.rooms)
         n_test = round(test_fraction * self.rooms)
@@ -139,7 +140,7 @@ def preset(name: str, **overrides: Any) -> CollectionConfig:
 
 
 def _room_rng_seed(config: CollectionConfig, room: int) -> list[int]:
-    return [config.seed, 0xC011EC7, room]
+    return [config.seed, seeds.COLLECTION_ROOMS, room]
 
 
 def collect_room(config: CollectionConfig, room: int) -> dict[str, np.ndarray]:

@@ -9,6 +9,10 @@ Outputs in ``<out>``: ``curves.csv`` (setup, seed, epoch, steps, reward, success
 (mean reward per epoch with the min-max band across seeds, as the paper's figure, and the
 reference agents' levels), ``summary.md`` / ``summary.json`` (per setup: epochs until solved,
 final reward, forgetting drops after first solving), ``experiment.json`` (what was run).
+
+Setup names: ``raw-vae`` is the old name of ``range-vae`` (deprecated, :data:`DEPRECATED_SETUPS`);
+an experiment folder made under the old name keeps its run folders (``<out>/raw-vae/seed-<k>``),
+which resume as the renamed setup's.
 """
 
 from __future__ import annotations
@@ -25,20 +29,42 @@ from typing import Any
 
 import numpy as np
 
-from lidar_nav_envs.io import write_csv_rows, write_figure, write_json, write_text
+from lidar_nav_envs import plotting
+from lidar_nav_envs._validation import renamed
+from lidar_nav_envs.io import write_csv_rows, write_json, write_text
+from lidar_nav_envs.progress import progress_bar
 from lidar_nav_envs.rl import AgentConfig
 
 SOLVED_SUCCESS = 0.9
 """An epoch counts as solved when the evaluation success rate reaches this."""
 
 PAPER_SETUPS: dict[str, dict[str, Any]] = {
-    "no-pretraining": {"observation": "raw", "encoder": None},
-    "raw-vae": {"observation": "latent", "encoder": "raw-vae-simple-k16"},
+    "no-pretraining": {"observation": "range-encoder", "encoder": None},
+    "range-vae": {"observation": "latent", "encoder": "range-vae-simple-k16"},
     "image-vae": {"observation": "latent", "encoder": "image-vae-simple-k16"},
     "image-beta-vae": {"observation": "latent", "encoder": "image-vae-simple-k16-beta3"},
     "oracle-observation": {"observation": "oracle", "encoder": None},
 }
 """The paper's four setups plus the privileged-state ceiling."""
+
+DEPRECATED_SETUPS: dict[str, str] = {"raw-vae": "range-vae"}
+"""Old setup names -> their current names."""
+
+
+def setup_name(name: str) -> str:
+    """The current name of a setup: ``name``, or its successor with a ``DeprecationWarning``."""
+    if name in DEPRECATED_SETUPS:
+        return renamed("the setup", name, DEPRECATED_SETUPS[name])
+    return name
+
+
+def setup_folder(out: Path, setup: str) -> Path:
+    """Where a setup's seeds live: ``<out>/<setup>``, or the folder of its old name where an
+    experiment made under that name has one (and the new name has none)."""
+    for old, new in DEPRECATED_SETUPS.items():
+        if new == setup and (out / old).is_dir() and not (out / new).exists():
+            return out / old
+    return out / setup
 
 
 @dataclass(frozen=True)
@@ -76,7 +102,8 @@ def plan(
     for name, overrides in setups.items():
         for seed in seeds:
             config = replace(base, seed=int(seed), **overrides)
-            tasks.append(Task(name, int(seed), config, str(out / name / f"seed-{seed}")))
+            folder = setup_folder(out, name)
+            tasks.append(Task(name, int(seed), config, str(folder / f"seed-{seed}")))
     return tasks
 
 
@@ -252,14 +279,9 @@ def _summary_markdown(
 
 
 def _plot(rows, setups, references, path: Path, title: str) -> None:
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
+    if not plotting.plotting_available():
         return
-    figure, axis = plt.subplots(figsize=(7.0, 4.2), dpi=120)
+    figure, axis = plotting.new_figure(figsize=(7.0, 4.2), dpi=120)
     for setup in setups:
         mine = [r for r in rows if r["setup"] == setup]
         if not mine:
@@ -294,7 +316,7 @@ def _plot(rows, setups, references, path: Path, title: str) -> None:
     axis.legend(fontsize=7, loc="lower right")
     axis.grid(alpha=0.3)
     figure.tight_layout()
-    write_figure(path, figure)
+    plotting.save_figure(path, figure)
 
 
 def run_experiment(
@@ -322,14 +344,7 @@ def run_experiment(
             "ray_address": ray_address,
         },
     )
-    bar = None
-    if progress:
-        try:
-            from tqdm.auto import tqdm
-
-            bar = tqdm(total=len(tasks), desc="experiment runs", unit="run")
-        except ImportError:
-            bar = None
+    bar = progress_bar(len(tasks), description="experiment runs", unit="run") if progress else None
 
     def on_done(result: dict[str, Any]) -> None:
         report(tasks, out)

@@ -3,14 +3,19 @@
 Setups (``observation=``):
 
 - ``"latent"``: a frozen encoder's posterior mean (a bundled name, ``module:attribute`` or an
-  object); all sub-envs are encoded in one batch per step (:class:`VecLatentObservation`).
-- ``"raw"``: the paper's "no pretrained autoencoder" agent: the scan goes into an *untrained*
-  encoder of the raw-range VAE's architecture, trained end to end by TD3 as the policy's
-  features extractor.
-- ``"image"``: the same with the image VAE's encoder on the occupancy image (slow on a CPU).
+  object); all sub-envs are encoded in one batch per step
+  (:class:`lidar_nav_envs.sb3_adapters.VecLatentObservation`).
+- ``"range-encoder"``: the paper's "no pretrained autoencoder" agent: the scan goes into an
+  *untrained* encoder of the range VAE's architecture, trained end to end by TD3 as the
+  policy's features extractor.
+- ``"image-encoder"``: the same with the image VAE's encoder on the occupancy image (slow on a
+  CPU).
+- ``"ranges"``: normalised ranges straight into the MLP.
 - ``"oracle"``: privileged state (:class:`~lidar_nav_envs.wrappers.OracleObservation`), the
   ceiling for any encoder at the same budget.
-- ``"ranges"``: normalised ranges straight into the MLP.
+
+``"raw"`` and ``"image"`` are the old names of ``"range-encoder"`` and ``"image-encoder"``
+(deprecated: :data:`DEPRECATED_OBSERVATIONS`); run folders recorded with them still resume.
 
 Actor and critic are two dense layers of 128 units (the paper). An *epoch* is
 ``epoch_steps`` environment steps (default 2,000, summed over the vector envs); after every
@@ -30,25 +35,35 @@ import json
 import math
 import os
 import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
 
 import gymnasium as gym
 import numpy as np
 
-from lidar_nav_envs._validation import check_integer, check_number
+from lidar_nav_envs import plotting
+from lidar_nav_envs._validation import check_integer, check_number, renamed
 from lidar_nav_envs.agents import REFERENCE_AGENTS, evaluate, make_reference_agent, policy_agent
-from lidar_nav_envs.io import (
-    atomic_write,
-    read_csv_rows,
-    write_csv_rows,
-    write_figure,
-    write_json,
-)
+from lidar_nav_envs.io import atomic_write, read_csv_rows, write_csv_rows, write_json
+from lidar_nav_envs.progress import Bar, progress_bar
+from lidar_nav_envs.run_folder import RunFolderError, holds_run, open_run_folder
 
-Observation = Literal["latent", "raw", "image", "oracle", "ranges"]
-OBSERVATIONS: tuple[Observation, ...] = ("latent", "raw", "image", "oracle", "ranges")
+Observation = Literal["latent", "range-encoder", "image-encoder", "ranges", "oracle"]
+OBSERVATIONS: tuple[Observation, ...] = (
+    "latent",
+    "range-encoder",
+    "image-encoder",
+    "ranges",
+    "oracle",
+)
+DEPRECATED_OBSERVATIONS: dict[str, Observation] = {
+    "raw": "range-encoder",
+    "image": "image-encoder",
+}
+"""Old ``observation`` values -> their current names."""
+END_TO_END_ENCODERS: dict[str, str] = {"range-encoder": "ranges", "image-encoder": "image"}
+"""Observations whose untrained encoder TD3 trains end to end -> the input that encoder reads."""
 EVALUATION_COLUMNS = (
     "epoch",
     "steps",
@@ -73,8 +88,9 @@ class AgentConfig:
         goal_in_observation: add the target's position in the robot frame (the env option of
             the same name) beside the scan, image or latent; ignored with ``"oracle"`` (which
             holds it already).
-        latent_dim: features of the untrained encoder for ``"raw"`` and ``"image"`` (default
-            16); with ``"latent"`` it must equal the encoder's latent size where given.
+        latent_dim: features of the untrained encoder for ``"range-encoder"`` and
+            ``"image-encoder"`` (default 16); with ``"latent"`` it must equal the encoder's
+            latent size where given.
         total_steps: environment steps to train for.
         epoch_steps: environment steps between evaluations.
         eval_episodes, eval_seed: the evaluation episodes (episode ``i``: seed ``eval_seed + i``).
@@ -109,6 +125,10 @@ class AgentConfig:
 
     def __post_init__(self) -> None:
         name = type(self).__name__
+        if self.observation in DEPRECATED_OBSERVATIONS:
+            current = DEPRECATED_OBSERVATIONS[self.observation]
+            renamed(f"{name}.observation", self.observation, current, stacklevel=3)
+            object.__setattr__(self, "observation", current)
         if self.observation not in OBSERVATIONS:
             raise ValueError(
                 f"{name}.observation must be one of {OBSERVATIONS}, got {self.observation!r}"
@@ -145,8 +165,30 @@ class AgentConfig:
         object.__setattr__(self, "net_arch", tuple(int(u) for u in self.net_arch))
 
 
-class TrainingRunError(ValueError):
+class TrainingRunError(RunFolderError):
     """A run folder or argument does not fit the requested training (the message says how)."""
+
+
+def run_identity(record: dict[str, Any]) -> dict[str, Any]:
+    """A recorded :class:`AgentConfig` with old names read as the current ones (silently)."""
+    from lidar_nav_envs.pretrained import canonical_name
+
+    observation = record.get("observation")
+    return {
+        **record,
+        "observation": DEPRECATED_OBSERVATIONS.get(observation, observation),
+        "encoder": canonical_name(record.get("encoder")),
+    }
+
+
+def recorded_config(config: AgentConfig) -> dict[str, Any]:
+    """``config`` as its run folder's ``config.json`` records it."""
+    return json.loads(json.dumps(asdict(config)))
+
+
+def holds_this_run(config: AgentConfig, run_dir: str | os.PathLike) -> bool:
+    """Whether ``run_dir`` holds a run of exactly ``config`` (so it can be resumed)."""
+    return holds_run(run_dir, recorded_config(config), identity=run_identity)
 
 
 # -- environments -----------------------------------------------------------------------------
@@ -164,10 +206,10 @@ def _base_observation(config: AgentConfig) -> str:
     """The observation wrapper applied inside each env (``latent`` is batched outside)."""
     return {
         "latent": "scan",
-        "raw": "scan",
-        "image": "image",
-        "oracle": "oracle",
+        "range-encoder": "scan",
+        "image-encoder": "image",
         "ranges": "ranges",
+        "oracle": "oracle",
     }[config.observation]
 
 
@@ -200,122 +242,24 @@ def make_vec_env(config: AgentConfig, encoder: Any = None):
         config.env_id, n_envs=config.num_envs, seed=config.seed, env_kwargs=env_kwargs
     )
     if config.observation == "latent":
+        from lidar_nav_envs.sb3_adapters import VecLatentObservation
+
         venv = VecLatentObservation(
             venv, encoder=encoder or config.encoder, precision=config.encoder_precision
         )
     return venv
 
 
-def _vec_env_wrapper():
-    from stable_baselines3.common.vec_env import VecEnvWrapper
+def __getattr__(name: str) -> Any:
+    # The SB3 adapters import stable-baselines3 and torch: reached on first use, not on import.
+    if name in ("VecLatentObservation", "UntrainedEncoderExtractor"):
+        from lidar_nav_envs import sb3_adapters
 
-    return VecEnvWrapper
-
-
-class VecLatentObservation(_vec_env_wrapper()):
-    """An SB3 vector env of scans (or ``Dict(scan, goal)``) -> encoder latents, one batch per
-    step (terminal observations included).
-
-    Args:
-        venv: the SB3 vector env.
-        encoder: as :class:`~lidar_nav_envs.wrappers.LatentObservation`.
-        output: ``"mean"`` (default), ``"sample"`` or ``"mean_std"``.
-        precision: ``"fp32"`` or ``"bf16"`` for torch encoders.
-    """
-
-    def __init__(
-        self, venv, *, encoder: Any, output: str = "mean", precision: str = "fp32", seed: int = 0
-    ) -> None:
-        from gymnasium import spaces
-
-        from lidar_nav_envs.wrappers import LatentPipeline
-        from lidar_nav_envs.wrappers._scan import split_scan_space
-
-        _, others = split_scan_space(venv.observation_space, type(self).__name__)
-        self._is_dict = isinstance(venv.observation_space, spaces.Dict)
-        lidar = venv.get_attr("lidar")[0]
-        self.pipeline = LatentPipeline(encoder, lidar, output, precision)
-        space = (
-            spaces.Dict({"latent": self.pipeline.space, **others})
-            if self._is_dict
-            else self.pipeline.space
-        )
-        super().__init__(venv, observation_space=space)
-        self._rng = np.random.default_rng(seed)
-
-    def _encode(self, observations):
-        if not self._is_dict:
-            return self.pipeline(observations, self._rng)
-        out = {k: v for k, v in observations.items() if k != "scan"}
-        out["latent"] = self.pipeline(observations["scan"], self._rng)
-        return out
-
-    def reset(self):
-        return self._encode(self.venv.reset())
-
-    def step_wait(self):
-        observations, rewards, dones, infos = self.venv.step_wait()
-        finished = [i for i, info in enumerate(infos) if "terminal_observation" in info]
-        if finished:
-            terminal = [infos[i]["terminal_observation"] for i in finished]
-            if self._is_dict:
-                batch = {key: np.stack([t[key] for t in terminal]) for key in terminal[0]}
-                encoded = self._encode(batch)
-                for j, i in enumerate(finished):
-                    infos[i]["terminal_observation"] = {k: v[j] for k, v in encoded.items()}
-            else:
-                encoded = self._encode(np.stack(terminal))
-                for j, i in enumerate(finished):
-                    infos[i]["terminal_observation"] = encoded[j]
-        return self._encode(observations), rewards, dones, infos
+        return getattr(sb3_adapters, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 # -- policies ---------------------------------------------------------------------------------
-
-
-def _untrained_encoder_extractor():
-    import torch
-    from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
-
-    class UntrainedEncoderExtractor(BaseFeaturesExtractor):
-        """The posterior mean of an untrained VAE encoder, trained end to end by TD3."""
-
-        def __init__(
-            self,
-            observation_space,
-            kind: str,
-            latent_dim: int,
-            num_beams: int = 1080,
-            max_range: float = 10.0,
-        ) -> None:
-            # With goal_in_observation the space is Dict(scan | image, goal): the goal is
-            # appended to the encoder's output.
-            self.input_key = None
-            goal_dim = 0
-            if isinstance(observation_space, gym.spaces.Dict):
-                self.input_key = "image" if kind == "image" else "scan"
-                goal_dim = int(np.prod(observation_space["goal"].shape))
-            super().__init__(observation_space, features_dim=latent_dim + goal_dim)
-            from lidar_nav_envs.models import ImageVAE, RangeVAE
-
-            self.kind = kind
-            if kind == "raw":
-                self.vae = RangeVAE(latent_dim=latent_dim, num_beams=num_beams, max_range=max_range)
-            else:
-                self.vae = ImageVAE(latent_dim=latent_dim)
-            self.vae.decoder = torch.nn.Identity()  # only the encoder is used
-
-        def forward(self, observations):
-            goal = None
-            if self.input_key is not None:
-                goal = observations["goal"].flatten(1)
-                observations = observations[self.input_key]
-            if self.kind == "image":
-                observations = observations / 255.0  # uint8 image -> {0, 1}
-            mean, _ = self.vae.encode(observations)
-            return mean if goal is None else torch.cat([mean, goal.to(mean.dtype)], dim=1)
-
-    return UntrainedEncoderExtractor
 
 
 def build_agent(config: AgentConfig, venv, *, tensorboard_log: str | None = None):
@@ -325,12 +269,14 @@ def build_agent(config: AgentConfig, venv, *, tensorboard_log: str | None = None
 
     policy_kwargs: dict[str, Any] = {"net_arch": list(config.net_arch)}
     policy = "MlpPolicy"
-    if config.observation in ("raw", "image"):
+    if config.observation in END_TO_END_ENCODERS:
+        from lidar_nav_envs.sb3_adapters import UntrainedEncoderExtractor
+
         lidar = venv.get_attr("lidar")[0]
         policy_kwargs.update(
-            features_extractor_class=_untrained_encoder_extractor(),
+            features_extractor_class=UntrainedEncoderExtractor,
             features_extractor_kwargs={
-                "kind": config.observation,
+                "kind": END_TO_END_ENCODERS[config.observation],
                 "latent_dim": config.latent_dim or 16,
                 "num_beams": lidar.num_beams,
                 "max_range": lidar.max_range,
@@ -385,17 +331,15 @@ def reference_evaluations(config: AgentConfig) -> dict[str, dict[str, Any]]:
 def plot_learning_curve(
     run_dir: Path, rows: list[dict[str, Any]], references: dict[str, dict[str, Any]], title: str
 ) -> Path | None:
-    """``learning_curve.png``: success rate over steps, with the reference agents' levels."""
-    try:
-        import matplotlib
+    """``learning_curve.png``: success rate over steps, with the reference agents' levels.
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
+    Returns ``None`` (and draws nothing) without matplotlib.
+    """
+    if not plotting.plotting_available():
         return None
     steps = [int(r["steps"]) for r in rows]
     success = [float(r["success_rate"]) for r in rows]
-    figure, axis = plt.subplots(figsize=(6.4, 4.0), dpi=120)
+    figure, axis = plotting.new_figure(figsize=(6.4, 4.0), dpi=120)
     axis.plot(steps, success, marker="o", label="TD3 (deterministic policy)")
     styles = {"random": ":", "pole-blind": "--", "scripted-oracle": "-."}
     for name, ref in references.items():
@@ -412,9 +356,7 @@ def plot_learning_curve(
     axis.legend(loc="best", fontsize=8)
     axis.grid(alpha=0.3)
     figure.tight_layout()
-    path = run_dir / "learning_curve.png"
-    write_figure(path, figure)
-    return path
+    return plotting.save_figure(run_dir / "learning_curve.png", figure)
 
 
 @dataclass(frozen=True)
@@ -432,126 +374,175 @@ def train_agent(
     config: AgentConfig, run_dir: str | os.PathLike, *, resume: bool = False, progress: bool = True
 ) -> RunResult:
     """Train (or resume) a TD3 agent, evaluating after every epoch; returns the final figures."""
+    run_dir = open_run_folder(
+        run_dir,
+        recorded_config(config),
+        resume=resume,
+        identity=run_identity,
+        error=TrainingRunError,
+    )
+    encoder = _frozen_encoder(config)
+    venv = make_vec_env(config, encoder)
+    eval_env = make_env(replace(config, num_envs=1), encoder=encoder)
+    try:
+        references = _reference_levels(config, run_dir)
+        model = _load_or_build_agent(config, venv, run_dir, resume=resume)
+        session = _TrainingSession(
+            config=config,
+            run_dir=run_dir,
+            model=model,
+            eval_env=eval_env,
+            references=references,
+            rows=read_csv_rows(run_dir / "evaluations.csv") if resume else [],
+        )
+        session.run(resume=resume, progress=progress)
+    finally:
+        venv.close()
+        eval_env.close()
+    return session.result()
+
+
+def _frozen_encoder(config: AgentConfig) -> Any:
+    """The setup's frozen encoder (``"latent"``), checked against the setup; else ``None``."""
+    if config.observation != "latent":
+        return None
+    from lidar_nav_envs.encoders import resolve_encoder
+
+    encoder = resolve_encoder(config.encoder, precision=config.encoder_precision)
+    _check_encoder_fits(config, encoder)
+    return encoder
+
+
+def _reference_levels(config: AgentConfig, run_dir: Path) -> dict[str, dict[str, Any]]:
+    """The reference agents' evaluations, computed once per run folder (``references.json``)."""
+    path = run_dir / "references.json"
+    if path.exists():
+        return json.loads(path.read_text())
+    references = reference_evaluations(config)
+    write_json(path, references)
+    return references
+
+
+def _load_or_build_agent(config: AgentConfig, venv, run_dir: Path, *, resume: bool):
+    """The run's saved agent and replay buffer when resuming one, else a new agent; logging set."""
     from stable_baselines3 import TD3
-    from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.logger import configure
 
-    run_dir = Path(run_dir)
-    config_path = run_dir / "config.json"
-    recorded = json.loads(json.dumps(asdict(config)))
-    if resume:
-        if not config_path.exists():
-            raise TrainingRunError(f"nothing to resume in {run_dir}: no config.json")
-        if json.loads(config_path.read_text()) != recorded:
-            raise TrainingRunError(f"{run_dir} holds a run with another configuration")
-    elif run_dir.exists() and any(run_dir.iterdir()):
-        raise TrainingRunError(
-            f"{run_dir} is not empty: pass resume=True (--resume) to continue "
-            "that run, or choose a new folder"
-        )
-    run_dir.mkdir(parents=True, exist_ok=True)
-    write_json(config_path, recorded)
-
-    encoder = None
-    if config.observation == "latent":
-        from lidar_nav_envs.encoders import resolve_encoder
-
-        encoder = resolve_encoder(config.encoder, precision=config.encoder_precision)
-        _check_encoder_fits(config, encoder)
-    venv = make_vec_env(config, encoder)
-    eval_config = replace(config, num_envs=1)
-    eval_env = make_env(eval_config, encoder=encoder)
-    references_path = run_dir / "references.json"
-    if references_path.exists():
-        references = json.loads(references_path.read_text())
-    else:
-        references = reference_evaluations(config)
-        write_json(references_path, references)
-
-    tensorboard = _tensorboard_available()
-    model_path = run_dir / "model.zip"
-    buffer_path = run_dir / "replay_buffer.pkl"
+    model_path, buffer_path = run_dir / "model.zip", run_dir / "replay_buffer.pkl"
     if resume and model_path.exists():
         model = TD3.load(model_path, env=venv)
         if buffer_path.exists():
             model.load_replay_buffer(buffer_path)
     else:
         model = build_agent(config, venv)
-    model.set_logger(
-        configure(str(run_dir / "logs"), ["csv", "tensorboard"] if tensorboard else ["csv"])
-    )
-    rows = read_csv_rows(run_dir / "evaluations.csv") if resume else []
-    done = int(model.num_timesteps)
-    evaluation_path = run_dir / "evaluations.csv"
-    bar = _bar(config.total_steps, done) if progress else None
-    title = (
+    outputs = ["csv", "tensorboard"] if _tensorboard_available() else ["csv"]
+    model.set_logger(configure(str(run_dir / "logs"), outputs))
+    return model
+
+
+def _curve_title(config: AgentConfig) -> str:
+    """The learning curve's title: env, observation, encoder, goal."""
+    return (
         f"{config.env_id}, {config.observation}"
         + (f" ({config.encoder})" if config.observation == "latent" else "")
         + (" + goal" if config.goal_in_observation and config.observation != "oracle" else "")
     )
-    started = [time.perf_counter(), done]
 
-    def evaluate_now() -> None:
+
+@dataclass
+class _TrainingSession:
+    """One session of a run: learn, evaluate at every epoch end, save, plot (mutable state)."""
+
+    config: AgentConfig
+    run_dir: Path
+    model: Any
+    eval_env: gym.Env
+    references: dict[str, dict[str, Any]]
+    rows: list[dict[str, Any]]
+    bar: Bar | None = None
+    started_at: float = field(default_factory=time.perf_counter)
+    started_steps: int = 0
+
+    def run(self, *, resume: bool, progress: bool) -> None:
+        """Learn up to the budget, then evaluate the last steps if no epoch end covered them."""
+        from lidar_nav_envs.sb3_adapters import StepCallback
+
+        self.started_steps = int(self.model.num_timesteps)
+        self.started_at = time.perf_counter()
+        if progress:
+            self.bar = progress_bar(
+                self.config.total_steps,
+                initial=self.started_steps,
+                description="train TD3",
+                unit="step",
+            )
+        try:
+            remaining = self.config.total_steps - self.started_steps
+            if remaining > 0:
+                self.model.learn(
+                    remaining,
+                    callback=StepCallback(self.on_step),
+                    reset_num_timesteps=not resume,
+                    progress_bar=False,
+                )
+            if not self.rows or int(self.rows[-1]["steps"]) < self.model.num_timesteps:
+                self.evaluate()
+        finally:
+            if self.bar is not None:
+                self.bar.close()
+
+    def on_step(self, steps: int) -> bool:
+        """After every vector step: advance the bar; evaluate when an epoch has ended."""
+        if self.bar is not None:
+            self.bar.update(steps - self.bar.n)
+        if steps // self.config.epoch_steps > len(self.rows):
+            self.evaluate()
+        return True
+
+    def steps_per_second(self) -> float:
+        elapsed = time.perf_counter() - self.started_at
+        return (self.model.num_timesteps - self.started_steps) / max(elapsed, 1e-9)
+
+    def evaluate(self) -> None:
+        """Play the evaluation episodes, log them, save the agent and buffer, redraw the curve."""
+        config, model = self.config, self.model
         ev = evaluate(
-            policy_agent(model), eval_env, episodes=config.eval_episodes, seed=config.eval_seed
+            policy_agent(model), self.eval_env, episodes=config.eval_episodes, seed=config.eval_seed
         )
-        elapsed = time.perf_counter() - started[0]
-        rate = (model.num_timesteps - started[1]) / max(elapsed, 1e-9)
-        rows.append(
+        self.rows.append(
             {
-                "epoch": len(rows) + 1,
+                "epoch": len(self.rows) + 1,
                 "steps": int(model.num_timesteps),
                 "mean_reward": f"{ev.mean_reward:.4f}",
                 "success_rate": f"{ev.success_rate:.4f}",
                 "collision_rate": f"{ev.collision_rate:.4f}",
-                "wall_seconds": f"{elapsed:.1f}",
-                "steps_per_second": f"{rate:.1f}",
+                "wall_seconds": f"{time.perf_counter() - self.started_at:.1f}",
+                "steps_per_second": f"{self.steps_per_second():.1f}",
             }
         )
         model.logger.record("eval/mean_reward", ev.mean_reward)
         model.logger.record("eval/success_rate", ev.success_rate)
         model.logger.dump(model.num_timesteps)
-        write_csv_rows(evaluation_path, rows, EVALUATION_COLUMNS)
-        with atomic_write(model_path) as handle:  # a kill mid-save keeps the last one
+        write_csv_rows(self.run_dir / "evaluations.csv", self.rows, EVALUATION_COLUMNS)
+        with atomic_write(self.run_dir / "model.zip") as handle:  # a kill mid-save keeps the last
             model.save(handle)
-        with atomic_write(buffer_path) as handle:
+        with atomic_write(self.run_dir / "replay_buffer.pkl") as handle:
             model.save_replay_buffer(handle)
-        plot_learning_curve(run_dir, rows, references, title)
-        if bar is not None:
-            bar.set_postfix(success=f"{ev.success_rate:.2f}", reward=f"{ev.mean_reward:+.2f}")
+        plot_learning_curve(self.run_dir, self.rows, self.references, _curve_title(config))
+        if self.bar is not None:
+            self.bar.set_postfix(success=f"{ev.success_rate:.2f}", reward=f"{ev.mean_reward:+.2f}")
 
-    class EpochEnd(BaseCallback):
-        def _on_step(self) -> bool:
-            steps = self.model.num_timesteps
-            if bar is not None:
-                bar.update(steps - bar.n)
-            if steps // config.epoch_steps > len(rows):
-                evaluate_now()
-            return True
-
-    try:
-        remaining = config.total_steps - done
-        if remaining > 0:
-            model.learn(
-                remaining, callback=EpochEnd(), reset_num_timesteps=not resume, progress_bar=False
-            )
-        if not rows or int(rows[-1]["steps"]) < model.num_timesteps:
-            evaluate_now()
-    finally:
-        if bar is not None:
-            bar.close()
-        venv.close()
-        eval_env.close()
-    elapsed = time.perf_counter() - started[0]
-    return RunResult(
-        run_dir=run_dir,
-        steps=int(model.num_timesteps),
-        final_success_rate=float(rows[-1]["success_rate"]),
-        final_mean_reward=float(rows[-1]["mean_reward"]),
-        best_success_rate=max(float(r["success_rate"]) for r in rows),
-        references=references,
-        steps_per_second=(model.num_timesteps - started[1]) / max(elapsed, 1e-9),
-    )
+    def result(self) -> RunResult:
+        rows = self.rows
+        return RunResult(
+            run_dir=self.run_dir,
+            steps=int(self.model.num_timesteps),
+            final_success_rate=float(rows[-1]["success_rate"]),
+            final_mean_reward=float(rows[-1]["mean_reward"]),
+            best_success_rate=max(float(r["success_rate"]) for r in rows),
+            references=self.references,
+            steps_per_second=self.steps_per_second(),
+        )
 
 
 def _check_encoder_fits(config: AgentConfig, encoder: Any) -> None:
@@ -576,14 +567,6 @@ def _tensorboard_available() -> bool:
     except ImportError:
         return False
     return True
-
-
-def _bar(total: int, initial: int):
-    try:
-        from tqdm.auto import tqdm
-    except ImportError:
-        return None
-    return tqdm(total=total, initial=initial, desc="train TD3", unit="step", dynamic_ncols=True)
 
 
 def summarize(result: RunResult) -> str:

@@ -30,6 +30,10 @@ BENCHMARK_SUBSET = 0x5CA9
 BENCHMARK_FIGURES = 0xF16
 """``[seed, BENCHMARK_FIGURES]``: the test scans shown in the benchmark's figures."""
 
+LATENT_SAMPLES = 0x1A7E
+"""``[seed, LATENT_SAMPLES]``: latent samples (``output="sample"``) of a batched latent wrapper,
+seeded by its ``reset(seed=...)``."""
+
 
 def stream(seed: int, name: int, *parts: int) -> np.random.Generator:
     """The generator of stream ``name`` (one of this module's constants) for ``seed``."""
@@ -41,6 +45,7 @@ __all__ = [
     "BENCHMARK_SAMPLES",
     "BENCHMARK_SUBSET",
     "COLLECTION_ROOMS",
+    "LATENT_SAMPLES",
     "SPLIT_ROOMS",
     "VALIDATION_SUBSET",
     "stream",

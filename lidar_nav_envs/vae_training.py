@@ -28,19 +28,23 @@ import json
 import math
 import os
 import time
-from collections.abc import Callable
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
 
-from lidar_nav_envs._validation import check_integer, check_number
+from lidar_nav_envs import seeds
+from lidar_nav_envs._validation import check_integer, check_number, renamed
 from lidar_nav_envs.datasets import ScanDataset, load_split, read_manifest
 from lidar_nav_envs.io import atomic_write, read_csv_rows, write_csv_rows, write_json
+from lidar_nav_envs.progress import Bar, BarFactory
+from lidar_nav_envs.run_folder import RunFolderError, open_run_folder
 
-ModelKind = Literal["image", "raw"]
-MODEL_KINDS: tuple[ModelKind, ...] = ("image", "raw")
+ModelKind = Literal["image", "range"]
+MODEL_KINDS: tuple[ModelKind, ...] = ("image", "range")
+DEPRECATED_MODEL_KINDS: dict[str, ModelKind] = {"raw": "range"}
+"""Old ``model`` values -> their current names (run folders recorded with them still load)."""
 PRECISIONS = ("fp32", "bf16")
 LOG_COLUMNS = (
     "epoch",
@@ -67,7 +71,8 @@ class TrainingConfig:
     """A VAE training run.
 
     Attributes:
-        model: ``"image"`` (the paper's occupancy-image VAE) or ``"raw"`` (the raw-range VAE).
+        model: ``"image"`` (the paper's occupancy-image VAE) or ``"range"`` (the range VAE;
+            ``"raw"`` is its deprecated old name).
         latent_dim: ``k`` (the paper: 16 for simple and real rooms, 32 for cluttered ones).
         beta: KL weight of the ELBO (1 = plain VAE; the paper's beta-VAE used 3).
         epochs: passes over the training split.
@@ -105,6 +110,11 @@ class TrainingConfig:
 
     def __post_init__(self) -> None:
         name = type(self).__name__
+        if self.model in DEPRECATED_MODEL_KINDS:
+            current = DEPRECATED_MODEL_KINDS[self.model]
+            object.__setattr__(
+                self, "model", renamed(f"{name}.model", self.model, current, stacklevel=3)
+            )
         if self.model not in MODEL_KINDS:
             raise ValueError(f"{name}.model must be one of {MODEL_KINDS}, got {self.model!r}")
         if self.precision not in PRECISIONS:
@@ -148,8 +158,33 @@ class TrainingResult:
     images_per_second: float
 
 
-class RunError(ValueError):
+class RunError(RunFolderError):
     """A run folder does not match the requested training (the message says how)."""
+
+
+def _upgraded_training(training: dict[str, Any]) -> dict[str, Any]:
+    """A recorded :class:`TrainingConfig` with old names read as the current ones (silently)."""
+    model = training.get("model")
+    return {**training, "model": DEPRECATED_MODEL_KINDS.get(model, model)}
+
+
+def _run_identity(record: dict[str, Any]) -> dict[str, Any]:
+    """What must match to resume a run: the configuration (budget aside) and the collection."""
+    return {**_upgraded_training(record["training"]), "dataset": record["dataset"]["collection"]}
+
+
+def _run_record(config: TrainingConfig, dataset: str | os.PathLike, manifest: dict) -> dict:
+    """A run's ``config.json``: the configuration and the dataset it trains on."""
+    return {
+        "training": asdict(config),
+        "dataset": {
+            "folder": str(Path(dataset).resolve()),
+            "collection": manifest["collection"],
+            "num_scans": manifest.get("num_scans"),
+            "lidar": manifest["lidar"],
+            "splits": {k: len(v) for k, v in manifest["splits"].items()},
+        },
+    }
 
 
 def build_for(config: TrainingConfig, lidar: dict[str, Any]):
@@ -181,7 +216,7 @@ class _Inputs:
     def __call__(self, ranges: np.ndarray):
         import torch
 
-        if self.kind == "raw":
+        if self.kind == "range":
             return torch.from_numpy(np.ascontiguousarray(ranges, dtype=np.float32))
         size = self.image_config.size
         images = np.zeros((len(ranges), size, size), dtype=np.bool_)
@@ -257,7 +292,7 @@ def _load_initial_weights(model, init_from: str) -> None:
     if Path(init_from).is_dir():
         source, _, _ = trained_model(init_from)
         label = f"the run in {init_from}"
-    elif init_from in pretrained.list_models():
+    elif pretrained.canonical_name(init_from) in pretrained.list_models():
         source = pretrained.load(init_from)
         label = f"the bundled model {init_from!r}"
     else:
@@ -342,7 +377,7 @@ def train_vae(
     run_dir: str | os.PathLike,
     *,
     resume: bool = False,
-    progress: Callable[[int, int], Any] | None = None,
+    progress: BarFactory | None = None,
 ) -> TrainingResult:
     """Train (or, with ``resume``, continue training) a VAE; returns the run's figures.
 
@@ -351,170 +386,256 @@ def train_vae(
         dataset: a folder made by :func:`lidar_nav_envs.datasets.collect` (train and validation
             splits are used).
         run_dir: where the run lives; must be new or empty unless ``resume``.
-        resume: continue the run in ``run_dir`` from its checkpoint (same config and dataset).
+        resume: continue the run in ``run_dir`` from its checkpoint (same config and dataset;
+            only the budget, :data:`BUDGET_FIELDS`, may change).
         progress: ``progress(total_batches, done_batches)`` returns an object with
-            ``update(n)``, ``set_postfix(**values)`` and ``close()`` (e.g. a tqdm bar).
+            ``update(n)``, ``set_postfix(**values)`` and ``close()`` (e.g.
+            :func:`lidar_nav_envs.progress.bar_factory`).
     """
     import torch
 
-    from lidar_nav_envs.models import negative_elbo
-
-    run_dir = Path(run_dir)
     manifest = read_manifest(dataset)
-    record = {
-        "training": asdict(config),
-        "dataset": {
-            "folder": str(Path(dataset).resolve()),
-            "collection": manifest["collection"],
-            "num_scans": manifest.get("num_scans"),
-            "lidar": manifest["lidar"],
-            "splits": {k: len(v) for k, v in manifest["splits"].items()},
-        },
-    }
-    checkpoint_path = run_dir / "checkpoint.pt"
-    config_path = run_dir / "config.json"
-    if resume:
-        if not config_path.exists():
-            raise RunError(f"nothing to resume in {run_dir}: no config.json")
-        recorded = json.loads(config_path.read_text())
-        wanted = json.loads(json.dumps(record["training"]))
-        fixed = {k: v for k, v in wanted.items() if k not in BUDGET_FIELDS}
-        was = {k: v for k, v in recorded["training"].items() if k not in BUDGET_FIELDS}
-        if fixed != was or recorded["dataset"]["collection"] != record["dataset"]["collection"]:
-            raise RunError(
-                f"{run_dir} holds a run with another configuration or dataset (only the budget, "
-                f"{BUDGET_FIELDS}, may change on resume); recorded: {recorded['training']}"
-            )
-    elif run_dir.exists() and any(run_dir.iterdir()):
-        raise RunError(
-            f"{run_dir} is not empty: pass resume=True (--resume) to continue that "
-            "run, or choose a new folder"
-        )
     torch.manual_seed(config.seed)
     model = build_for(config, manifest["lidar"])
     if config.init_from is not None:  # checked before the run folder is made
         _load_initial_weights(model, config.init_from)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    write_json(config_path, record)
-
-    train = load_split(dataset, "train")
-    validation = load_split(dataset, "validation")
-    val_ranges = validation.ranges[
-        np.random.default_rng([config.seed, 7]).permutation(len(validation))[
-            : config.validation_scans
-        ]
-    ]
-    inputs = _Inputs(config, train)
-    if inputs.channels_last:
-        model = model.to(memory_format=torch.channels_last)
-    optimizer = torch.optim.Adam(model.parameters(), lr=config.learning_rate)
-    position = {"epoch": 0, "batch": 0, "images_seen": 0}
-    # Sums of (loss, reconstruction, KL) x batch size over the current epoch so far; they are
-    # checkpointed so that a resumed epoch logs the same means as an uninterrupted one.
-    running_state = {"sums": [0.0, 0.0, 0.0], "count": 0}
-    rows = read_csv_rows(run_dir / "log.csv") if resume else []
-    if resume and checkpoint_path.exists():
-        state = load_checkpoint(checkpoint_path)
-        model.load_state_dict(state["model"])
-        optimizer.load_state_dict(state["optimizer"])
-        position = {k: int(v) for k, v in state["position"].items()}
-        rows = [r for r in rows if int(r["epoch"]) < position["epoch"]]
-        running_state = state.get("running", running_state)
-
-    n = len(train)
-    batches_per_epoch = math.ceil(n / config.batch_size)
-    budget = config.max_images if config.max_images is not None else math.inf
-    total_batches = config.epochs * batches_per_epoch
-    if config.max_images is not None:
-        total_batches = min(total_batches, math.ceil(config.max_images / config.batch_size))
-    done_batches = position["epoch"] * batches_per_epoch + position["batch"]
-    bar = progress(total_batches, done_batches) if progress else None
-    model.train()
-    started = time.perf_counter()
-    images_this_session = 0
-    running = np.array(running_state["sums"], dtype=np.float64)
-    running_count = int(running_state["count"])
-    last_val = (math.nan, math.nan, math.nan)
-    try:
-        while position["epoch"] < config.epochs and position["images_seen"] < budget:
-            epoch = position["epoch"]
-            order = np.random.default_rng([config.seed, epoch]).permutation(n)
-            epoch_started = time.perf_counter()
-            epoch_images = 0
-            for b in range(position["batch"], batches_per_epoch):
-                if position["images_seen"] >= budget:
-                    break
-                index = np.sort(order[b * config.batch_size : (b + 1) * config.batch_size])
-                x = inputs(train.ranges[index])
-                with _autocast(config):
-                    loss, parts = negative_elbo(
-                        model, x, config.beta, generator=_generator(config.seed, epoch, b)
-                    )
-                optimizer.zero_grad(set_to_none=True)
-                loss.backward()
-                optimizer.step()
-                values = np.array([loss.item(), parts.reconstruction.item(), parts.kl.item()])
-                if not np.all(np.isfinite(values)):
-                    raise FloatingPointError(
-                        f"the loss became {values[0]} at epoch {epoch}, "
-                        f"batch {b}; lower the learning rate"
-                    )
-                running += values * len(index)
-                running_count += len(index)
-                position["batch"] = b + 1
-                position["images_seen"] += len(index)
-                images_this_session += len(index)
-                epoch_images += len(index)
-                if bar is not None:
-                    bar.update(1)
-                    bar.set_postfix(loss=f"{values[0]:.1f}", kl=f"{values[2]:.1f}")
-                if _snapshot_due(config, position["images_seen"], len(index)):
-                    save_snapshot(run_dir, model, position["images_seen"])
-                if position["batch"] % config.checkpoint_every == 0:
-                    _save_checkpoint(
-                        checkpoint_path, model, optimizer, position, running, running_count
-                    )
-            epoch_finished = position["batch"] >= batches_per_epoch
-            last_val = evaluate(model, config, inputs, val_ranges)
-            train_mean = running / max(running_count, 1)
-            elapsed = time.perf_counter() - epoch_started
-            rows.append(
-                {
-                    "epoch": epoch,
-                    "images_seen": position["images_seen"],
-                    "train_loss": f"{train_mean[0]:.4f}",
-                    "train_reconstruction": f"{train_mean[1]:.4f}",
-                    "train_kl": f"{train_mean[2]:.4f}",
-                    "validation_loss": f"{last_val[0]:.4f}",
-                    "validation_reconstruction": f"{last_val[1]:.4f}",
-                    "validation_kl": f"{last_val[2]:.4f}",
-                    "images_per_s": f"{epoch_images / max(elapsed, 1e-9):.2f}",
-                }
-            )
-            running[:] = 0
-            running_count = 0
-            if epoch_finished:
-                position = {"epoch": epoch + 1, "batch": 0, "images_seen": position["images_seen"]}
-            _save_checkpoint(checkpoint_path, model, optimizer, position, running, running_count)
-            write_csv_rows(run_dir / "log.csv", rows, LOG_COLUMNS)
-            if bar is not None:
-                bar.set_postfix(val_loss=f"{last_val[0]:.1f}")
-            if not epoch_finished:
-                break  # the image budget ran out within the epoch
-    finally:
-        if bar is not None:
-            bar.close()
-    elapsed = time.perf_counter() - started
-    final_train = float(rows[-1]["train_loss"]) if rows else math.nan
-    final_val = float(rows[-1]["validation_loss"]) if rows else math.nan
-    return TrainingResult(
-        run_dir=run_dir,
-        images_seen=position["images_seen"],
-        epochs_done=position["epoch"],
-        final_train_loss=final_train,
-        final_validation_loss=final_val,
-        images_per_second=images_this_session / max(elapsed, 1e-9),
+    run_dir = open_run_folder(
+        run_dir,
+        _run_record(config, dataset, manifest),
+        resume=resume,
+        identity=_run_identity,
+        may_change=BUDGET_FIELDS,
+        error=RunError,
     )
+    session = _TrainingSession.start(config, dataset, run_dir, model, resume=resume)
+    session.run(progress)
+    return session.result()
+
+
+def _validation_subset(config: TrainingConfig, validation: ScanDataset) -> np.ndarray:
+    """The validation scans scored after every epoch (a seeded subset of the split)."""
+    rng = seeds.stream(config.seed, seeds.VALIDATION_SUBSET)
+    return validation.ranges[rng.permutation(len(validation))[: config.validation_scans]]
+
+
+@dataclass
+class _Position:
+    """Where a run stands: the next batch, the images seen, and the current epoch's loss sums.
+
+    ``sums`` holds (loss, reconstruction, KL) x batch size over the epoch so far, ``count`` the
+    images they cover; both are checkpointed so that a resumed epoch logs the same means as an
+    uninterrupted one.
+    """
+
+    epoch: int = 0
+    batch: int = 0
+    images_seen: int = 0
+    sums: np.ndarray = field(default_factory=lambda: np.zeros(3, dtype=np.float64))
+    count: int = 0
+
+    def counters(self) -> dict[str, int]:
+        """The checkpoint's ``position`` entry."""
+        return {"epoch": self.epoch, "batch": self.batch, "images_seen": self.images_seen}
+
+    @classmethod
+    def from_checkpoint(cls, state: dict[str, Any]) -> _Position:
+        position = {k: int(v) for k, v in state["position"].items()}
+        running = state.get("running", {"sums": [0.0, 0.0, 0.0], "count": 0})
+        return cls(
+            epoch=position["epoch"],
+            batch=position["batch"],
+            images_seen=position["images_seen"],
+            sums=np.array(running["sums"], dtype=np.float64),
+            count=int(running["count"]),
+        )
+
+
+@dataclass
+class _TrainingSession:
+    """One session of a VAE run: epochs of batches, validation, checkpoints, the log."""
+
+    config: TrainingConfig
+    run_dir: Path
+    model: Any
+    optimizer: Any
+    inputs: _Inputs
+    train: ScanDataset
+    validation: np.ndarray
+    position: _Position
+    rows: list[dict[str, Any]]
+    bar: Bar | None = None
+    images_this_session: int = 0
+    started_at: float = field(default_factory=time.perf_counter)
+
+    @classmethod
+    def start(
+        cls,
+        config: TrainingConfig,
+        dataset: str | os.PathLike,
+        run_dir: Path,
+        model,
+        *,
+        resume: bool,
+    ) -> _TrainingSession:
+        """Load the splits, set up the optimiser, and restore the checkpoint when resuming."""
+        import torch
+
+        train = load_split(dataset, "train")
+        inputs = _Inputs(config, train)
+        if inputs.channels_last:
+            model = model.to(memory_format=torch.channels_last)
+        optimizer = torch.optim.Adam(model.parameters(), lr=config.learning_rate)
+        position = _Position()
+        rows = read_csv_rows(run_dir / "log.csv") if resume else []
+        checkpoint = run_dir / "checkpoint.pt"
+        if resume and checkpoint.exists():
+            state = load_checkpoint(checkpoint)
+            model.load_state_dict(state["model"])
+            optimizer.load_state_dict(state["optimizer"])
+            position = _Position.from_checkpoint(state)
+            rows = [r for r in rows if int(r["epoch"]) < position.epoch]
+        return cls(
+            config=config,
+            run_dir=run_dir,
+            model=model,
+            optimizer=optimizer,
+            inputs=inputs,
+            train=train,
+            validation=_validation_subset(config, load_split(dataset, "validation")),
+            position=position,
+            rows=rows,
+        )
+
+    @property
+    def batches_per_epoch(self) -> int:
+        return math.ceil(len(self.train) / self.config.batch_size)
+
+    @property
+    def image_budget(self) -> float:
+        return self.config.max_images if self.config.max_images is not None else math.inf
+
+    def total_batches(self) -> int:
+        """Batches of the whole run (all epochs, or up to the image budget)."""
+        total = self.config.epochs * self.batches_per_epoch
+        if self.config.max_images is not None:
+            total = min(total, math.ceil(self.config.max_images / self.config.batch_size))
+        return total
+
+    def run(self, progress: BarFactory | None) -> None:
+        """Train epoch after epoch until the epochs or the image budget run out."""
+        done = self.position.epoch * self.batches_per_epoch + self.position.batch
+        self.bar = progress(self.total_batches(), done) if progress else None
+        self.model.train()
+        self.started_at = time.perf_counter()
+        try:
+            while (
+                self.position.epoch < self.config.epochs
+                and self.position.images_seen < self.image_budget
+            ):
+                epoch_started, epoch_images = time.perf_counter(), self.position.images_seen
+                finished = self.train_epoch()
+                self.end_epoch(finished, epoch_started, self.position.images_seen - epoch_images)
+                if not finished:
+                    break  # the image budget ran out within the epoch
+        finally:
+            if self.bar is not None:
+                self.bar.close()
+
+    def train_epoch(self) -> bool:
+        """The current epoch's remaining batches; whether the epoch was finished."""
+        config, position = self.config, self.position
+        order = np.random.default_rng([config.seed, position.epoch]).permutation(len(self.train))
+        for b in range(position.batch, self.batches_per_epoch):
+            if position.images_seen >= self.image_budget:
+                break
+            index = np.sort(order[b * config.batch_size : (b + 1) * config.batch_size])
+            self.train_batch(b, index)
+        return position.batch >= self.batches_per_epoch
+
+    def train_batch(self, b: int, index: np.ndarray) -> None:
+        """One optimiser step on the scans ``index`` (batch ``b`` of the current epoch)."""
+        from lidar_nav_envs.models import negative_elbo
+
+        config, position = self.config, self.position
+        with _autocast(config):
+            loss, parts = negative_elbo(
+                self.model,
+                self.inputs(self.train.ranges[index]),
+                config.beta,
+                generator=_generator(config.seed, position.epoch, b),
+            )
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        self.optimizer.step()
+        values = np.array([loss.item(), parts.reconstruction.item(), parts.kl.item()])
+        if not np.all(np.isfinite(values)):
+            raise FloatingPointError(
+                f"the loss became {values[0]} at epoch {position.epoch}, batch {b}; lower the "
+                "learning rate"
+            )
+        position.sums += values * len(index)
+        position.count += len(index)
+        position.batch = b + 1
+        position.images_seen += len(index)
+        self.images_this_session += len(index)
+        if self.bar is not None:
+            self.bar.update(1)
+            self.bar.set_postfix(loss=f"{values[0]:.1f}", kl=f"{values[2]:.1f}")
+        if _snapshot_due(config, position.images_seen, len(index)):
+            save_snapshot(self.run_dir, self.model, position.images_seen)
+        if position.batch % config.checkpoint_every == 0:
+            self.checkpoint()
+
+    def end_epoch(self, finished: bool, started: float, images: int) -> None:
+        """Score the validation scans, log the epoch, move to the next one, checkpoint."""
+        position = self.position
+        validation = evaluate(self.model, self.config, self.inputs, self.validation)
+        train = position.sums / max(position.count, 1)
+        self.rows.append(
+            {
+                "epoch": position.epoch,
+                "images_seen": position.images_seen,
+                "train_loss": f"{train[0]:.4f}",
+                "train_reconstruction": f"{train[1]:.4f}",
+                "train_kl": f"{train[2]:.4f}",
+                "validation_loss": f"{validation[0]:.4f}",
+                "validation_reconstruction": f"{validation[1]:.4f}",
+                "validation_kl": f"{validation[2]:.4f}",
+                "images_per_s": f"{images / max(time.perf_counter() - started, 1e-9):.2f}",
+            }
+        )
+        position.sums[:] = 0
+        position.count = 0
+        if finished:
+            position.epoch += 1
+            position.batch = 0
+        self.checkpoint()
+        write_csv_rows(self.run_dir / "log.csv", self.rows, LOG_COLUMNS)
+        if self.bar is not None:
+            self.bar.set_postfix(val_loss=f"{validation[0]:.1f}")
+
+    def checkpoint(self) -> None:
+        position = self.position
+        _save_checkpoint(
+            self.run_dir / "checkpoint.pt",
+            self.model,
+            self.optimizer,
+            position.counters(),
+            position.sums,
+            position.count,
+        )
+
+    def result(self) -> TrainingResult:
+        rows = self.rows
+        return TrainingResult(
+            run_dir=self.run_dir,
+            images_seen=self.position.images_seen,
+            epochs_done=self.position.epoch,
+            final_train_loss=float(rows[-1]["train_loss"]) if rows else math.nan,
+            final_validation_loss=float(rows[-1]["validation_loss"]) if rows else math.nan,
+            images_per_second=self.images_this_session
+            / max(time.perf_counter() - self.started_at, 1e-9),
+        )
 
 
 def trained_model(run_dir: str | os.PathLike):
@@ -525,7 +646,7 @@ def trained_model(run_dir: str | os.PathLike):
     config = TrainingConfig(
         **{
             k: (tuple(v) if isinstance(v, list) else v)
-            for k, v in record["training"].items()
+            for k, v in _upgraded_training(record["training"]).items()
             if k in known
         }
     )

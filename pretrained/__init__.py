@@ -6,6 +6,9 @@ beta, the dataset (env, rooms, trajectories, seed, split sizes), the training bu
 seen, epochs, precision), the final train and validation losses, and the sha256 of the weights.
 :func:`list_models` reads the sidecars; :func:`load` checks the weights' sha256, builds the
 architecture and loads the weights (as float32) without unpickling anything.
+
+The range VAEs were bundled as ``raw-vae-*`` before they took the range VAE's name; those names
+still load, with a ``DeprecationWarning`` (:data:`DEPRECATED_NAMES`).
 """
 
 from __future__ import annotations
@@ -15,8 +18,17 @@ import json
 from importlib import resources
 from typing import Any
 
+from lidar_nav_envs._validation import renamed
+
 SIDECAR_SUFFIX = ".json"
 WEIGHTS_SUFFIX = ".safetensors"
+
+DEPRECATED_NAMES: dict[str, str] = {
+    "raw-vae-simple-k16": "range-vae-simple-k16",
+    "raw-vae-cluttered-k32": "range-vae-cluttered-k32",
+    "raw-vae-real-k16": "range-vae-real-k16",
+}
+"""Old bundled names -> the names they are bundled under now (same files, same bytes)."""
 
 
 class PretrainedError(ValueError):
@@ -36,8 +48,33 @@ def list_models() -> list[str]:
     )
 
 
+def canonical_name(name: str) -> str:
+    """The current bundled name for ``name`` (a deprecated name maps to its successor), silently.
+
+    For reading records written under the old names (run folders, experiment folders); a name
+    that is neither current nor deprecated comes back unchanged.
+    """
+    return DEPRECATED_NAMES.get(name, name) if isinstance(name, str) else name
+
+
+def _current_name(name: str) -> str:
+    """``name``, or its successor with a ``DeprecationWarning`` if it is a deprecated name."""
+    if isinstance(name, str) and name in DEPRECATED_NAMES:
+        return renamed("the bundled model", name, DEPRECATED_NAMES[name], stacklevel=3)
+    return name
+
+
 def metadata(name: str) -> dict[str, Any]:
-    """The sidecar of a bundled model; ``KeyError`` naming the known models if unknown."""
+    """The sidecar of a bundled model; ``KeyError`` naming the known models if unknown.
+
+    A deprecated name (:data:`DEPRECATED_NAMES`) gives its successor's sidecar and a
+    ``DeprecationWarning``.
+    """
+    name = _current_name(name)
+    return _sidecar(name)
+
+
+def _sidecar(name: str) -> dict[str, Any]:
     if not isinstance(name, str) or name not in list_models():
         known = ", ".join(list_models()) or "none"
         raise KeyError(f"unknown pretrained model {name!r}; bundled models: {known}")
@@ -74,7 +111,8 @@ def load(name: str):
     Raises ``KeyError`` (unknown name, listing the known ones) or :class:`PretrainedError`
     (damaged or truncated files, weights that do not fit the architecture).
     """
-    meta = metadata(name)
+    name = _current_name(name)
+    meta = _sidecar(name)
     try:
         import torch  # noqa: F401
     except ImportError as error:
@@ -109,4 +147,12 @@ def load(name: str):
     return model
 
 
-__all__ = ["PretrainedError", "list_models", "load", "load_weights_file", "metadata"]
+__all__ = [
+    "DEPRECATED_NAMES",
+    "PretrainedError",
+    "canonical_name",
+    "list_models",
+    "load",
+    "load_weights_file",
+    "metadata",
+]

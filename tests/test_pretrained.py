@@ -18,12 +18,12 @@ import lidar_nav_envs  # noqa: F401
 
 EXPECTED = {
     "image-vae-simple-k16": ("image", 16, 1.0, "SimpleRoom-v0"),
-    "raw-vae-simple-k16": ("ranges", 16, 1.0, "SimpleRoom-v0"),
+    "range-vae-simple-k16": ("ranges", 16, 1.0, "SimpleRoom-v0"),
     "image-vae-simple-k16-beta3": ("image", 16, 3.0, "SimpleRoom-v0"),
     "image-vae-cluttered-k32": ("image", 32, 1.0, "ClutteredRoom-v0"),
-    "raw-vae-cluttered-k32": ("ranges", 32, 1.0, "ClutteredRoom-v0"),
+    "range-vae-cluttered-k32": ("ranges", 32, 1.0, "ClutteredRoom-v0"),
     "image-vae-real-k16": ("image", 16, 1.0, "RealScanReplay-v0"),
-    "raw-vae-real-k16": ("ranges", 16, 1.0, "RealScanReplay-v0"),
+    "range-vae-real-k16": ("ranges", 16, 1.0, "RealScanReplay-v0"),
 }
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -109,10 +109,36 @@ def test_unknown_name_lists_the_bundled_models():
         pretrained.load("image-vae-simple-k61")
 
 
+@pytest.mark.parametrize(("old", "new"), sorted(pretrained.DEPRECATED_NAMES.items()))
+def test_deprecated_range_vae_names_warn_and_load_the_renamed_model(old, new):
+    assert old not in pretrained.list_models() and new in pretrained.list_models()
+    with pytest.warns(DeprecationWarning, match=new):
+        meta = pretrained.metadata(old)
+    assert meta == pretrained.metadata(new) and meta["name"] == new
+    assert meta["weights"]["file"] == f"{new}.safetensors"
+    assert pretrained.canonical_name(old) == new and pretrained.canonical_name(new) == new
+    pytest.importorskip("torch")
+    import torch
+
+    with pytest.warns(DeprecationWarning, match=new):
+        model = pretrained.load(old)
+    reference = pretrained.load(new)
+    assert model.metadata["name"] == new
+    for a, b in zip(model.state_dict().values(), reference.state_dict().values(), strict=True):
+        assert torch.equal(a, b)
+
+
+def test_sidecar_commands_record_no_absolute_path():
+    for name in pretrained.list_models():
+        command = pretrained.metadata(name)["command"]
+        assert command.startswith("lidar-nav export-vae") and f"--name {name}" in command
+        assert not any(Path(word).is_absolute() for word in command.split()), command
+
+
 @pytest.mark.parametrize("damage", ["truncate", "flip", "empty", "text"])
 def test_damaged_weights_fail_clearly(damage, tmp_path, monkeypatch):
     pytest.importorskip("torch")
-    name = "raw-vae-simple-k16"
+    name = "range-vae-simple-k16"
     for suffix in (".json", ".safetensors"):
         shutil.copy(Path(pretrained.__file__).parent / f"{name}{suffix}", tmp_path)
     weights = tmp_path / f"{name}.safetensors"

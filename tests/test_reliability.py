@@ -260,7 +260,7 @@ def test_killed_collection_resumes_to_the_uninterrupted_result(tmp_path, kill_af
 TRAIN = (
     "import torch; torch.set_num_threads(1); "
     "from lidar_nav_envs.vae_training import TrainingConfig, train_vae; "
-    "train_vae(TrainingConfig(model='raw', latent_dim=4, epochs=3, batch_size=8, "
+    "train_vae(TrainingConfig(model='range', latent_dim=4, epochs=3, batch_size=8, "
     "precision='fp32', validation_scans=8, checkpoint_every=1), '{data}', '{run}', "
     "resume={resume})"
 )

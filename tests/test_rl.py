@@ -32,8 +32,9 @@ def rows(run_dir):
         return list(csv.DictReader(handle))
 
 
-# The end-to-end encoders (raw, image) back-propagate through a conv net per update: their
-# budgets are cut to a handful of updates; the test checks the mechanics, not learning.
+# The end-to-end encoders (range-encoder, image-encoder) back-propagate through a conv net per
+# update: their budgets are cut to a handful of updates; the test checks the mechanics, not
+# learning.
 END_TO_END = dict(TINY, total_steps=150, epoch_steps=50, learning_starts=120, batch_size=8)
 
 
@@ -41,7 +42,7 @@ END_TO_END = dict(TINY, total_steps=150, epoch_steps=50, learning_starts=120, ba
     ("observation", "encoder", "budget"),
     [
         ("latent", ENCODER, TINY),
-        ("raw", None, END_TO_END),
+        ("range-encoder", None, END_TO_END),
         ("oracle", None, TINY),
         ("ranges", None, TINY),
     ],
@@ -61,7 +62,7 @@ def test_each_setup_trains_and_evaluates_at_epoch_ends(observation, encoder, bud
 @pytest.mark.slow
 def test_image_setup_trains(tmp_path):
     config = AgentConfig(
-        observation="image", encoder=None, **{**TINY, "batch_size": 4, "total_steps": 200}
+        observation="image-encoder", encoder=None, **{**TINY, "batch_size": 4, "total_steps": 200}
     )
     train_agent(config, tmp_path / "run", progress=False)
     assert len(rows(tmp_path / "run")) == 2
@@ -165,10 +166,65 @@ def test_goal_beside_the_latent(tmp_path):
 
 def test_goal_beside_the_end_to_end_encoder(tmp_path):
     """With goal_in_observation the untrained encoder reads the scan and the goal is appended."""
-    config = AgentConfig(observation="raw", encoder=None, goal_in_observation=True, **END_TO_END)
+    config = AgentConfig(
+        observation="range-encoder", encoder=None, goal_in_observation=True, **END_TO_END
+    )
     train_agent(config, tmp_path / "run", progress=False)
     from stable_baselines3 import TD3
 
     model = TD3.load(tmp_path / "run" / "model.zip")
     assert set(model.observation_space.spaces) == {"scan", "goal"}
     assert model.policy.actor.features_extractor.features_dim == 16 + 2
+
+
+@pytest.mark.parametrize(("old", "new"), sorted(rl.DEPRECATED_OBSERVATIONS.items()))
+def test_deprecated_observation_names_warn_and_mean_the_new_ones(old, new):
+    with pytest.warns(DeprecationWarning, match=repr(new)):
+        config = AgentConfig(observation=old, encoder=None)
+    assert config == AgentConfig(observation=new, encoder=None)
+
+
+def test_a_run_recorded_with_old_names_is_the_same_run(tmp_path):
+    config = AgentConfig(observation="range-encoder", encoder=None, **END_TO_END)
+    recorded = {**rl.recorded_config(config), "observation": "raw"}
+    (tmp_path / "config.json").write_text(json.dumps(recorded))
+    assert rl.holds_this_run(config, tmp_path)
+    assert not rl.holds_this_run(AgentConfig(observation="ranges", **END_TO_END), tmp_path)
+    latent = AgentConfig(encoder="range-vae-simple-k16")
+    old = {**rl.recorded_config(latent), "encoder": "raw-vae-simple-k16"}
+    (tmp_path / "config.json").write_text(json.dumps(old))
+    assert rl.holds_this_run(latent, tmp_path)
+
+
+def test_importing_rl_imports_neither_torch_nor_stable_baselines3():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, lidar_nav_envs.rl, lidar_nav_envs.experiment; "
+        "print(sorted(m for m in ('torch', 'stable_baselines3') if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+
+
+def test_vec_latent_observation_is_reached_lazily_from_rl():
+    from lidar_nav_envs import sb3_adapters
+
+    assert rl.VecLatentObservation is sb3_adapters.VecLatentObservation
+
+
+def test_old_setup_names_warn_and_old_experiment_folders_keep_their_runs(tmp_path):
+    from lidar_nav_envs import experiment
+
+    with pytest.warns(DeprecationWarning, match="'range-vae'"):
+        assert experiment.setup_name("raw-vae") == "range-vae"
+    assert experiment.setup_name("image-vae") == "image-vae"
+    (tmp_path / "raw-vae" / "seed-0").mkdir(parents=True)  # an experiment made before the rename
+    setups = {name: experiment.PAPER_SETUPS[name] for name in ("range-vae", "image-vae")}
+    tasks = experiment.plan(setups, [0], AgentConfig(), tmp_path)
+    folders = {task.setup: task.run_dir for task in tasks}
+    assert folders == {
+        "range-vae": str(tmp_path / "raw-vae" / "seed-0"),
+        "image-vae": str(tmp_path / "image-vae" / "seed-0"),
+    }

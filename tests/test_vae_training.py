@@ -16,8 +16,8 @@ from lidar_nav_envs.vae_training import (  # noqa: E402
     trained_model,
 )
 
-RAW = TrainingConfig(
-    model="raw",
+RANGE = TrainingConfig(
+    model="range",
     latent_dim=4,
     epochs=2,
     batch_size=8,
@@ -66,7 +66,7 @@ def stopping_bar(after):
 
 
 def test_training_logs_each_epoch_and_loss_falls(dataset, tmp_path):
-    result = train_vae(RAW, dataset, tmp_path / "run")
+    result = train_vae(RANGE, dataset, tmp_path / "run")
     rows = (tmp_path / "run" / "log.csv").read_text().splitlines()
     assert len(rows) == 3 and rows[0].startswith("epoch,images_seen,train_loss")
     first, last = (float(r.split(",")[2]) for r in (rows[1], rows[2]))
@@ -75,10 +75,10 @@ def test_training_logs_each_epoch_and_loss_falls(dataset, tmp_path):
 
 
 def test_resume_equals_an_uninterrupted_run(dataset, tmp_path):
-    train_vae(RAW, dataset, tmp_path / "whole")
+    train_vae(RANGE, dataset, tmp_path / "whole")
     with pytest.raises(Stop):
-        train_vae(RAW, dataset, tmp_path / "parts", progress=stopping_bar(5))
-    train_vae(RAW, dataset, tmp_path / "parts", resume=True)
+        train_vae(RANGE, dataset, tmp_path / "parts", progress=stopping_bar(5))
+    train_vae(RANGE, dataset, tmp_path / "parts", resume=True)
     whole, _, _ = trained_model(tmp_path / "whole")
     parts, _, position = trained_model(tmp_path / "parts")
     assert position["epoch"] == 2
@@ -103,21 +103,21 @@ def test_image_budget_stops_within_an_epoch(dataset, tmp_path):
 
 
 def test_run_folder_errors_are_clear(dataset, tmp_path):
-    train_vae(RAW, dataset, tmp_path / "run")
+    train_vae(RANGE, dataset, tmp_path / "run")
     with pytest.raises(RunError, match="not empty"):
-        train_vae(RAW, dataset, tmp_path / "run")
+        train_vae(RANGE, dataset, tmp_path / "run")
     with pytest.raises(RunError, match="another configuration"):
         train_vae(
-            TrainingConfig(model="raw", latent_dim=8, epochs=1, precision="fp32"),
+            TrainingConfig(model="range", latent_dim=8, epochs=1, precision="fp32"),
             dataset,
             tmp_path / "run",
             resume=True,
         )
     with pytest.raises(RunError, match="nothing to resume"):
-        train_vae(RAW, dataset, tmp_path / "new", resume=True)
+        train_vae(RANGE, dataset, tmp_path / "new", resume=True)
     (tmp_path / "run" / "checkpoint.pt").write_bytes(b"garbage")
     with pytest.raises(RunError, match=r"checkpoint\.pt"):
-        train_vae(RAW, dataset, tmp_path / "run", resume=True)
+        train_vae(RANGE, dataset, tmp_path / "run", resume=True)
 
 
 def test_bad_training_config_names_the_field():
@@ -130,13 +130,13 @@ def test_bad_training_config_names_the_field():
 def test_export_round_trip_float16_latents_match_float32(dataset, tmp_path, monkeypatch):
     import lidar_nav_envs.pretrained as pretrained
 
-    train_vae(RAW, dataset, tmp_path / "run")
-    export_pretrained(tmp_path / "run", "tiny-raw", tmp_path / "bundle")
+    train_vae(RANGE, dataset, tmp_path / "run")
+    export_pretrained(tmp_path / "run", "tiny-range", tmp_path / "bundle")
     monkeypatch.setattr(pretrained, "_folder", lambda: tmp_path / "bundle")
-    assert pretrained.list_models() == ["tiny-raw"]
-    meta = pretrained.metadata("tiny-raw")
+    assert pretrained.list_models() == ["tiny-range"]
+    meta = pretrained.metadata("tiny-range")
     assert meta["training"]["images_seen"] > 0 and meta["weights"]["dtype"] == "float16"
-    loaded = pretrained.load("tiny-raw")
+    loaded = pretrained.load("tiny-range")
     original, _, _ = trained_model(tmp_path / "run")
     scans = torch.from_numpy(
         np.random.default_rng(0).uniform(0.3, 9.0, (5, 1080)).astype(np.float32)
@@ -148,11 +148,11 @@ def test_export_round_trip_float16_latents_match_float32(dataset, tmp_path, monk
 
 
 def test_resume_may_extend_the_budget(dataset, tmp_path):
-    short = TrainingConfig(**{**RAW.__dict__, "epochs": 1})
+    short = TrainingConfig(**{**RANGE.__dict__, "epochs": 1})
     train_vae(short, dataset, tmp_path / "run")
-    result = train_vae(RAW, dataset, tmp_path / "run", resume=True)  # epochs 1 -> 2
+    result = train_vae(RANGE, dataset, tmp_path / "run", resume=True)  # epochs 1 -> 2
     assert result.epochs_done == 2
-    train_vae(RAW, dataset, tmp_path / "whole")
+    train_vae(RANGE, dataset, tmp_path / "whole")
     extended, _, _ = trained_model(tmp_path / "run")
     whole, _, _ = trained_model(tmp_path / "whole")
     for a, b in zip(extended.state_dict().values(), whole.state_dict().values(), strict=True):
@@ -165,9 +165,9 @@ def test_init_from_a_run_starts_from_its_weights_and_snapshots_trace_training(da
     from lidar_nav_envs.vae_training import list_snapshots, snapshot_model
 
     first = tmp_path / "first"
-    train_vae(replace(RAW, epochs=1), dataset, first)
+    train_vae(replace(RANGE, epochs=1), dataset, first)
     source, _, _ = trained_model(first)
-    config = replace(RAW, epochs=1, max_images=16, init_from=str(first), snapshot_every_images=8)
+    config = replace(RANGE, epochs=1, max_images=16, init_from=str(first), snapshot_every_images=8)
     second = tmp_path / "second"
     # No training step at all would leave the weights equal: check the load itself first.
     from lidar_nav_envs.vae_training import _load_initial_weights, build_for
@@ -193,7 +193,27 @@ def test_init_from_refuses_unknown_names_and_other_architectures(dataset, tmp_pa
     from dataclasses import replace
 
     with pytest.raises(RunError, match="neither a run folder nor a bundled model"):
-        train_vae(replace(RAW, init_from="no-such-model"), dataset, tmp_path / "a")
+        train_vae(replace(RANGE, init_from="no-such-model"), dataset, tmp_path / "a")
     with pytest.raises(RunError, match="choose matching"):
-        train_vae(replace(RAW, init_from="raw-vae-simple-k16"), dataset, tmp_path / "b")
+        train_vae(replace(RANGE, init_from="range-vae-simple-k16"), dataset, tmp_path / "b")
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+def test_deprecated_model_name_raw_warns_and_trains_the_range_vae():
+    with pytest.warns(DeprecationWarning, match="'range'"):
+        config = TrainingConfig(model="raw", latent_dim=4)
+    assert config.model == "range"
+
+
+def test_run_recorded_with_the_old_model_name_loads_and_resumes(dataset, tmp_path):
+    import json
+
+    short = TrainingConfig(**{**RANGE.__dict__, "epochs": 1})
+    train_vae(short, dataset, tmp_path / "run")
+    path = tmp_path / "run" / "config.json"
+    record = json.loads(path.read_text())
+    record["training"]["model"] = "raw"  # as runs recorded it before the rename
+    path.write_text(json.dumps(record))
+    model, _, _ = trained_model(tmp_path / "run")
+    assert model.architecture == "range-vae"
+    assert train_vae(RANGE, dataset, tmp_path / "run", resume=True).epochs_done == 2

@@ -20,7 +20,7 @@ from lidar_nav_envs.wrappers import (
     LatentVectorObservation,
     OccupancyImageObservation,
     OracleObservation,
-    RawRangesObservation,
+    RangesObservation,
 )
 from lidar_nav_envs.wrappers.latent import UnrecordedEncoder
 
@@ -28,8 +28,8 @@ from lidar_nav_envs import wrappers
 from lidar_nav_envs.preprocessing import OccupancyImageConfig
 from lidar_nav_envs.registration import ENV_IDS, SIMULATED_ENV_IDS
 
-REPLAY_ENCODER = "raw-vae-real-k16"  # 180 beams, as the replay's recorded sensor
-SIMULATED_ENCODER = "raw-vae-simple-k16"  # 1080 beams, as the simulated lidar
+REPLAY_ENCODER = "range-vae-real-k16"  # 180 beams, as the replay's recorded sensor
+SIMULATED_ENCODER = "range-vae-simple-k16"  # 1080 beams, as the simulated lidar
 SMALL_IMAGE = OccupancyImageConfig(size=64, extent=16.0, max_range=8.0)
 
 
@@ -42,7 +42,7 @@ def bundled_encoder(env_id: str) -> str:
 # Every single-env wrapper, with arguments away from the defaults where it takes any, so that a
 # rebuild that dropped an argument would show in the spaces or the observations.
 WRAPPERS: dict[str, Callable[[gym.Env, str], gym.Env]] = {
-    "RawRangesObservation": lambda env, _: RawRangesObservation(
+    "RangesObservation": lambda env, _: RangesObservation(
         env, normalize=False, invalid="max_range"
     ),
     "OccupancyImageObservation": lambda env, _: OccupancyImageObservation(env, config=SMALL_IMAGE),

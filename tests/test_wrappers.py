@@ -14,7 +14,7 @@ from lidar_nav_envs.wrappers import (
     LatentObservation,
     LatentVectorObservation,
     OccupancyImageObservation,
-    RawRangesObservation,
+    RangesObservation,
 )
 
 import lidar_nav_envs  # noqa: F401
@@ -54,21 +54,21 @@ class FakeScanEnv(gym.Env):
         return self._obs(), 0.0, False, False, {}
 
 
-def test_raw_ranges_normalises_and_fills():
-    env = RawRangesObservation(FakeScanEnv())
+def test_ranges_normalises_and_fills():
+    env = RangesObservation(FakeScanEnv())
     raw, _ = env.env.reset(seed=0)
     obs = env.observation(raw)
     assert env.observation_space.contains(obs)
     valid = raw > 0
     np.testing.assert_allclose(obs[valid], raw[valid] / 10.0, rtol=1e-6)
     assert np.all(obs[~valid] > 0)  # filled from neighbours
-    metres = RawRangesObservation(FakeScanEnv(), normalize=False, invalid="max_range")
+    metres = RangesObservation(FakeScanEnv(), normalize=False, invalid="max_range")
     assert np.all(metres.observation(raw)[~valid] == 10.0)
 
 
 def test_wrappers_pass_goal_through_and_rename_scan():
     for wrapper, key in [
-        (RawRangesObservation, "scan"),
+        (RangesObservation, "scan"),
         (
             lambda e: OccupancyImageObservation(
                 e, config=OccupancyImageConfig(size=40, extent=20.0)
@@ -90,7 +90,7 @@ def test_wrappers_reject_spaces_they_cannot_handle():
             super().__init__()
             self.observation_space = spaces.Box(0, 255, (1, 8, 8), np.uint8)
 
-    for wrapper in (RawRangesObservation, OccupancyImageObservation):
+    for wrapper in (RangesObservation, OccupancyImageObservation):
         with pytest.raises(TypeError, match="1-D scan"):
             wrapper(ImageEnv())
     with pytest.raises(TypeError, match="scan observation"):
@@ -260,3 +260,28 @@ def test_mlp_policy_trains_on_latent_env():
     )
     model.learn(300)
     assert env.observation_space.shape == (8,)
+
+
+def test_vector_latent_samples_come_from_the_wrapper_generator_seeded_by_reset():
+    def make():
+        envs = gym.vector.SyncVectorEnv([lambda: FakeScanEnv()] * 2)
+        return LatentVectorObservation(
+            envs, encoder=ChunkMeanEncoder(latent_dim=4), output="sample"
+        )
+
+    a, b = make(), make()
+    first, _ = a.reset(seed=3)
+    np.testing.assert_array_equal(first, b.reset(seed=3)[0])
+    assert not np.array_equal(first, a.reset(seed=4)[0])
+    mean = LatentVectorObservation(
+        gym.vector.SyncVectorEnv([lambda: FakeScanEnv()] * 2), encoder=ChunkMeanEncoder(4)
+    ).reset(seed=3)[0]
+    assert not np.array_equal(first, mean)  # samples, not the mean
+
+
+def test_raw_ranges_observation_is_a_deprecated_name_of_ranges_observation():
+    from lidar_nav_envs import wrappers
+
+    with pytest.warns(DeprecationWarning, match="RangesObservation"):
+        old = wrappers.RawRangesObservation
+    assert old is RangesObservation

@@ -3,7 +3,7 @@
 | wrapper | observation | Dict key |
 |---|---|---|
 | (none: ``observation="scan"``) | ranges in metres, 0.0 = invalid | ``scan`` |
-| :class:`RawRangesObservation` (``"ranges"``) | ranges / max_range, invalid filled | ``scan`` |
+| :class:`RangesObservation` (``"ranges"``) | ranges / max_range, invalid filled | ``scan`` |
 | :class:`OccupancyImageObservation` (``"image"``) | ``(1, 320, 320)`` uint8 image | ``image`` |
 | :class:`LatentObservation` (``"latent"``) | a frozen encoder's latent | ``latent`` |
 | :class:`OracleObservation` (``"oracle"``) | privileged: target + 8 free distances | (Box) |
@@ -12,6 +12,11 @@ Every wrapper takes the env's own scan (or ``Dict(scan, goal)``) observation and
 ``goal`` through. torch is imported only when an encoder needs it. Every wrapper records its
 constructor arguments (``gymnasium.utils.RecordConstructorArgs``), so ``env.spec.make()`` rebuilds
 a hand-wrapped env; an encoder given as an object is the one argument a spec cannot record.
+
+Vector envs: :class:`LatentVectorObservation` encodes all sub-envs of a gymnasium vector env in
+one batch (:class:`BatchedLatentObservation`, which the stable-baselines3 adapter
+``lidar_nav_envs.sb3_adapters.VecLatentObservation`` shares). ``RawRangesObservation`` is the old
+name of :class:`RangesObservation` (deprecated).
 """
 
 from __future__ import annotations
@@ -20,14 +25,17 @@ from typing import Any
 
 import gymnasium as gym
 from lidar_nav_envs.wrappers.latent import (
+    BatchedLatentObservation,
     LatentObservation,
     LatentPipeline,
     LatentVectorObservation,
 )
 from lidar_nav_envs.wrappers.occupancy_image import OccupancyImageObservation
 from lidar_nav_envs.wrappers.oracle import OracleObservation
-from lidar_nav_envs.wrappers.raw_ranges import RawRangesObservation
+from lidar_nav_envs.wrappers.ranges import RangesObservation
 from lidar_nav_envs.wrappers.vector import ReportDeadWorkers, WorkerDiedError
+
+from lidar_nav_envs._validation import renamed
 
 OBSERVATIONS = ("scan", "ranges", "image", "latent", "oracle")
 
@@ -49,7 +57,7 @@ def wrap_observation(env: gym.Env, observation: str = "scan", *, encoder: Any = 
     if encoder is not None:
         raise ValueError(f"encoder= is only used with observation='latent', not {observation!r}")
     if observation == "ranges":
-        return RawRangesObservation(env)
+        return RangesObservation(env)
     if observation == "image":
         return OccupancyImageObservation(env)
     if observation == "oracle":
@@ -57,14 +65,25 @@ def wrap_observation(env: gym.Env, observation: str = "scan", *, encoder: Any = 
     return env
 
 
+DEPRECATED_NAMES = {"RawRangesObservation": "RangesObservation"}
+"""Old wrapper names -> their current names (the same classes)."""
+
+
+def __getattr__(name: str) -> Any:
+    if name in DEPRECATED_NAMES:
+        return globals()[renamed("the wrapper", name, DEPRECATED_NAMES[name])]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 __all__ = [
     "OBSERVATIONS",
+    "BatchedLatentObservation",
     "LatentObservation",
     "LatentPipeline",
     "LatentVectorObservation",
     "OccupancyImageObservation",
     "OracleObservation",
-    "RawRangesObservation",
+    "RangesObservation",
     "ReportDeadWorkers",
     "WorkerDiedError",
     "wrap_observation",

@@ -1,4 +1,10 @@
-"""LatentObservation: a frozen encoder's latent of the scan, for one env or a vector env."""
+"""LatentObservation: a frozen encoder's latent of the scan, for one env or a vector env.
+
+:class:`LatentPipeline` turns scans into latents; :class:`LatentObservation` applies it to one
+env, :class:`BatchedLatentObservation` to batches of observations, which
+:class:`LatentVectorObservation` (gymnasium vector envs) and
+:class:`lidar_nav_envs.sb3_adapters.VecLatentObservation` (stable-baselines3) adapt.
+"""
 
 from __future__ import annotations
 
@@ -13,6 +19,7 @@ from lidar_nav_envs.wrappers._scan import ScanObservationWrapper, env_lidar, spl
 
 from lidar_nav_envs.encoders import encode_checked, resolve_encoder
 from lidar_nav_envs.preprocessing import OccupancyImageConfig, occupancy_images
+from lidar_nav_envs.seeds import LATENT_SAMPLES
 from lidar_nav_envs.sensor import LidarConfig
 
 LatentOutput = Literal["mean", "sample", "mean_std"]
@@ -175,12 +182,83 @@ class LatentObservation(ScanObservationWrapper, gym.utils.RecordConstructorArgs)
         return self.pipeline(scans, self.np_random)
 
 
+class BatchedLatentObservation:
+    """Batches of scan observations -> batches of latent observations: one encoder call per batch.
+
+    The one implementation behind both vector adapters, :class:`LatentVectorObservation`
+    (gymnasium vector envs) and :class:`lidar_nav_envs.sb3_adapters.VecLatentObservation`
+    (stable-baselines3 ``VecEnv``). A plain scan batch ``(N, num_beams)`` becomes ``(N, k)``
+    (or ``(N, 2k)``); a ``Dict(scan, ...)`` batch becomes ``Dict(latent, ...)`` with the other
+    entries passed through.
+
+    Latent samples (``output="sample"``) come from the object's own generator, which
+    :meth:`seed` reseeds (the adapters call it with the seed given to ``reset``): a vector env
+    has no single ``np_random`` of its own.
+
+    Args:
+        single_space: one sub-env's observation space (a scan ``Box`` or ``Dict(scan, ...)``).
+        encoder, output, precision: as :class:`LatentObservation`.
+        lidar: the sensor that made the scans.
+        wrapper: the adapter's class name, for error messages and specs.
+    """
+
+    def __init__(
+        self,
+        single_space: gym.Space,
+        *,
+        encoder: Any,
+        lidar: LidarConfig,
+        output: LatentOutput = "mean",
+        precision: str = "fp32",
+        wrapper: str = "BatchedLatentObservation",
+    ) -> None:
+        _, others = split_scan_space(single_space, wrapper)
+        self.is_dict = isinstance(single_space, spaces.Dict)
+        self.pipeline = LatentPipeline(encoder, lidar, output, precision)
+        self.single_observation_space: gym.Space = (
+            spaces.Dict({"latent": self.pipeline.space, **others})
+            if self.is_dict
+            else self.pipeline.space
+        )
+        self.rng = np.random.default_rng()
+
+    def seed(self, seed: int | None) -> None:
+        """Reseed the latent samples' generator (``None``: keep drawing from the current one)."""
+        if seed is not None:
+            self.rng = np.random.default_rng([int(seed), LATENT_SAMPLES])
+
+    def __call__(self, observations: Any) -> Any:
+        """A batch of scan observations (array or dict of arrays) -> latent observations."""
+        if not self.is_dict:
+            return self.pipeline(observations, self.rng)
+        out = {k: v for k, v in observations.items() if k != "scan"}
+        out["latent"] = self.pipeline(observations["scan"], self.rng)
+        return out
+
+    def encode_each(self, observations: list[Any]) -> list[Any]:
+        """Single observations (e.g. terminal ones) -> their latent observations, in one batch."""
+        if self.is_dict:
+            batch = {key: np.stack([o[key] for o in observations]) for key in observations[0]}
+            encoded = self(batch)
+            return [{k: v[j] for k, v in encoded.items()} for j in range(len(observations))]
+        return list(self(np.stack(observations)))
+
+
+def vector_env_lidar(env: Any, wrapper: str) -> LidarConfig:
+    """The sub-envs' ``lidar`` of a gymnasium or stable-baselines3 vector env."""
+    try:
+        return env.get_attr("lidar")[0]
+    except AttributeError as error:
+        raise TypeError(f"{wrapper}: the sub-envs have no `lidar`; pass lidar=") from error
+
+
 class LatentVectorObservation(gym.vector.VectorObservationWrapper, gym.utils.RecordConstructorArgs):
     """:class:`LatentObservation` for a gymnasium vector env: one encoder call per step.
 
     Args:
         env: a vector env of scan (or ``Dict(scan=...)``) observations.
-        encoder, output, precision: as :class:`LatentObservation`.
+        encoder, output, precision: as :class:`LatentObservation`; ``"sample"`` draws from the
+            wrapper's own generator, seeded by ``reset(seed=...)``.
         lidar: the sensor (default: read from the sub-envs' ``lidar`` attribute).
     """
 
@@ -202,23 +280,21 @@ class LatentVectorObservation(gym.vector.VectorObservationWrapper, gym.utils.Rec
             precision=precision,
         )
         super().__init__(env)
-        _, others = split_scan_space(env.single_observation_space, name)
-        self._is_dict = isinstance(env.single_observation_space, spaces.Dict)
-        if lidar is None:
-            try:
-                lidar = env.get_attr("lidar")[0]
-            except AttributeError as error:
-                raise TypeError(f"{name}: the sub-envs have no `lidar`; pass lidar=") from error
-        self.pipeline = LatentPipeline(encoder, lidar, output, precision)
-        if self._is_dict:
-            self.single_observation_space = spaces.Dict({"latent": self.pipeline.space, **others})
-        else:
-            self.single_observation_space = self.pipeline.space
+        self.batch = BatchedLatentObservation(
+            env.single_observation_space,
+            encoder=encoder,
+            lidar=lidar or vector_env_lidar(env, name),
+            output=output,
+            precision=precision,
+            wrapper=name,
+        )
+        self.pipeline = self.batch.pipeline
+        self.single_observation_space = self.batch.single_observation_space
         self.observation_space = batch_space(self.single_observation_space, env.num_envs)
 
+    def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None):
+        self.batch.seed(seed[0] if isinstance(seed, (list, tuple)) else seed)
+        return super().reset(seed=seed, options=options)
+
     def observations(self, observations: Any) -> Any:
-        if not self._is_dict:
-            return self.pipeline(observations, self.np_random)
-        out = {k: v for k, v in observations.items() if k != "scan"}
-        out["latent"] = self.pipeline(observations["scan"], self.np_random)
-        return out
+        return self.batch(observations)

@@ -1,4 +1,4 @@
-"""The paper's variational autoencoders: the occupancy-image VAE and the raw-range baseline.
+"""The paper's variational autoencoders: the occupancy-image VAE and the range VAE baseline.
 
 Both encode into a diagonal Gaussian posterior ``q(z|x) = N(mean, diag(std^2))`` over a
 ``latent_dim = k`` dimensional latent with a standard normal prior, and follow the encoder
@@ -8,7 +8,7 @@ directly.
 
 - :class:`ImageVAE`: the paper's Table "Network architecture": a 2D CNN over the binary
   ``320 x 320`` local occupancy image, an independent Bernoulli per pixel as the decoder.
-- :class:`RangeVAE`: the raw-range baseline (section "Reconstruction Error", after Pfeiffer et
+- :class:`RangeVAE`: the range VAE baseline (section "Reconstruction Error", after Pfeiffer et
   al. 2017): 1D convolutions with circular padding over the normalised range vector, invalid
   beams replaced by the average of their nearest valid neighbours, an independent Gaussian per
   beam as the decoder.
@@ -474,7 +474,7 @@ class ImageVAE(VAE):
 
 
 class RangeVAE(VAE):
-    """The raw-range baseline VAE: 1D convolutions over the scan, after Pfeiffer et al. 2017.
+    """The range VAE baseline: 1D convolutions over the scan, after Pfeiffer et al. 2017.
 
     The paper's section "Reconstruction Error": the encoder of Pfeiffer et al. ("From
     perception to decision", 1D convolutions over the range vector) extended by a generative

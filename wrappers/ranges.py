@@ -1,4 +1,4 @@
-"""RawRangesObservation: ranges as an agent should see them."""
+"""RangesObservation: ranges as an agent should see them (normalised, invalid beams filled)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from lidar_nav_envs.preprocessing import INVALID_FILLS, fill_invalid_ranges
 from lidar_nav_envs.sensor import LidarConfig
 
 
-class RawRangesObservation(ScanObservationWrapper, gym.utils.RecordConstructorArgs):
+class RangesObservation(ScanObservationWrapper, gym.utils.RecordConstructorArgs):
     """Ranges normalised to ``[0, 1]`` (or in metres) with invalid beams filled.
 
     Args:
@@ -19,8 +19,8 @@ class RawRangesObservation(ScanObservationWrapper, gym.utils.RecordConstructorAr
         normalize: divide by the sensor's ``max_range`` (default) or keep metres.
         invalid: how beams without a valid return (``0.0``) are filled: ``"interpolate"`` (the
             average of the nearest valid beam on either side, around the circle for a 360 degree
-            scan; the paper's raw-range baseline), ``"max_range"`` (as if nothing were there) or
-            ``"zero"`` (left at 0). A scan without any valid beam becomes ``max_range``
+            scan; the paper's range-VAE baseline), ``"max_range"`` (as if nothing were there)
+            or ``"zero"`` (left at 0). A scan without any valid beam becomes ``max_range``
             everywhere (``"zero"``: stays 0).
         lidar: the sensor (default: the env's ``lidar`` attribute).
 

@@ -1,0 +1,236 @@
+"""``lidar-nav``: help for every flag, one-line user errors (exit 2) for every command, the
+deprecated names, and a restart that keeps the arguments it was given."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from importlib.metadata import version
+
+import pytest
+
+from lidar_nav_envs import cli
+from lidar_nav_envs.cli import build_parser, main
+
+
+def run(capsys, *argv: str) -> tuple[int, str]:
+    """Exit code and stderr of ``lidar-nav argv...`` (argparse's exits included)."""
+    try:
+        code = main(list(argv))
+    except SystemExit as exit:
+        code = exit.code
+    return code, capsys.readouterr().err
+
+
+def subcommands() -> dict[str, argparse.ArgumentParser]:
+    parser = build_parser()
+    action = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return dict(action.choices)
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    from lidar_nav_envs.datasets import collect, preset
+
+    folder = tmp_path_factory.mktemp("data")
+    collect(preset("simple", rooms=3, trajectories_per_room=1, max_steps=4, seed=0), folder)
+    return folder
+
+
+@pytest.fixture
+def a_file(tmp_path):
+    path = tmp_path / "a-file"
+    path.write_text("not a folder")
+    return path
+
+
+# For every command: (what is wrong, the arguments). "missing" is a path that does not exist (or
+# cannot be made); commands without an input path, or without a name, leave that case out.
+CASES = {
+    "rollout": {
+        "unknown name": ["--env", "NoSuchRoom-v0"],
+        "missing path": ["--backend", "analytic", "--episodes", "1", "--output", "{file}/x.gif"],
+        "bad value": ["--episodes", "0"],
+    },
+    "collect": {
+        "unknown name": ["--preset", "no-such-preset", "--out", "{tmp}/d"],
+        "missing path": ["--rooms", "1", "--out", "{file}/data"],
+        "bad value": ["--rooms", "-3", "--out", "{tmp}/d"],
+    },
+    "models": {"unknown name": ["no-such-model"]},
+    "import-scans": {
+        "missing path": ["--source", "{tmp}/missing.g2o", "--out", "{tmp}/real"],
+        "bad value": ["--block-scans", "many", "--out", "{tmp}/real"],
+    },
+    "train-vae": {
+        "unknown name": [
+            "--data", "{data}", "--run-dir", "{tmp}/run", "--init-from", "no-such-model",
+            "--no-fast-cpu",
+        ],
+        "missing path": ["--data", "{tmp}/missing", "--run-dir", "{tmp}/run"],
+        "bad value": ["--data", "{data}", "--run-dir", "{tmp}/run", "--lr", "0"],
+    },
+    "export-vae": {
+        "missing path": ["--run-dir", "{tmp}/missing", "--name", "my-vae"],
+        "bad value": ["--run-dir", "{tmp}", "--name", "../escape"],
+    },
+    "train": {
+        "unknown name": ["--encoder", "nonexistent-model"],
+        "missing path": ["--obs", "oracle", "--resume", "--run-dir", "{tmp}/missing"],
+        "bad value": ["--steps", "0"],
+    },
+    "experiment": {
+        "unknown name": ["--setups", "no-such-setup"],
+        "missing path": ["--out", "{file}/experiment", "--setups", "oracle-observation"],
+        "bad value": ["--setup-steps", "image-vae=lots"],
+    },
+    "bench-encoders": {
+        "unknown name": ["--dataset", "{data}", "--encoders", "no-such-model", "--out", "{tmp}/o"],
+        "missing path": [
+            "--dataset", "{tmp}/missing", "--encoders", "image-vae-simple-k16", "--out", "{tmp}/o"
+        ],
+        "bad value": [
+            "--dataset", "{data}", "--encoders", "image-vae-simple-k16", "--out", "{tmp}/o",
+            "--max-scans", "0",
+        ],
+    },
+}  # fmt: skip
+
+
+def test_every_command_has_its_error_cases():
+    assert set(CASES) == set(subcommands())
+
+
+@pytest.mark.parametrize(("command", "case"), [(c, k) for c, cases in CASES.items() for k in cases])
+def test_user_errors_are_one_line_on_stderr_and_exit_2(
+    command, case, capsys, tmp_path, a_file, request
+):
+    values = {"tmp": tmp_path, "file": a_file}
+    if any("{data}" in word for word in CASES[command][case]):
+        values["data"] = request.getfixturevalue("dataset")
+    argv = [word.format(**values) for word in CASES[command][case]]
+    code, err = run(capsys, command, *argv)
+    lines = err.strip().splitlines()
+    assert code == 2, err
+    assert len(lines) == 1 and "Traceback" not in err, err
+    assert lines[0].startswith(f"lidar-nav {command}: error: "), err
+
+
+def test_an_unknown_encoder_names_the_bundled_ones(capsys):
+    code, err = run(capsys, "train", "--encoder", "nonexistent-model")
+    assert code == 2 and "nonexistent-model" in err and "image-vae-simple-k16" in err
+
+
+def test_a_bug_ends_in_a_traceback_and_a_request_to_report_it(capsys, monkeypatch):
+    def broken():
+        raise RuntimeError("an internal mistake")
+
+    monkeypatch.setattr("lidar_nav_envs.pretrained.list_models", broken)
+    monkeypatch.setattr(cli, "_bundled_name", str)  # let the parser through
+    code, err = run(capsys, "models")
+    assert code == 1
+    assert "Traceback" in err and "an internal mistake" in err and "report it" in err
+
+
+@pytest.mark.parametrize(
+    "command",
+    [
+        pytest.param(
+            name,
+            marks=pytest.mark.xfail(
+                strict=True, reason="import-scans' flags get their help with its options' rework"
+            ),
+        )
+        if name == "import-scans"
+        else name
+        for name in CASES
+    ],
+)
+def test_every_flag_has_help_and_shows_its_default(command):
+    parser = subcommands()[command]
+    text = parser.format_help()
+    for action in parser._actions:
+        if isinstance(action, (argparse._HelpAction, argparse._VersionAction)):
+            continue
+        assert action.help, f"{command} {action.option_strings or action.dest} has no help"
+        if action.option_strings and action.default not in (None, False, []):
+            shown = f"(default:{action.default})".replace(" ", "")
+            assert shown in "".join(text.split()), f"{command} {action.option_strings[0]}"
+
+
+@pytest.mark.parametrize("command", list(CASES))
+def test_every_command_describes_itself_with_an_example(command, capsys):
+    with pytest.raises(SystemExit) as exit:
+        main([command, "--help"])
+    out = capsys.readouterr().out
+    assert exit.value.code == 0
+    description, example = cli.COMMANDS[command]
+    assert " ".join(description.split()[:6]) in " ".join(out.split())
+    assert f"example:\n  {example}\n" in out and example.startswith(f"lidar-nav {command} ")
+
+
+def test_top_level_help_says_what_the_tool_is_for_and_version_comes_from_metadata(capsys):
+    try:
+        main(["--help"])
+    except SystemExit as exit:
+        assert exit.code == 0
+    out = capsys.readouterr().out
+    assert "2D-lidar robot navigation" in out and "nothing imports this module" not in out
+    with pytest.raises(SystemExit) as exit:
+        main(["--version"])
+    assert exit.value.code == 0
+    assert capsys.readouterr().out.strip() == f"lidar-nav {version('lidar-nav-envs')}"
+
+
+@pytest.mark.parametrize(
+    ("argv", "field", "value"),
+    [
+        (["train", "--obs", "raw"], "obs", "range-encoder"),
+        (["train", "--obs", "image"], "obs", "image-encoder"),
+        (["train", "--encoder", "raw-vae-simple-k16"], "encoder", "range-vae-simple-k16"),
+        (["train-vae", "--model", "raw", "--data", ".", "--run-dir", "r"], "model", "range"),
+        (["experiment", "--setups", "raw-vae,image-vae"], "setups", ["range-vae", "image-vae"]),
+        (["experiment", "--setup-steps", "raw-vae=100"], "setup_steps", [("range-vae", 100)]),
+    ],
+)
+def test_deprecated_names_still_work_with_a_one_line_notice(argv, field, value, capsys):
+    args = build_parser().parse_args(argv)
+    assert getattr(args, field) == value
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1
+    assert "deprecated" in err or "now called" in err
+
+
+def test_train_vae_restarts_itself_with_the_arguments_given_to_main(tmp_path, monkeypatch):
+    """``main(argv)`` restarts ``python -m lidar_nav_envs.cli argv``, not the host's argv."""
+    from lidar_nav_envs import _runtime
+
+    class Restarted(BaseException):
+        pass
+
+    calls = []
+
+    def execve(path, argv, env):
+        calls.append((path, argv, env))
+        raise Restarted
+
+    monkeypatch.setattr(_runtime, "find_jemalloc", lambda: "/usr/lib/libjemalloc.so.2")
+    monkeypatch.delenv("LD_PRELOAD", raising=False)
+    monkeypatch.delenv(_runtime.OPT_OUT_VARIABLE, raising=False)
+    monkeypatch.setattr(os, "execve", execve)
+    monkeypatch.setattr(sys, "argv", ["host-program", "--host-flag"])
+    argv = ["train-vae", "--data", str(tmp_path), "--run-dir", str(tmp_path / "run")]
+    with pytest.raises(Restarted):
+        main(argv)
+    ((path, restarted, env),) = calls
+    assert path == sys.executable
+    assert restarted == [sys.executable, "-m", "lidar_nav_envs.cli", *argv]
+    assert "jemalloc" in env["LD_PRELOAD"]
+
+
+def test_recorded_command_lines_hold_no_absolute_paths(tmp_path):
+    words = cli._portable(["export-vae", "--run-dir", str(tmp_path / "run"), f"--out={tmp_path}"])
+    assert words[0:2] == ["export-vae", "--run-dir"]
+    assert not any(os.path.isabs(w.partition("=")[2] or w) for w in words)
+    assert os.path.abspath(words[2]) == str(tmp_path / "run")
