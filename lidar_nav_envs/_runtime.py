@@ -26,6 +26,34 @@ OPT_OUT_VARIABLE = "LIDAR_NAV_FAST_CPU"
 """Set to ``0`` to keep the process as it is (no restart, no allocator settings)."""
 
 
+PRECISION_CHOICES = ("auto", "fp32", "bf16")
+"""What the torch jobs take: ``"auto"`` picks bf16 only where the CPU computes it natively."""
+
+NATIVE_BF16_FLAGS = ("avx512_bf16", "amx_bf16")
+
+
+def cpu_has_native_bf16() -> bool:
+    """Whether this CPU computes bfloat16 in hardware (AVX512-BF16 or AMX; Linux ``cpuinfo``).
+
+    Without it torch emulates bf16 and autocast is 3-30x *slower* than fp32 (measured on a
+    2-core AVX-512 Xeon without either flag). Unknown platforms count as without.
+    """
+    try:
+        flags = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return False
+    return any(flag in flags.split() for flag in NATIVE_BF16_FLAGS)
+
+
+def resolve_precision(precision: str) -> str:
+    """``"fp32"`` or ``"bf16"`` for ``precision`` (``"auto"``: bf16 where native, else fp32)."""
+    if precision not in PRECISION_CHOICES:
+        raise ValueError(f"precision must be one of {PRECISION_CHOICES}, got {precision!r}")
+    if precision == "auto":
+        return "bf16" if cpu_has_native_bf16() else "fp32"
+    return precision
+
+
 def find_jemalloc() -> str | None:
     """Path of ``libjemalloc.so.2`` where installed, else ``None``."""
     for candidate in JEMALLOC_CANDIDATES:

@@ -88,6 +88,11 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "lidar-nav bench-encoders --dataset data/simple --encoders image-vae-simple-k16,"
         "range-vae-simple-k16 --out results/encoders",
     ),
+    "pole-curve": (
+        "The pole metrics over a VAE's training: every weight snapshot of one or more train-vae "
+        "runs (--snapshot-every) scored on a dataset with a pole; writes pole_curve.csv/.png.",
+        "lidar-nav pole-curve --run-dir runs/range-vae --dataset data/simple --out results/pole",
+    ),
 }
 """Each command's description and example, as its ``--help`` shows them."""
 
@@ -513,6 +518,7 @@ def _agent_config(args: argparse.Namespace, **fields: Any):
         eval_episodes=args.eval_episodes,
         num_envs=args.envs,
         goal_in_observation=args.goal,
+        target_in_scan=not args.hide_target,
         **fields,
     )
 
@@ -580,6 +586,46 @@ def _experiment(args: argparse.Namespace) -> int:
     return 0
 
 
+def _record_pole_metrics(results: dict, folder: str, command: str) -> None:
+    """Write the bundled encoders' pole figures of a benchmark into their sidecars."""
+    from lidar_nav_envs import pretrained
+
+    bundled = set(pretrained.list_models())
+    for entry in results["encoders"]:
+        if entry["name"] not in bundled or not entry.get("pole_reconstruction"):
+            continue
+        figures = {
+            "reconstruction": entry["pole_reconstruction"],
+            "information": entry["pole_information"],
+            "dataset": results["dataset"],
+            "command": command,
+        }
+        path = pretrained.record_metrics(entry["name"], "pole_metrics", figures, folder)
+        print(f"pole figures of {entry['name']} written into {path}")
+
+
+def _pole_curve(args: argparse.Namespace) -> int:
+    from lidar_nav_envs.datasets import DatasetError
+    from lidar_nav_envs.encoder_eval import BenchmarkError
+    from lidar_nav_envs.encoder_eval.pole_curve import pole_curve
+
+    _set_torch_threads(args.threads)
+    try:
+        rows = pole_curve(
+            args.run_dir, args.dataset, args.out, max_scans=args.max_scans, seed=args.seed
+        )
+    except (DatasetError, BenchmarkError) as error:
+        raise CliError(str(error)) from error
+    for row in rows:
+        print(
+            f"{row['run']} after {row['images_seen']:,} images: sample near pole "
+            f"{row['near_pole_fraction']:.2f} (chance {row['near_pole_chance']:.2f}), "
+            f"MLP gain {row['mlp_gain']:+.2f}, ridge gain {row['ridge_gain']:+.2f}"
+        )
+    print(f"written: {args.out}/pole_curve.csv, {args.out}/pole_curve.png")
+    return 0
+
+
 def _bench_encoders(args: argparse.Namespace) -> int:
     from lidar_nav_envs.datasets import DatasetError
     from lidar_nav_envs.encoder_eval import (
@@ -610,6 +656,8 @@ def _bench_encoders(args: argparse.Namespace) -> int:
         raise CliError(str(error.args[0]) if error.args else str(error)) from error
     except (DatasetError, BenchmarkError) as error:
         raise CliError(str(error)) from error
+    if args.record_in_sidecars:
+        _record_pole_metrics(results, args.record_in_sidecars, args.command_line)
     print(results_markdown(results))
     files = results["files"]
     print(
@@ -650,8 +698,14 @@ def _add_agent_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--goal",
         action="store_true",
-        help="also observe the pole's position (robot frame, metres) beside the input "
-        "(default: the input alone, as in the paper)",
+        help="also observe the pole's position (robot frame, metres) beside the input: a "
+        "deviation from the paper (default: the input alone, as in the paper)",
+    )
+    parser.add_argument(
+        "--hide-target",
+        action="store_true",
+        help="leave the target pole out of every scan (still rewarded): the learned "
+        "pole-blind control (default: the lidar sees it)",
     )
 
 
@@ -797,9 +851,10 @@ def _add_train_vae(commands) -> None:
     )
     train_vae.add_argument(
         "--precision",
-        default="bf16",
-        choices=["bf16", "fp32"],
-        help="bf16 autocast (fast on CPUs with AMX) or fp32",
+        default="auto",
+        choices=["auto", "bf16", "fp32"],
+        help="auto: bf16 autocast where the CPU has it natively (AMX, AVX512-BF16), else fp32 "
+        "(emulated bf16 is 3-30x slower)",
     )
     train_vae.add_argument(
         "--threads", type=POSITIVE, help="torch threads (default: torch's choice)"
@@ -937,7 +992,32 @@ def _add_bench_encoders(commands) -> None:
     )
     bench.add_argument("--batch-size", type=POSITIVE, default=64, help="scans per model call")
     bench.add_argument("--threads", type=POSITIVE, help="torch threads (default: torch's choice)")
+    bench.add_argument(
+        "--record-in-sidecars",
+        metavar="FOLDER",
+        help="also write each bundled encoder's pole figures into its sidecar in FOLDER "
+        "(e.g. pretrained) under 'pole_metrics' (default: don't)",
+    )
     bench.set_defaults(run=_bench_encoders)
+
+
+def _add_pole_curve(commands) -> None:
+    curve = commands.add_parser("pole-curve", help="pole metrics over a VAE's training snapshots")
+    curve.add_argument(
+        "--run-dir",
+        required=True,
+        action="append",
+        type=_folder,
+        help="a train-vae run folder with snapshots (repeat to compare runs in one figure)",
+    )
+    curve.add_argument("--dataset", required=True, help="a dataset folder with a target pole")
+    curve.add_argument("--out", required=True, help="folder for pole_curve.csv and .png")
+    curve.add_argument(
+        "--max-scans", type=POSITIVE, default=4000, help="at most this many scans per split"
+    )
+    curve.add_argument("--seed", type=NON_NEGATIVE, default=0, help="seed of subsets and probes")
+    curve.add_argument("--threads", type=POSITIVE, help="torch threads (default: torch's choice)")
+    curve.set_defaults(run=_pole_curve)
 
 
 def _add_export_vae(commands) -> None:
@@ -984,6 +1064,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_train(commands)
     _add_experiment(commands)
     _add_bench_encoders(commands)
+    _add_pole_curve(commands)
     _add_export_vae(commands)
     _describe(commands)
     return parser

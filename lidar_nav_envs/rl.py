@@ -83,11 +83,16 @@ class AgentConfig:
         env_id: a registered id (``SimpleRoom-v0``, ``ClutteredRoom-v0``).
         observation: one of :data:`OBSERVATIONS` (see the module docstring).
         encoder: the frozen encoder for ``"latent"`` (a bundled name or ``module:attribute``).
-        encoder_precision: ``"bf16"`` (default: about 4x faster encoding on CPUs with AMX) or
-            ``"fp32"``, for torch encoders; training and evaluation use the same.
+        encoder_precision: ``"auto"`` (default: bf16 where the CPU computes it natively, about
+            4x faster encoding with AMX; fp32 elsewhere, where bf16 is emulated and slower),
+            ``"bf16"`` or ``"fp32"``, for torch encoders; training and evaluation use the same.
+        target_in_scan: ``False`` leaves the target pole out of every scan (the env option of
+            the same name; it is still reached and rewarded): the *learned pole-blind control*,
+            an agent that can only learn to explore the room. An encoder carries usable pole
+            information only where its agent beats this control.
         goal_in_observation: add the target's position in the robot frame (the env option of
             the same name) beside the scan, image or latent; ignored with ``"oracle"`` (which
-            holds it already).
+            holds it already). A deviation from the paper, whose agent sees the latent alone.
         latent_dim: features of the untrained encoder for ``"range-encoder"`` and
             ``"image-encoder"`` (default 16); with ``"latent"`` it must equal the encoder's
             latent size where given.
@@ -105,7 +110,8 @@ class AgentConfig:
     env_id: str = "SimpleRoom-v0"
     observation: Observation = "latent"
     encoder: str | None = "image-vae-simple-k16"
-    encoder_precision: str = "bf16"
+    encoder_precision: str = "auto"
+    target_in_scan: bool = True
     goal_in_observation: bool = False
     latent_dim: int | None = None
     total_steps: int = 30_000
@@ -161,6 +167,8 @@ class AgentConfig:
             name, "learning_rate", self.learning_rate, low=0.0, high=1.0, low_inclusive=False
         )
         check_number(name, "gamma", self.gamma, low=0.0, high=1.0)
+        if not isinstance(self.target_in_scan, bool):
+            raise TypeError(f"{name}.target_in_scan must be a bool, got {self.target_in_scan!r}")
         check_number(name, "action_noise", self.action_noise, low=0.0, high=100.0)
         object.__setattr__(self, "net_arch", tuple(int(u) for u in self.net_arch))
 
@@ -199,6 +207,8 @@ def _env_kwargs(config: AgentConfig) -> dict[str, Any]:
     kwargs: dict[str, Any] = {"backend": config.backend}
     if config.observation != "oracle":
         kwargs["goal_in_observation"] = config.goal_in_observation
+    if not config.target_in_scan:
+        kwargs["target_in_scan"] = False
     return kwargs
 
 

@@ -76,8 +76,7 @@ def small_object_beams(
     scans = np.atleast_2d(r)
     if scans.ndim != 2 or scans.shape[1] != lidar.num_beams:
         raise ValueError(
-            f"small_object_beams takes (N, {lidar.num_beams}) ranges for this sensor, got "
-            f"{r.shape}"
+            f"small_object_beams takes (N, {lidar.num_beams}) ranges for this sensor, got {r.shape}"
         )
     valid = np.isfinite(scans) & (scans > 0.0) & (scans <= lidar.max_range)
     filled = fill_invalid_ranges(scans, lidar).astype(np.float64)

@@ -34,6 +34,14 @@ LATENT_SAMPLES = 0x1A7E
 """``[seed, LATENT_SAMPLES]``: latent samples (``output="sample"``) of a batched latent wrapper,
 seeded by its ``reset(seed=...)``."""
 
+BENCHMARK_POLE_CONTROLS = 0x9013
+"""``[seed, BENCHMARK_POLE_CONTROLS]``: which other scan's pole position each test scan's
+"sample near the pole" is compared with (the chance level of the pole metrics)."""
+
+BENCHMARK_POLE_PROBES = 0x9014
+"""``[seed, BENCHMARK_POLE_PROBES]``: the k-NN probe's training subset and the MLP probe's
+initialisation and batches."""
+
 
 def stream(seed: int, name: int, *parts: int) -> np.random.Generator:
     """The generator of stream ``name`` (one of this module's constants) for ``seed``."""
@@ -42,6 +50,8 @@ def stream(seed: int, name: int, *parts: int) -> np.random.Generator:
 
 __all__ = [
     "BENCHMARK_FIGURES",
+    "BENCHMARK_POLE_CONTROLS",
+    "BENCHMARK_POLE_PROBES",
     "BENCHMARK_SAMPLES",
     "BENCHMARK_SUBSET",
     "COLLECTION_ROOMS",

@@ -35,6 +35,7 @@ from typing import Any, Literal
 import numpy as np
 
 from lidar_nav_envs import seeds
+from lidar_nav_envs._runtime import PRECISION_CHOICES, resolve_precision
 from lidar_nav_envs._validation import check_integer, check_number, renamed
 from lidar_nav_envs.datasets import ScanDataset, load_split, read_manifest
 from lidar_nav_envs.io import atomic_write, read_csv_rows, write_csv_rows, write_json
@@ -45,7 +46,7 @@ ModelKind = Literal["image", "range"]
 MODEL_KINDS: tuple[ModelKind, ...] = ("image", "range")
 DEPRECATED_MODEL_KINDS: dict[str, ModelKind] = {"raw": "range"}
 """Old ``model`` values -> their current names (run folders recorded with them still load)."""
-PRECISIONS = ("fp32", "bf16")
+PRECISIONS = PRECISION_CHOICES
 LOG_COLUMNS = (
     "epoch",
     "images_seen",
@@ -80,7 +81,9 @@ class TrainingConfig:
         batch_size: images per optimiser step.
         learning_rate: Adam's step size.
         seed: initialisation, data order and latent noise.
-        precision: ``"bf16"`` (autocast, the fast CPU path) or ``"fp32"``.
+        precision: ``"auto"`` (bf16 where the CPU computes it natively, else fp32), ``"bf16"``
+            (autocast, the fast path on CPUs with AMX; emulated and 3-30x slower elsewhere) or
+            ``"fp32"``.
         channels_last: channels-last memory format for the image VAE.
         validation_scans: at most this many validation scans are scored per epoch.
         checkpoint_every: also checkpoint every this many batches within an epoch.
@@ -108,7 +111,7 @@ class TrainingConfig:
     batch_size: int = 32
     learning_rate: float = 1e-3
     seed: int = 0
-    precision: str = "bf16"
+    precision: str = "auto"
     channels_last: bool = True
     validation_scans: int = 2000
     checkpoint_every: int = 200
@@ -268,7 +271,8 @@ def _generator(seed: int, *parts: int):
 def _autocast(config: TrainingConfig):
     import torch
 
-    return torch.autocast("cpu", dtype=torch.bfloat16, enabled=config.precision == "bf16")
+    bf16 = resolve_precision(config.precision) == "bf16"
+    return torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16)
 
 
 def evaluate(
@@ -750,7 +754,7 @@ def export_pretrained(
             "epochs_completed": int(position["epoch"]),
             "batch_size": training["batch_size"],
             "learning_rate": training["learning_rate"],
-            "precision": training["precision"],
+            "precision": resolve_precision(training["precision"]),
             "seed": training["seed"],
             "init_from": training.get("init_from"),
             "small_object_weight": training.get("small_object_weight", 1.0),

@@ -15,7 +15,9 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Mapping
 from importlib import resources
+from pathlib import Path
 from typing import Any
 
 from lidar_nav_envs._validation import renamed
@@ -147,6 +149,25 @@ def load(name: str):
     return model
 
 
+def record_metrics(name: str, key: str, figures: Mapping[str, Any], folder=None) -> Path:
+    """Add (or replace) the entry ``key`` of a bundled model's sidecar, atomically.
+
+    For figures measured after the model was made (e.g. ``"pole_metrics"`` from
+    ``lidar-nav bench-encoders --record-in-sidecars``); the weights and every other entry stay
+    as they are, and a sidecar without the entry loads as before. ``folder``: where the sidecar
+    lies (default: the bundled models' folder; a source checkout's ``pretrained/``).
+    """
+    from lidar_nav_envs.io import write_json
+
+    name = _current_name(name)
+    path = Path(folder or str(_folder())) / f"{name}.json"
+    if not path.exists():
+        raise KeyError(f"no sidecar {path} for the bundled model {name!r}")
+    sidecar = json.loads(path.read_text())
+    sidecar[key] = dict(figures)
+    return write_json(path, sidecar)
+
+
 __all__ = [
     "DEPRECATED_NAMES",
     "PretrainedError",
@@ -155,4 +176,5 @@ __all__ = [
     "load",
     "load_weights_file",
     "metadata",
+    "record_metrics",
 ]

@@ -95,6 +95,12 @@ CASES = {
             "--max-scans", "0",
         ],
     },
+    "pole-curve": {
+        "missing path": ["--run-dir", "{tmp}/missing", "--dataset", "{data}", "--out", "{tmp}/o"],
+        "bad value": ["--run-dir", "{tmp}", "--dataset", "{data}", "--out", "{tmp}/o",
+                      "--max-scans", "0"],
+        "run without snapshots": ["--run-dir", "{tmp}", "--dataset", "{data}", "--out", "{tmp}/o"],
+    },
 }  # fmt: skip
 
 

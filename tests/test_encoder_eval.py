@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import ast
+import contextlib
 import csv
 import importlib
+import io
 import json
 import math
 import subprocess
@@ -227,7 +229,7 @@ def test_welch_t_test_without_scipy_says_how_to_install_it(monkeypatch, tiny, tm
         welch_t_test([1.0, 2.0, 3.0], [2.0, 4.0, 7.0])
     # Without scipy only one encoder can be benchmarked; two fail before any work is done.
     out = tmp_path / "out"
-    with pytest.raises(SystemExit, match=r"^bench-encoders: Welch's t-test needs scipy"):
+    with pytest.raises(SystemExit, match=r"^bench-encoders: error: Welch's t-test needs scipy"):
         cli(
             str(tiny), "test_encoder_eval:PerfectImageEncoder,test_encoder_eval:tiny_range_vae", out
         )
@@ -365,9 +367,19 @@ def test_user_reconstruction_of_the_wrong_shape_fails_naming_the_encoder(tiny):
 
 
 def cli(dataset, encoders, out, *options):
-    """``lidar-nav bench-encoders`` through :func:`lidar_nav_envs.cli.main`."""
+    """``lidar-nav bench-encoders`` through :func:`lidar_nav_envs.cli.main`.
+
+    A user error (exit 2, one line on stderr) is raised as ``SystemExit(that line)``.
+    """
     arguments = ["--dataset", str(dataset), "--encoders", encoders, "--out", str(out)]
-    return main(["bench-encoders", *arguments, *options])
+    stderr = io.StringIO()
+    with contextlib.redirect_stderr(stderr):
+        code = main(["bench-encoders", *arguments, *options])
+    if code:
+        lines = stderr.getvalue().strip().splitlines()
+        assert code == 2 and len(lines) == 1, (code, lines)
+        raise SystemExit(lines[0].removeprefix("lidar-nav "))
+    return code
 
 
 def write_experiment(folder, encoder):

@@ -21,9 +21,14 @@ RADIUS = 0.1
 
 
 @pytest.fixture(scope="module")
-def splits(tmp_path_factory):
+def folder(tmp_path_factory):
     folder = tmp_path_factory.mktemp("pole-data")
     collect(preset("simple", rooms=40, trajectories_per_room=3, max_steps=8, seed=3), folder)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def splits(folder):
     return {s: load_split(folder, s) for s in ("train", "validation", "test")}
 
 
@@ -93,7 +98,7 @@ def test_a_latent_holding_the_pole_position_gains_over_the_baseline(splits):
         splits, lambda s, b, rng: s.target_relative + rng.normal(0, 0.1, s.target_relative.shape)
     )
     assert info.ridge["latent"].r2 > 0.95
-    assert info.gain("ridge") > 0.3 and info.gain("knn") > 0.3
+    assert info.gain("ridge") > 0.3 and info.gain("knn") > 0.3 and info.gain("mlp") > 0.3
     assert info.ridge["baseline"].r2 < 0.8  # the room alone does not give the pole away
 
 
@@ -103,4 +108,43 @@ def test_a_latent_of_the_room_centre_scores_no_better_than_the_baseline(splits):
 
     info = _information(splits, room_centre)
     assert info.ridge["latent"].r2 <= info.ridge["baseline"].r2 + 0.02
-    assert abs(info.gain("ridge")) < 0.05
+    assert abs(info.gain("ridge")) < 0.05 and info.gain("mlp") < 0.05
+
+
+def test_pole_curve_scores_every_snapshot_and_draws_the_figure(folder, tmp_path):
+    pytest.importorskip("torch")
+    from lidar_nav_envs.encoder_eval.pole_curve import pole_curve
+    from lidar_nav_envs.vae_training import TrainingConfig, train_vae
+
+    run = tmp_path / "run"
+    config = TrainingConfig(
+        model="range", latent_dim=4, epochs=1, batch_size=16, precision="fp32",
+        validation_scans=16, snapshot_every_images=96, small_object_weight=20.0,
+    )  # fmt: skip
+    train_vae(config, folder, run)
+    rows = pole_curve([run], folder, tmp_path / "curve", max_scans=200, progress=False)
+    assert [r["images_seen"] for r in rows] == sorted({r["images_seen"] for r in rows})
+    assert len(rows) >= 2 and all(r["run"] == "run" for r in rows)
+    assert all(0.0 <= r["near_pole_fraction"] <= 1.0 for r in rows)
+    assert all(np.isfinite(r["mlp_gain"]) and np.isfinite(r["ridge_gain"]) for r in rows)
+    assert (tmp_path / "curve" / "pole_curve.csv").exists()
+    assert (tmp_path / "curve" / "pole_curve.png").stat().st_size > 1000
+
+
+def test_sidecars_with_and_without_pole_figures_load(tmp_path):
+    import json
+    import shutil
+
+    from lidar_nav_envs import pretrained
+
+    name = "range-vae-cluttered-k32"
+    assert "pole_metrics" not in pretrained.metadata(name)  # an older sidecar: still loads
+    shutil.copy(pretrained._folder() / f"{name}.json", tmp_path / f"{name}.json")
+    pretrained.record_metrics(name, "pole_metrics", {"information": {"mlp": {"gain": 0.3}}},
+                              tmp_path)  # fmt: skip
+    recorded = json.loads((tmp_path / f"{name}.json").read_text())
+    original = pretrained.metadata(name)
+    assert recorded["pole_metrics"] == {"information": {"mlp": {"gain": 0.3}}}
+    assert {k: v for k, v in recorded.items() if k != "pole_metrics"} == original
+    with pytest.raises(KeyError, match="no sidecar"):
+        pretrained.record_metrics(name, "pole_metrics", {}, tmp_path / "elsewhere")

@@ -26,11 +26,13 @@ Pole information (:func:`pole_information`)
     (R^2 over both coordinates, RMSE in metres) *against a pole-blind baseline fit on the same
     scans*: :func:`pole_blind_features` sees the room but not the pole (the scan with the pole
     beams removed and filled from their neighbours: the bounding box and centroid of the end
-    points). Where the pole is placed depends on the
-    room (it stands clear of the walls), so the baseline scores well above 0; only what the
-    latent adds to it, ``combined - baseline``, is information about the pole itself. Two
-    probes: ridge regression (penalty chosen on validation) and k-nearest neighbours (``k``
-    chosen on validation, standardised inputs), each for the baseline, the latent, and both.
+    points). Where the pole is placed depends on the room (it stands clear of the walls), so the
+    baseline scores well above 0; only what the latent adds to it, ``combined - baseline``, is
+    information about the pole itself. Three probes, each for the baseline, the latent and
+    both: ridge regression (penalty chosen on validation), k-nearest neighbours (``k`` chosen on
+    validation, standardised inputs) and an MLP of the agent's size (early-stopped on
+    validation; needs torch). The MLP's gain is the headline figure: it asks what the paper's
+    agent, a 2 x 128 MLP on the latent, could read from it.
 """
 
 from __future__ import annotations
@@ -38,7 +40,8 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -273,16 +276,34 @@ class PoleInformation:
     """The pole position from the latent against the pole-blind baseline, per probe kind.
 
     Attributes:
-        ridge, knn: ``{"baseline": ProbeScore, "latent": ..., "combined": ...}`` (combined:
-            latent and baseline features side by side).
+        ridge, knn, mlp: ``{"baseline": ProbeScore, "latent": ..., "combined": ...}``
+            (combined: latent and baseline features side by side). ``mlp`` is empty without
+            torch.
     """
 
     ridge: Mapping[str, ProbeScore]
     knn: Mapping[str, ProbeScore]
+    mlp: Mapping[str, ProbeScore]
 
-    def gain(self, kind: str = "ridge") -> float:
-        """``R^2(combined) - R^2(baseline)``: what the latent adds about the pole."""
+    PROBES: ClassVar[tuple[str, ...]] = ("ridge", "knn", "mlp")
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-able: per probe kind its scores and its gain."""
+        return {
+            kind: {
+                **{name: asdict(score) for name, score in getattr(self, kind).items()},
+                "gain": self.gain(kind),
+            }
+            for kind in self.PROBES
+            if getattr(self, kind)
+        }
+
+    def gain(self, kind: str = "mlp") -> float:
+        """``R^2(combined) - R^2(baseline)``: what the latent adds about the pole (NaN when
+        that probe did not run)."""
         scores = getattr(self, kind)
+        if not scores:
+            return math.nan
         return float(scores["combined"].r2 - scores["baseline"].r2)
 
 
@@ -353,6 +374,62 @@ def ridge_probe(train_x, train_y, val_x, val_y, test_x, test_y) -> ProbeScore:
     return ProbeScore(result.r2, result.rmse, result.ridge_lambda, result.n_train, result.n_test)
 
 
+MLP_HIDDEN = (128, 128)
+"""The MLP probe's hidden layers: the paper's agent networks (two dense layers of 128)."""
+
+MLP_EPOCHS = 100
+"""Passes over the training rows; the weights of the best validation epoch are kept."""
+
+
+def mlp_probe(
+    train_x, train_y, val_x, val_y, test_x, test_y, *, seed: int = 0, epochs: int = MLP_EPOCHS
+) -> ProbeScore:
+    """An MLP of the agent's size (:data:`MLP_HIDDEN`, ReLU) from standardised inputs to the
+    target, trained with Adam (lr 1e-3, batch 256, squared error) on train; the epoch with the
+    smallest validation error is kept (``chosen``), scored on test. Needs torch.
+
+    This is the probe that asks what the paper's agent could read from the latent: the pole
+    position may be in the latent without being a linear function of it (e.g. stored as a beam
+    angle and a range), where ridge and k-NN (whose distances the room's features dominate)
+    see nothing.
+    """
+    import torch
+
+    arrays = (np.asarray(a, dtype=np.float64) for a in (train_x, val_x, test_x))
+    tx, vx, sx = (torch.from_numpy(a) for a in _standardise(*arrays))
+    ty = torch.from_numpy(np.asarray(train_y, np.float32))
+    vy = torch.from_numpy(np.asarray(val_y, np.float32))
+    generator = torch.Generator().manual_seed(int(seed))
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(int(seed))
+        layers: list[torch.nn.Module] = []
+        width = tx.shape[1]
+        for hidden in MLP_HIDDEN:
+            layers += [torch.nn.Linear(width, hidden), torch.nn.ReLU()]
+            width = hidden
+        net = torch.nn.Sequential(*layers, torch.nn.Linear(width, ty.shape[1]))
+    optimizer = torch.optim.Adam(net.parameters(), lr=1e-3)
+    best, best_epoch, best_state = math.inf, 0, None
+    for epoch in range(epochs):
+        order = torch.randperm(len(tx), generator=generator)
+        for first in range(0, len(tx), 256):
+            rows = order[first : first + 256]
+            loss = (net(tx[rows]) - ty[rows]).square().sum(dim=1).mean()
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+        with torch.no_grad():
+            error = float((net(vx) - vy).square().sum(dim=1).mean())
+        if error < best:
+            best, best_epoch = error, epoch + 1
+            best_state = {k: v.clone() for k, v in net.state_dict().items()}
+    net.load_state_dict(best_state)
+    with torch.no_grad():
+        prediction = net(sx).numpy().astype(np.float64)
+    r2, rmse = _score(np.asarray(test_y, float), prediction)
+    return ProbeScore(r2, rmse, float(best_epoch), len(tx), len(sx))
+
+
 def pole_information(
     latents: Mapping[str, ArrayLike],
     baselines: Mapping[str, ArrayLike],
@@ -378,7 +455,13 @@ def pole_information(
         s: np.concatenate([inputs["latent"][s], inputs["baseline"][s]], axis=1) for s in splits
     }
     subset = rng.permutation(len(y["train"]))[:knn_train_scans]
-    ridge, knn = {}, {}
+    ridge, knn, mlp = {}, {}, {}
+    try:
+        import torch  # noqa: F401
+    except ImportError:
+        torch_available = False
+    else:
+        torch_available = True
     for name, x in inputs.items():
         ridge[name] = ridge_probe(
             x["train"], y["train"], x["validation"], y["validation"], x["test"], y["test"]
@@ -395,4 +478,9 @@ def pole_information(
             y["test"],
             blocks=blocks,
         )
-    return PoleInformation(ridge=ridge, knn=knn)
+        if torch_available:
+            mlp[name] = mlp_probe(
+                x["train"], y["train"], x["validation"], y["validation"], x["test"], y["test"],
+                seed=int(rng.integers(2**31)),
+            )  # fmt: skip
+    return PoleInformation(ridge=ridge, knn=knn, mlp=mlp)

@@ -53,6 +53,7 @@ from lidar_nav_envs.encoder_eval.latents import (
     latent_pipeline,
     tracked_batches,
 )
+from lidar_nav_envs.encoder_eval.pole import PoleReconstructionAccumulator
 from lidar_nav_envs.encoders import Encoder, _is_torch_module, encode_checked
 from lidar_nav_envs.preprocessing import (
     DEFAULT_IMAGE_CONFIG,
@@ -122,7 +123,9 @@ def as_binary(images: np.ndarray, label: str) -> BoolArray:
 Reconstructor = Callable[
     [np.ndarray, np.ndarray, np.random.Generator], tuple[np.ndarray, np.ndarray]
 ]
-"""``(inputs, latent_mean, rng) -> (sample bool (N, H, W), expected float (N, H, W))``."""
+"""``(inputs, latent_mean, rng) -> (sample bool (N, H, W), expected float (N, H, W))``, and a
+range decoder's mean ranges ``(N, num_beams)`` in metres as a third element where it has them
+(the pole metrics' range errors)."""
 
 
 @dataclass(frozen=True)
@@ -188,9 +191,10 @@ def vae_reconstructor(request: ReconstructionRequest) -> tuple[Reconstructor, st
             z = latent(mean)
             drawn = module.reconstruct_ranges(z, sample=True, generator=generator)
             mean_ranges = module.reconstruct_ranges(z, sample=False)
+        mean_ranges = mean_ranges.float().cpu().numpy()
         sample = occupancy_images(drawn.float().cpu().numpy(), lidar, image_config)
-        expected = occupancy_images(mean_ranges.float().cpu().numpy(), lidar, image_config)
-        return sample, expected.astype(np.float32)
+        expected = occupancy_images(mean_ranges, lidar, image_config)
+        return sample, expected.astype(np.float32), mean_ranges
 
     return range_vae, "range VAE decoder: Gaussian range sample / mean ranges, drawn as images"
 
@@ -275,6 +279,8 @@ def reconstruction_metrics(
     keep: Sequence[int] = (),
     progress: bool = False,
     label: str | None = None,
+    pole: PoleReconstructionAccumulator | None = None,
+    pole_controls: np.ndarray | None = None,
 ) -> ReconstructionResult:
     """Posterior means and per-scan FP, FN, MSE of one encoder on one split.
 
@@ -290,6 +296,9 @@ def reconstruction_metrics(
         keep: scan indices whose true and sampled images are returned (for figures).
         progress: show a tqdm bar over the batches.
         label: the encoder's name in error messages.
+        pole: where given, every batch's reconstructions also go into these pole figures
+            (:mod:`~lidar_nav_envs.encoder_eval.pole`), with the split's ``target_relative``
+            and ``pole_controls`` (``(N, 2)``: the control positions, another scan's pole).
 
     Returns:
         A :class:`ReconstructionResult` (``errors`` is ``None`` for an encoder without a
@@ -323,7 +332,7 @@ def reconstruction_metrics(
             if pipeline.image_config is not None
             else occupancy_images(scans, lidar, truth_config)
         )
-        sample, expected = reconstruct(inputs, mean, rng)
+        sample, expected, *more = reconstruct(inputs, mean, rng)
         if sample.shape != truth.shape or expected.shape != truth.shape:
             raise EncoderError(
                 f"encoder {label!r} reconstructed images of shape {sample.shape} (sample) and "
@@ -336,6 +345,15 @@ def reconstruction_metrics(
             raise EncoderError(f"encoder {label!r}: {error}") from error
         for name, values in batch_errors.items():
             errors[name].append(values)
+        if pole is not None and pole_controls is not None:
+            pole.add(
+                scans,
+                dataset.target_relative[part],
+                pole_controls[part],
+                expected,
+                sample,
+                reconstructed_ranges=more[0] if more else None,
+            )
         for index in range(part.start, part.stop):
             if index in keep_set:
                 kept[index] = (

@@ -226,6 +226,59 @@ def _welch_lines(results: Mapping[str, Any]) -> list[str]:
     return lines
 
 
+def _pole_lines(results: Mapping[str, Any]) -> list[str]:
+    """The pole section: does each encoder carry the target pole? (Empty without a pole.)"""
+    entries = [
+        e for e in results["encoders"] if e.get("pole_reconstruction") or e.get("pole_information")
+    ]
+    if not entries:
+        return []
+    lines = [
+        "",
+        "## The target pole",
+        "",
+        "| encoder | p(occupied) pole / wall pixels | sample near pole (chance) | range error "
+        "pole / other beams (m) | MLP R^2 baseline / latent / both | gain MLP | gain ridge "
+        "| gain k-NN |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for entry in entries:
+        rec = entry.get("pole_reconstruction") or {}
+        info = entry.get("pole_information") or {}
+        mlp = info.get("mlp") or {}
+
+        def r2(name: str, probe: Mapping[str, Any] = mlp) -> str:
+            return _number((probe.get(name) or {}).get("r2"), ".2f")
+
+        lines.append(
+            f"| {entry['name']} | {_number(rec.get('pole_probability'), '.4f')} / "
+            f"{_number(rec.get('wall_probability'), '.3f')} | "
+            f"{_number(rec.get('near_pole_fraction'), '.2f')} "
+            f"({_number(rec.get('near_pole_chance'), '.2f')}) | "
+            f"{_number(rec.get('pole_range_error'), '.2f')} / "
+            f"{_number(rec.get('other_range_error'), '.2f')} | "
+            f"{r2('baseline')} / {r2('latent')} / {r2('combined')} | "
+            f"{_number(mlp.get('gain'), '+.2f')} | "
+            f"{_number((info.get('ridge') or {}).get('gain'), '+.2f')} | "
+            f"{_number((info.get('knn') or {}).get('gain'), '+.2f')} |"
+        )
+    scans = next((e["pole_reconstruction"].get("scans") for e in entries
+                  if e.get("pole_reconstruction")), None)  # fmt: skip
+    lines += [
+        "",
+        "Pole pixels: those drawn by beams ending within the pole's radius + 0.05 m of its "
+        "centre; wall pixels: every other occupied pixel; p: the decoder's expected occupancy "
+        f"there (mean over {scans or '–'} test scans whose pole stands clear of the rest, "
+        "no other pixel within 0.3 m). Sample near pole: scans whose generative sample has an "
+        "occupied pixel within 0.3 m of the pole centre (chance: at another scan's pole "
+        "position). R^2 of the pole position (robot frame) on test from a pole-blind baseline "
+        "(the pole-free scan's bounding box and centroid), the latent, and both; gain = "
+        "R^2(both) − R^2(baseline), what the latent adds about the pole. MLP: the agent's size "
+        "(2 x 128), early-stopped on validation; ridge and k-NN: chosen on validation.",
+    ]
+    return lines
+
+
 def results_markdown(results: Mapping[str, Any]) -> str:
     """The Markdown report of the benchmark's results: the table, then Welch's tests."""
     definitions = results.get("metric_definitions", METRIC_DEFINITIONS)
@@ -234,6 +287,7 @@ def results_markdown(results: Mapping[str, Any]) -> str:
         *_table_lines(results),
         *_note_lines(results, definitions),
         *_rl_lines(results, definitions),
+        *_pole_lines(results),
         *_welch_lines(results),
     ]
     return "\n".join(lines) + "\n"

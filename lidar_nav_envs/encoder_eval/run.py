@@ -5,8 +5,9 @@
 3. :func:`~lidar_nav_envs.encoder_eval.rl_results.rl_lookup`: the RL results, where given;
 4. :func:`score_encoder`, per encoder: reconstruction metrics on test
    (:mod:`~lidar_nav_envs.encoder_eval.reconstruction`), latents of every split
-   (:func:`split_latents`) and their probes (:mod:`~lidar_nav_envs.encoder_eval.probes`), and
-   its RL entry;
+   (:func:`split_latents`) and their probes (:mod:`~lidar_nav_envs.encoder_eval.probes`), the
+   pole metrics where the dataset has a target pole (:func:`pole_truth`,
+   :mod:`~lidar_nav_envs.encoder_eval.pole`), and its RL entry;
 5. :func:`welch_rows`: Welch's t-test of every pair (:mod:`~lidar_nav_envs.encoder_eval.stats`);
 6. :func:`~lidar_nav_envs.encoder_eval.figures.write_figures` and
    :func:`~lidar_nav_envs.encoder_eval.report.write_report`: the figures and the report.
@@ -16,7 +17,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -32,7 +33,19 @@ from lidar_nav_envs.encoder_eval.latents import (
     encode_dataset,
     latent_pipeline,
 )
-from lidar_nav_envs.encoder_eval.probes import PROBE_TARGETS, probe_latents, probe_targets
+from lidar_nav_envs.encoder_eval.pole import (
+    POLE_RADIUS_BY_ENV,
+    PoleReconstructionAccumulator,
+    pole_beams,
+    pole_blind_features,
+    pole_information,
+)
+from lidar_nav_envs.encoder_eval.probes import (
+    PROBE_TARGETS,
+    has_target,
+    probe_latents,
+    probe_targets,
+)
 from lidar_nav_envs.encoder_eval.reconstruction import (
     RECONSTRUCTION_METRICS,
     FloatArray,
@@ -166,6 +179,40 @@ class EncoderScore:
     reconstruction: ReconstructionResult
 
 
+@dataclass(frozen=True, eq=False)
+class PoleTruth:
+    """What the pole metrics know of the dataset's target pole (see :mod:`.pole`).
+
+    Attributes:
+        radius: the pole's (bounding) radius in metres.
+        baselines: ``{split: pole-blind features}``; controls: the test split's control
+            positions (``(N, 2)``, another scan's pole).
+    """
+
+    radius: float
+    baselines: Mapping[str, np.ndarray]
+    controls: np.ndarray
+
+
+def pole_truth(splits: Splits, seed: int) -> PoleTruth | None:
+    """The pole metrics' inputs, or ``None`` when the dataset has no target pole (recorded
+    scans) or comes from an env whose pole size is unknown."""
+    radius = POLE_RADIUS_BY_ENV.get(str(splits.test.collection.get("env_id")))
+    named = dict(splits.named())
+    if radius is None or not all(has_target(s.target_relative) for s in named.values()):
+        return None
+    lidar = splits.test.lidar_config()
+    baselines = {
+        name: pole_blind_features(
+            split.ranges, pole_beams(split.ranges, split.target_relative, lidar, radius=radius),
+            lidar,
+        )
+        for name, split in named.items()
+    }  # fmt: skip
+    order = seeds.stream(seed, seeds.BENCHMARK_POLE_CONTROLS).permutation(len(splits.test))
+    return PoleTruth(radius, baselines, splits.test.target_relative[order])
+
+
 def score_encoder(
     encoder: Encoder,
     label: str,
@@ -173,8 +220,15 @@ def score_encoder(
     targets: Mapping[str, Mapping[str, FloatArray]],
     rl: RLLookup,
     settings: RunSettings,
+    pole: PoleTruth | None = None,
 ) -> EncoderScore:
-    """Reconstruction on test, the probes on every split's latents, the RL result."""
+    """Reconstruction on test, the probes on every split's latents, the pole metrics (where
+    the dataset has a pole), the RL result."""
+    accumulator = None
+    if pole is not None:
+        accumulator = PoleReconstructionAccumulator(
+            splits.test.lidar_config(), settings.image_config, radius=pole.radius
+        )
     result = reconstruction_metrics(
         encoder,
         splits.test,
@@ -184,9 +238,22 @@ def score_encoder(
         keep=settings.figure_scans,
         progress=settings.progress,
         label=label,
+        pole=accumulator,
+        pole_controls=None if pole is None else pole.controls,
     )
     latents = split_latents(encoder, label, splits, result.latents, settings)
     probes = probe_latents(latents, targets)
+    pole_entries = {"pole_reconstruction": None, "pole_information": None}
+    if pole is not None and splits.validation is not None:
+        information = pole_information(
+            latents,
+            pole.baselines,
+            {name: split.target_relative for name, split in splits.named()},
+            rng=seeds.stream(settings.seed, seeds.BENCHMARK_POLE_PROBES),
+        )
+        pole_entries["pole_information"] = information.as_dict()
+    if accumulator is not None and result.errors is not None:
+        pole_entries["pole_reconstruction"] = asdict(accumulator.result())
     entry = {
         "name": label,
         "input_kind": encoder.input_kind,
@@ -200,6 +267,7 @@ def score_encoder(
             for metric in RECONSTRUCTION_METRICS
         },
         **{target.key: probes[target.name].as_dict() for target in PROBE_TARGETS},
+        **pole_entries,
         "rl": rl.entry(label),
     }
     return EncoderScore(entry, result)
@@ -352,8 +420,10 @@ def bench_encoders(
         seed, batch_size, image_config, progress, figure_scans(splits.test, seed)
     )
     targets = probe_targets(dict(splits.named()))
+    pole = pole_truth(splits, seed)
     scores = [
-        score_encoder(encoder, label, splits, targets, rl, settings) for label, encoder in resolved
+        score_encoder(encoder, label, splits, targets, rl, settings, pole)
+        for label, encoder in resolved
     ]
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -384,12 +454,14 @@ def bench_encoders(
 
 __all__ = [
     "EncoderScore",
+    "PoleTruth",
     "RunSettings",
     "bench_encoders",
     "dataset_entry",
     "figure_inputs",
     "figure_scans",
     "per_scan_errors",
+    "pole_truth",
     "resolve_encoders",
     "score_encoder",
     "split_latents",

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-PRECISIONS = ("fp32", "bf16")
+from lidar_nav_envs._runtime import resolve_precision
 
 
 class TorchEncoder:
@@ -19,7 +19,9 @@ class TorchEncoder:
         device: where to run it (default: the device of its first parameter, else CPU).
         precision: ``"fp32"`` (default: exact latents) or ``"bf16"``: autocast to bfloat16 and,
             for image encoders, the channels-last memory format: about 3x faster on CPUs with
-            AMX; latents then differ from fp32 by about 1e-3.
+            AMX; latents then differ from fp32 by about 1e-3. ``"auto"``: bf16 where the CPU
+            computes it natively (AMX or AVX512-BF16), else fp32 (emulated bf16 is 3-30x
+            slower than fp32). ``self.precision`` holds the resolved choice.
     """
 
     def __init__(
@@ -28,8 +30,7 @@ class TorchEncoder:
         device: str | torch.device | None = None,
         precision: str = "fp32",
     ) -> None:
-        if precision not in PRECISIONS:
-            raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
+        precision = resolve_precision(precision)  # raises on an unknown value
         self.module = module.eval()
         if device is None:
             first = next(module.parameters(), None)
