@@ -19,12 +19,14 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e ".[all,dev]"
 	touch $(STAMP)
 
-# The main job: TD3 on SimpleRoom-v0 with the bundled image-VAE latent and the pole position
-# (--goal) as observation (short CPU budget),
-# evaluated beside the random and pole-blind reference agents; writes the learning curve.
-MAIN_STEPS ?= 30000
+# The main job: the paper's agent, TD3 on SimpleRoom-v0 observing the latent ALONE (no pole
+# position) of the bundled range VAE that carries the pole (trained with small obstacles
+# weighted in its likelihood); short CPU budget; evaluated beside the random and pole-blind
+# reference agents; writes the learning curve.
+MAIN_STEPS ?= 60000
+MAIN_ENCODER ?= range-vae-simple-k16-small-objects-x20
 demo: $(STAMP)
-	$(BIN)/lidar-nav train --env SimpleRoom-v0 --obs latent --encoder image-vae-simple-k16 --goal \
+	$(BIN)/lidar-nav train --env SimpleRoom-v0 --obs latent --encoder $(MAIN_ENCODER) \
 		--steps $(MAIN_STEPS) --seed 0 --run-dir outputs/main-job
 
 test: $(STAMP)
