@@ -30,6 +30,19 @@ BENCHMARK_SUBSET = 0x5CA9
 BENCHMARK_FIGURES = 0xF16
 """``[seed, BENCHMARK_FIGURES]``: the test scans shown in the benchmark's figures."""
 
+TD3_NETWORKS = 0x7D3
+"""``[seed, TD3_NETWORKS]``: a TD3 engine agent's initial actor and critic weights."""
+
+TD3_EXPLORATION = 0x7D3E
+"""``[seed, TD3_EXPLORATION]``: its warm-up actions and Gaussian exploration noise."""
+
+TD3_REPLAY = 0x7D3B
+"""``[seed, TD3_REPLAY]``: its minibatch indices and target policy smoothing noise."""
+
+TD3_ENVS = 0x7D3F
+"""``[seed, TD3_ENVS, env, epoch]``: the reset seed of its training env ``env`` when training
+starts or resumes after ``epoch`` evaluations."""
+
 
 def stream(seed: int, name: int, *parts: int) -> np.random.Generator:
     """The generator of stream ``name`` (one of this module's constants) for ``seed``."""
@@ -42,6 +55,10 @@ __all__ = [
     "BENCHMARK_SUBSET",
     "COLLECTION_ROOMS",
     "SPLIT_ROOMS",
+    "TD3_ENVS",
+    "TD3_EXPLORATION",
+    "TD3_NETWORKS",
+    "TD3_REPLAY",
     "VALIDATION_SUBSET",
     "stream",
 ]
