@@ -8,11 +8,11 @@ Usage::
 
 In one process, one torch thread, fp32 (bf16 is emulated, hence slow, on CPUs without AMX):
 
-- *throughput*: env steps/s while training, after ``learning_starts`` steps of warm-up, of
-  stable-baselines3's TD3 as ``lidar-nav train`` builds it (``rl.build_agent`` on
-  ``rl.make_vec_env``: 4 envs, batch 256, update-to-data ratio 1) and of the engine with the
-  seeds stacked in one process, per seed and aggregated, with the engine's time split per env
-  step (env, encoding, update, rest);
+- *throughput*: the median over interleaved rounds of env steps/s while training, after
+  ``learning_starts`` steps of warm-up, of stable-baselines3's TD3 as ``lidar-nav train``
+  builds it (``rl.build_agent`` on ``rl.make_vec_env``: 4 envs, batch 256, update-to-data
+  ratio 1) and of the engine with the seeds stacked in one process, per seed and aggregated,
+  with the engine's time split per env step (env, encoding, update, rest);
 - *solved*: wall-clock seconds until the deterministic policy succeeds in >= 0.9 of the 20
   evaluation episodes (every 2,000 env steps, as ``lidar-nav train``), per seed, on the oracle
   observation: today's path (``rl.train_agent``, one seed after the other) against the engine
@@ -304,6 +304,10 @@ def main() -> int:
     parser.add_argument("--setups", default="oracle,range-vae,image-vae", help=", ".join(SETUPS))
     parser.add_argument("--seeds", type=int, default=3, help="seeds (stacked in the engine)")
     parser.add_argument("--max-steps", type=int, default=20_000, help="solved: cap per seed")
+    parser.add_argument("--rounds", type=int, default=2, help="throughput: median of rounds")
+    parser.add_argument(
+        "--solved-engines", default="engine, fast", help="solved: engine configurations timed"
+    )
     parser.add_argument("--output", default=str(ROOT / "results" / "rl_engine"))
     args = parser.parse_args()
     parts = {p.strip() for p in args.parts.split(",")}
@@ -311,15 +315,24 @@ def main() -> int:
     unknown = [s for s in setups if s not in SETUPS] + sorted(parts - {"throughput", "solved"})
     if unknown:
         parser.error(f"unknown setup(s) or part(s) {unknown}")
-    warmup, steps = (200, 200) if args.quick else (1000, 2000)
+    warmup, steps = (200, 200) if args.quick else (1000, 1000)
     configs = engine_configs()
     throughputs: list[Throughput] = []
     if "throughput" in parts:
         for setup in setups:
-            throughputs.append(sb3_throughput(setup, warmup, steps))
-            for name, td3 in configs.items():
-                throughputs.append(engine_throughput(setup, name, td3, args.seeds, warmup, steps))
-            for t in throughputs[-1 - len(configs) :]:
+            # Rounds interleave the engines, so that load from others hits all of them alike.
+            rounds: dict[str, list[Throughput]] = {}
+            for _ in range(args.rounds):
+                rounds.setdefault("sb3", []).append(sb3_throughput(setup, warmup, steps))
+                for name, td3 in configs.items():
+                    rounds.setdefault(name, []).append(
+                        engine_throughput(setup, name, td3, args.seeds, warmup, steps)
+                    )
+            for measured in rounds.values():
+                t = sorted(measured, key=lambda m: m.aggregate_steps_per_second)[
+                    (len(measured) - 1) // 2
+                ]
+                throughputs.append(t)
                 print(
                     f"{t.setup:10s} {t.engine:22s} {t.steps_per_second:8.1f} steps/s per seed, "
                     f"{t.aggregate_steps_per_second:8.1f} aggregated",
@@ -329,8 +342,8 @@ def main() -> int:
     if "solved" in parts:
         max_steps = 4_000 if args.quick else args.max_steps
         solved.append(sb3_solved(args.seeds, max_steps))
-        for name, td3 in configs.items():
-            solved.append(engine_solved(name, td3, args.seeds, max_steps))
+        for name in args.solved_engines.split(","):
+            solved.append(engine_solved(name.strip(), configs[name.strip()], args.seeds, max_steps))
     command = command_line(__file__)
     table = markdown(throughputs, solved, command, args.seeds)
     print("\n" + table)
