@@ -19,10 +19,13 @@ pytest.importorskip("safetensors")
 
 from lidar_nav_envs.agents import evaluate  # noqa: E402
 from lidar_nav_envs.io import read_csv_rows  # noqa: E402
-from lidar_nav_envs.rl import EVALUATION_COLUMNS as RL_COLUMNS  # noqa: E402
-from lidar_nav_envs.rl import AgentConfig, build_agent, make_vec_env  # noqa: E402
-from lidar_nav_envs.td3 import (  # noqa: E402
+from lidar_nav_envs.rl import (  # noqa: E402
     EVALUATION_COLUMNS,
+    AgentConfig,
+    build_agent,
+    make_vec_env,
+)
+from lidar_nav_envs.td3 import (  # noqa: E402
     EngineRunError,
     Schedule,
     TD3Config,
@@ -91,7 +94,6 @@ def test_same_networks_and_settings_as_stable_baselines3():
     assert sb3.buffer_size == engine.buffer_size
     assert sb3.gradient_steps / (sb3.train_freq.frequency * config.num_envs) == engine.utd_ratio
     np.testing.assert_allclose(sb3.action_noise._sigma, engine.action_noise)
-    assert tuple(EVALUATION_COLUMNS) == tuple(RL_COLUMNS)
 
 
 def test_engine_actor_computes_what_the_sb3_actor_computes():

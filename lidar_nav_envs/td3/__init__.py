@@ -15,7 +15,6 @@ batched matmul for all of them. Importing this package imports torch.
 from lidar_nav_envs.td3.config import Schedule, TD3Config
 from lidar_nav_envs.td3.observations import ObservationBatcher
 from lidar_nav_envs.td3.training import (
-    EVALUATION_COLUMNS,
     EngineResult,
     EngineRunError,
     TimeSplit,
@@ -24,7 +23,6 @@ from lidar_nav_envs.td3.training import (
 )
 
 __all__ = [
-    "EVALUATION_COLUMNS",
     "EngineResult",
     "EngineRunError",
     "ObservationBatcher",

@@ -32,17 +32,6 @@ from lidar_nav_envs.io import atomic_write, read_csv_rows, write_csv_rows, write
 from lidar_nav_envs.td3.config import Schedule, TD3Config
 from lidar_nav_envs.td3.observations import ObservationBatcher
 
-EVALUATION_COLUMNS = (
-    "epoch",
-    "steps",
-    "mean_reward",
-    "success_rate",
-    "collision_rate",
-    "wall_seconds",
-    "steps_per_second",
-)
-"""The columns of every ``evaluations.csv`` (those of :mod:`lidar_nav_envs.rl`)."""
-
 CHECKPOINT = "checkpoint.safetensors"
 
 
@@ -372,6 +361,8 @@ class _Trainer:
         )
 
     def _evaluate_and_save(self, run_dir: Path, bar: Any) -> None:
+        from lidar_nav_envs.rl import EVALUATION_COLUMNS  # the columns of every run folder
+
         start = time.perf_counter()
         encoding = self.clock["encoding"]
         evaluations = self.evaluate()
