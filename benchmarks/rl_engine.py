@@ -47,12 +47,9 @@ SOLVED_SUCCESS = 0.9
 
 
 def engine_configs():
-    from lidar_nav_envs.td3 import TD3Config
+    from lidar_nav_envs.td3 import FAST_TD3, TD3Config
 
-    return {
-        "engine, SB3 settings": TD3Config(),
-        "engine, fast": TD3Config(num_envs=8, batch_size=128, gradient_steps=4),
-    }
+    return {"engine, SB3 settings": TD3Config(), "engine, fast": FAST_TD3}
 
 
 @dataclass

@@ -79,6 +79,12 @@ class TD3Config:
         return self.gradient_steps / (self.train_every * self.num_envs)
 
 
+FAST_TD3 = TD3Config(num_envs=8, batch_size=128, gradient_steps=4)
+"""The engine's wall-clock settings: 8 envs per seed, batch 128, update-to-data ratio 0.5 (the
+paper fixes neither); measured against the defaults (stable-baselines3's) in
+``benchmarks/rl_engine.py``."""
+
+
 @dataclass(frozen=True)
 class Schedule:
     """How long to train and how to evaluate, as ``lidar-nav train`` does.
