@@ -49,7 +49,7 @@ SOLVED_SUCCESS = 0.9
 def engine_configs():
     from lidar_nav_envs.td3 import FAST_TD3, TD3Config
 
-    return {"engine, SB3 settings": TD3Config(), "engine, fast": FAST_TD3}
+    return {"engine-sb3-settings": TD3Config(), "engine-fast": FAST_TD3}
 
 
 @dataclass
@@ -303,15 +303,19 @@ def main() -> int:
     parser.add_argument("--max-steps", type=int, default=20_000, help="solved: cap per seed")
     parser.add_argument("--rounds", type=int, default=2, help="throughput: median of rounds")
     parser.add_argument(
-        "--solved-engines", default="engine, fast", help="solved: engine configurations timed"
+        "--solved-engines",
+        default="engine-fast,engine-sb3-settings",
+        help="solved: the engine settings timed (comma-separated)",
     )
     parser.add_argument("--output", default=str(ROOT / "results" / "rl_engine"))
     args = parser.parse_args()
     parts = {p.strip() for p in args.parts.split(",")}
     setups = [s.strip() for s in args.setups.split(",")]
+    engines = [e.strip() for e in args.solved_engines.split(",")]
     unknown = [s for s in setups if s not in SETUPS] + sorted(parts - {"throughput", "solved"})
+    unknown += [e for e in engines if e not in engine_configs()]
     if unknown:
-        parser.error(f"unknown setup(s) or part(s) {unknown}")
+        parser.error(f"unknown setup(s), part(s) or engine(s) {unknown}")
     warmup, steps = (200, 200) if args.quick else (1000, 1000)
     configs = engine_configs()
     throughputs: list[Throughput] = []
@@ -339,8 +343,8 @@ def main() -> int:
     if "solved" in parts:
         max_steps = 4_000 if args.quick else args.max_steps
         solved.append(sb3_solved(args.seeds, max_steps))
-        for name in args.solved_engines.split(","):
-            solved.append(engine_solved(name.strip(), configs[name.strip()], args.seeds, max_steps))
+        for name in engines:
+            solved.append(engine_solved(name, configs[name], args.seeds, max_steps))
     command = command_line(__file__)
     table = markdown(throughputs, solved, command, args.seeds)
     print("\n" + table)
