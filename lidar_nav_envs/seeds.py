@@ -42,6 +42,19 @@ BENCHMARK_POLE_PROBES = 0x9014
 """``[seed, BENCHMARK_POLE_PROBES]``: the k-NN probe's training subset and the MLP probe's
 initialisation and batches."""
 
+TD3_NETWORKS = 0x7D3
+"""``[seed, TD3_NETWORKS]``: a TD3 engine agent's initial actor and critic weights."""
+
+TD3_EXPLORATION = 0x7D3E
+"""``[seed, TD3_EXPLORATION]``: its warm-up actions and Gaussian exploration noise."""
+
+TD3_REPLAY = 0x7D3B
+"""``[seed, TD3_REPLAY]``: its minibatch indices and target policy smoothing noise."""
+
+TD3_ENVS = 0x7D3F
+"""``[seed, TD3_ENVS, env, epoch]``: the reset seed of its training env ``env`` when training
+starts or resumes after ``epoch`` evaluations."""
+
 
 def stream(seed: int, name: int, *parts: int) -> np.random.Generator:
     """The generator of stream ``name`` (one of this module's constants) for ``seed``."""
@@ -57,6 +70,10 @@ __all__ = [
     "COLLECTION_ROOMS",
     "LATENT_SAMPLES",
     "SPLIT_ROOMS",
+    "TD3_ENVS",
+    "TD3_EXPLORATION",
+    "TD3_NETWORKS",
+    "TD3_REPLAY",
     "VALIDATION_SUBSET",
     "stream",
 ]
