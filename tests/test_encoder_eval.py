@@ -375,10 +375,10 @@ def cli(dataset, encoders, out, *options):
     stderr = io.StringIO()
     with contextlib.redirect_stderr(stderr):
         code = main(["bench-encoders", *arguments, *options])
-    if code:
-        lines = stderr.getvalue().strip().splitlines()
-        assert code == 2 and len(lines) == 1, (code, lines)
-        raise SystemExit(lines[0].removeprefix("lidar-nav "))
+    if code:  # progress bars may come first; the error is the last line
+        last = stderr.getvalue().strip().splitlines()[-1]
+        assert code == 2 and "Traceback" not in stderr.getvalue(), (code, last)
+        raise SystemExit(last.removeprefix("lidar-nav "))
     return code
 
 

@@ -53,7 +53,7 @@ from lidar_nav_envs.encoder_eval.latents import (
     latent_pipeline,
     tracked_batches,
 )
-from lidar_nav_envs.encoder_eval.pole import PoleReconstructionAccumulator
+from lidar_nav_envs.encoder_eval.pole import PoleReconstruction, PoleReconstructionAccumulator
 from lidar_nav_envs.encoders import Encoder, _is_torch_module, encode_checked
 from lidar_nav_envs.preprocessing import (
     DEFAULT_IMAGE_CONFIG,
@@ -253,6 +253,7 @@ class ReconstructionResult:
         method: how the reconstruction was made (``None`` without one).
         image_config: the geometry of the true images.
         kept: ``{scan index: (truth, sample)}`` bool images of the scans asked for in ``keep``.
+        pole: the pole figures where asked for and the encoder has a decoder, else ``None``.
     """
 
     latents: np.ndarray
@@ -260,6 +261,7 @@ class ReconstructionResult:
     method: str | None
     image_config: OccupancyImageConfig
     kept: dict[int, tuple[BoolArray, BoolArray]]
+    pole: PoleReconstruction | None = None
 
 
 def _truth_config(encoder: Encoder, pipeline: Any, default: OccupancyImageConfig):
@@ -279,7 +281,7 @@ def reconstruction_metrics(
     keep: Sequence[int] = (),
     progress: bool = False,
     label: str | None = None,
-    pole: PoleReconstructionAccumulator | None = None,
+    pole_radius: float | None = None,
     pole_controls: np.ndarray | None = None,
 ) -> ReconstructionResult:
     """Posterior means and per-scan FP, FN, MSE of one encoder on one split.
@@ -296,9 +298,10 @@ def reconstruction_metrics(
         keep: scan indices whose true and sampled images are returned (for figures).
         progress: show a tqdm bar over the batches.
         label: the encoder's name in error messages.
-        pole: where given, every batch's reconstructions also go into these pole figures
-            (:mod:`~lidar_nav_envs.encoder_eval.pole`), with the split's ``target_relative``
-            and ``pole_controls`` (``(N, 2)``: the control positions, another scan's pole).
+        pole_radius, pole_controls: where given (metres; ``(N, 2)`` control positions, another
+            scan's pole), the reconstructions also give the pole figures
+            (:mod:`~lidar_nav_envs.encoder_eval.pole`) against the split's ``target_relative``,
+            in the true images' geometry.
 
     Returns:
         A :class:`ReconstructionResult` (``errors`` is ``None`` for an encoder without a
@@ -315,6 +318,9 @@ def reconstruction_metrics(
         ReconstructionRequest(resolved, lidar, truth_config, int(seed), label)
     )
     reconstruct, method = found if found is not None else (None, None)
+    pole = None
+    if pole_radius is not None and pole_controls is not None and reconstruct is not None:
+        pole = PoleReconstructionAccumulator(lidar, truth_config, radius=pole_radius)
     keep_set = set(int(i) for i in keep)
     latents, kept = [], {}
     errors: dict[str, list[FloatArray]] = {name: [] for name in RECONSTRUCTION_METRICS}
@@ -345,7 +351,7 @@ def reconstruction_metrics(
             raise EncoderError(f"encoder {label!r}: {error}") from error
         for name, values in batch_errors.items():
             errors[name].append(values)
-        if pole is not None and pole_controls is not None:
+        if pole is not None:
             pole.add(
                 scans,
                 dataset.target_relative[part],
@@ -367,6 +373,7 @@ def reconstruction_metrics(
         method=method,
         image_config=truth_config,
         kept=kept,
+        pole=None if pole is None else pole.result(),
     )
 
 

@@ -35,7 +35,6 @@ from lidar_nav_envs.encoder_eval.latents import (
 )
 from lidar_nav_envs.encoder_eval.pole import (
     POLE_RADIUS_BY_ENV,
-    PoleReconstructionAccumulator,
     pole_beams,
     pole_blind_features,
     pole_information,
@@ -224,11 +223,6 @@ def score_encoder(
 ) -> EncoderScore:
     """Reconstruction on test, the probes on every split's latents, the pole metrics (where
     the dataset has a pole), the RL result."""
-    accumulator = None
-    if pole is not None:
-        accumulator = PoleReconstructionAccumulator(
-            splits.test.lidar_config(), settings.image_config, radius=pole.radius
-        )
     result = reconstruction_metrics(
         encoder,
         splits.test,
@@ -238,7 +232,7 @@ def score_encoder(
         keep=settings.figure_scans,
         progress=settings.progress,
         label=label,
-        pole=accumulator,
+        pole_radius=None if pole is None else pole.radius,
         pole_controls=None if pole is None else pole.controls,
     )
     latents = split_latents(encoder, label, splits, result.latents, settings)
@@ -252,8 +246,8 @@ def score_encoder(
             rng=seeds.stream(settings.seed, seeds.BENCHMARK_POLE_PROBES),
         )
         pole_entries["pole_information"] = information.as_dict()
-    if accumulator is not None and result.errors is not None:
-        pole_entries["pole_reconstruction"] = asdict(accumulator.result())
+    if result.pole is not None:
+        pole_entries["pole_reconstruction"] = asdict(result.pole)
     entry = {
         "name": label,
         "input_kind": encoder.input_kind,
