@@ -109,15 +109,3 @@ def write_csv_rows(path: str | os.PathLike, rows: Sequence[dict], columns: Seque
     writer.writeheader()
     writer.writerows(rows)
     return write_text(path, buffer.getvalue())
-
-
-def write_figure(path: str | os.PathLike, figure) -> Path:
-    """Save a matplotlib figure as PNG, atomically, and close it."""
-    import matplotlib.pyplot as plt
-
-    buffer = io.BytesIO()
-    figure.savefig(buffer, format="png")
-    plt.close(figure)
-    with atomic_write(path) as handle:
-        handle.write(buffer.getvalue())
-    return Path(path)
