@@ -46,7 +46,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from lidar_nav_envs.encoder_eval.probes import linear_probe
+from lidar_nav_envs.encoder_eval.probes import linear_probe, score_prediction
 from lidar_nav_envs.preprocessing import (
     OccupancyImageConfig,
     fill_invalid_ranges,
@@ -331,12 +331,6 @@ def _knn_predict(
     return out
 
 
-def _score(y: np.ndarray, prediction: np.ndarray) -> tuple[float, float]:
-    total = np.square(y - y.mean(axis=0)).sum()
-    r2 = float(1.0 - np.square(y - prediction).sum() / total) if total > 0 else math.nan
-    return r2, float(np.sqrt(np.mean(np.square(prediction - y).sum(axis=1))))
-
-
 def knn_probe(
     train_x,
     train_y,
@@ -364,7 +358,7 @@ def knn_probe(
     on_val = _knn_predict(tx, ty, vx, neighbours)
     errors = {k: float(np.mean(np.square(p - val_y).sum(axis=1))) for k, p in on_val.items()}
     k = min(errors, key=errors.get)
-    r2, rmse = _score(np.asarray(test_y, float), _knn_predict(tx, ty, sx, [k])[k])
+    r2, rmse = score_prediction(np.asarray(test_y, float), _knn_predict(tx, ty, sx, [k])[k])
     return ProbeScore(r2, rmse, float(k), len(tx), len(sx))
 
 
@@ -426,7 +420,7 @@ def mlp_probe(
     net.load_state_dict(best_state)
     with torch.no_grad():
         prediction = net(sx).numpy().astype(np.float64)
-    r2, rmse = _score(np.asarray(test_y, float), prediction)
+    r2, rmse = score_prediction(np.asarray(test_y, float), prediction)
     return ProbeScore(r2, rmse, float(best_epoch), len(tx), len(sx))
 
 

@@ -154,6 +154,14 @@ def _r2(y: FloatArray, prediction: FloatArray) -> tuple[float, tuple[float, ...]
     return overall, per_output
 
 
+def score_prediction(y: FloatArray, prediction: FloatArray) -> tuple[float, float]:
+    """``(R^2, RMSE)`` of predictions ``(n, outputs)``: R^2 over all outputs together (see
+    :class:`ProbeResult`), RMSE as the root of the mean squared Euclidean error (the target's
+    unit)."""
+    r2, _ = _r2(y, prediction)
+    return r2, float(np.sqrt(np.mean(np.square(prediction - y).sum(axis=1))))
+
+
 def linear_probe(
     train_x: ArrayLike,
     train_y: ArrayLike,
@@ -185,8 +193,8 @@ def linear_probe(
             chosen, source = float(lambdas[int(np.argmin(scores))]), "validation"
     model = fit_ridge(x_train, y_train, chosen)
     prediction = model.predict(x_test)
-    r2, per_output = _r2(y_test, prediction)
-    rmse = float(np.sqrt(np.mean(np.square(prediction - y_test).sum(axis=1))))
+    _, per_output = _r2(y_test, prediction)
+    r2, rmse = score_prediction(y_test, prediction)
     return ProbeResult(r2, per_output, rmse, chosen, source, len(x_train), len(x_test))
 
 
@@ -315,4 +323,5 @@ __all__ = [
     "pole_position",
     "probe_latents",
     "probe_targets",
+    "score_prediction",
 ]
