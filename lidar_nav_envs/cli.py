@@ -48,7 +48,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     ),
     "collect": (
         "Record a scan dataset by random driving in generated rooms; the rooms are split into "
-        "train, validation and test. Resumable (run it again on the same --out) and parallel.",
+        "train, validation and test. Resumable (run it again on the same --out) and parallel "
+        "(local workers, or one task per room on a Ray cluster).",
         "lidar-nav collect --preset cluttered --out data/cluttered --workers 2",
     ),
     "models": (
@@ -87,6 +88,13 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "tests, linear probes of the pole and obstacles, and RL success from an experiment.",
         "lidar-nav bench-encoders --dataset data/simple --encoders image-vae-simple-k16,"
         "range-vae-simple-k16 --out results/encoders",
+    ),
+    "sweep-vae": (
+        "A grid of VAE trainings (latent sizes x betas): each point trains (resumable, in "
+        "--storage), is exported and benchmarked; in parallel workers or on a Ray cluster. "
+        "Writes a sweep table (sweep.md, sweep.json) and each point's benchmark.",
+        "lidar-nav sweep-vae --data data/simple --out runs/sweep --model range --latent 8,16 "
+        "--beta 1,3",
     ),
     "pole-curve": (
         "The pole metrics over a VAE's training: every weight snapshot of one or more train-vae "
@@ -378,7 +386,9 @@ def _collect(args: argparse.Namespace) -> int:
         bar = progress_bar(total, description=f"collect {args.preset}", unit="room")
         return results if bar is None else _tracked(results, bar)
 
-    manifest_path = collect(config, args.out, workers=args.workers, progress=progress)
+    manifest_path = collect(
+        config, args.out, workers=args.workers, ray_address=args.ray_address, progress=progress
+    )
     manifest = read_manifest(args.out)
     print(
         f"{manifest['num_scans']} scans from {config.rooms} rooms in {args.out} "
@@ -472,12 +482,8 @@ def _train_vae(args: argparse.Namespace) -> int:
         model=args.model,
         latent_dim=args.latent,
         beta=args.beta,
-        epochs=args.epochs,
-        max_images=args.max_images,
-        batch_size=args.batch_size,
-        learning_rate=args.lr,
         seed=args.seed,
-        precision=args.precision,
+        **_vae_budget(args),
         init_from=args.init_from,
         small_object_weight=args.small_object_weight,
         snapshot_every_images=args.snapshot_every,
@@ -583,6 +589,42 @@ def _experiment(args: argparse.Namespace) -> int:
     )
     print((Path(args.out) / "summary.md").read_text())
     print(f"figure: {Path(args.out) / 'curves.png'}; {len(summary)} setups")
+    return 0
+
+
+def _sweep_vae(args: argparse.Namespace) -> int:
+    from lidar_nav_envs.vae_sweep import plan_sweep, run_sweep, sweep_markdown
+    from lidar_nav_envs.vae_training import TrainingConfig
+
+    base = TrainingConfig(model=args.model, seed=args.seed, **_vae_budget(args))
+    parallel = args.workers > 1 or args.ray_address is not None
+    points = plan_sweep(
+        base,
+        latent_dims=args.latent,
+        betas=args.beta,
+        dataset=args.data,
+        storage=args.storage or str(Path(args.out) / "storage"),
+        bench_max_scans=args.bench_max_scans,
+        threads=args.threads or (1 if parallel else None),
+    )
+    print(
+        f"{len(points)} {args.model} VAEs (k {', '.join(map(str, args.latent))} x beta "
+        f"{', '.join(f'{b:g}' for b in args.beta)}); results in {args.out}",
+        flush=True,
+    )
+
+    def report(row: dict) -> None:
+        print(
+            f"finished {row['name']}: validation -ELBO {row['validation_loss']:.1f} nats/scan, "
+            f"MSE {row['mse']:.1f}",
+            flush=True,
+        )
+
+    rows = run_sweep(
+        points, args.out, workers=args.workers, ray_address=args.ray_address, on_result=report
+    )
+    print(sweep_markdown(rows))
+    print(f"written: {Path(args.out) / 'sweep.md'}, {Path(args.out) / 'sweep.json'}")
     return 0
 
 
@@ -755,7 +797,17 @@ def _add_collect(commands) -> None:
         "--backend", choices=["analytic", "pybullet"], help="lidar backend (default: the preset's)"
     )
     collect.add_argument("--workers", type=POSITIVE, default=1, help="parallel processes")
+    _add_ray_address(collect, "collect one room per task on this Ray cluster")
     collect.set_defaults(run=_collect)
+
+
+def _add_ray_address(parser: argparse.ArgumentParser, what: str) -> None:
+    parser.add_argument(
+        "--ray-address",
+        metavar="ADDRESS",
+        help=f"{what} ('auto': the cluster started on this machine with 'ray start'; "
+        "default: on this machine, --workers processes)",
+    )
 
 
 def _add_models(commands) -> None:
@@ -816,6 +868,36 @@ def _add_import_scans(commands) -> None:
     import_scans.set_defaults(run=_import_scans)
 
 
+def _add_vae_budget_arguments(parser: argparse.ArgumentParser) -> None:
+    """The training flags ``train-vae`` and ``sweep-vae`` share (:func:`_vae_budget` reads them)."""
+    parser.add_argument(
+        "--epochs", type=POSITIVE, default=10, help="passes over the training split"
+    )
+    parser.add_argument(
+        "--max-images", type=POSITIVE, help="stop after this many images (default: all epochs)"
+    )
+    parser.add_argument("--batch-size", type=POSITIVE, default=32, help="images per step")
+    parser.add_argument("--lr", type=POSITIVE_NUMBER, default=1e-3, help="Adam's step size")
+    parser.add_argument(
+        "--precision",
+        default="auto",
+        choices=["auto", "bf16", "fp32"],
+        help="auto: bf16 autocast where the CPU has it natively (AMX, AVX512-BF16), else fp32 "
+        "(emulated bf16 is 3-30x slower)",
+    )
+
+
+def _vae_budget(args: argparse.Namespace) -> dict[str, Any]:
+    """The :class:`~lidar_nav_envs.vae_training.TrainingConfig` fields of the shared flags."""
+    return {
+        "epochs": args.epochs,
+        "max_images": args.max_images,
+        "batch_size": args.batch_size,
+        "learning_rate": args.lr,
+        "precision": args.precision,
+    }
+
+
 def _add_train_vae(commands) -> None:
     from lidar_nav_envs.vae_training import DEPRECATED_MODEL_KINDS, MODEL_KINDS
 
@@ -838,23 +920,9 @@ def _add_train_vae(commands) -> None:
     train_vae.add_argument(
         "--beta", type=NON_NEGATIVE_NUMBER, default=1.0, help="KL weight (1: a plain VAE)"
     )
-    train_vae.add_argument(
-        "--epochs", type=POSITIVE, default=10, help="passes over the training split"
-    )
-    train_vae.add_argument(
-        "--max-images", type=POSITIVE, help="stop after this many images (default: all epochs)"
-    )
-    train_vae.add_argument("--batch-size", type=POSITIVE, default=32, help="images per step")
-    train_vae.add_argument("--lr", type=POSITIVE_NUMBER, default=1e-3, help="Adam's step size")
+    _add_vae_budget_arguments(train_vae)
     train_vae.add_argument(
         "--seed", type=NON_NEGATIVE, default=0, help="initialisation, data order, latent noise"
-    )
-    train_vae.add_argument(
-        "--precision",
-        default="auto",
-        choices=["auto", "bf16", "fp32"],
-        help="auto: bf16 autocast where the CPU has it natively (AMX, AVX512-BF16), else fp32 "
-        "(emulated bf16 is 3-30x slower)",
     )
     train_vae.add_argument(
         "--threads", type=POSITIVE, help="torch threads (default: torch's choice)"
@@ -1001,6 +1069,60 @@ def _add_bench_encoders(commands) -> None:
     bench.set_defaults(run=_bench_encoders)
 
 
+def _comma_separated(convert: Callable[[str], Any]) -> Callable[[str], list[Any]]:
+    def parse(text: str) -> list[Any]:
+        words = [word.strip() for word in text.split(",")]
+        if not all(words):
+            raise argparse.ArgumentTypeError(f"expected comma-separated values, got {text!r}")
+        return [convert(word) for word in words]
+
+    return parse
+
+
+def _add_sweep_vae(commands) -> None:
+    from lidar_nav_envs.vae_training import MODEL_KINDS
+
+    sweep = commands.add_parser(
+        "sweep-vae", help="train, export and benchmark a grid of VAEs (workers or Ray)"
+    )
+    sweep.add_argument(
+        "--data", required=True, type=_folder, help="a folder made by lidar-nav collect"
+    )
+    sweep.add_argument(
+        "--out", required=True, help="the sweep folder: sweep.md/json, points/ (resumed)"
+    )
+    sweep.add_argument("--model", default="image", choices=MODEL_KINDS, help="image or range VAE")
+    sweep.add_argument(
+        "--latent", type=_comma_separated(POSITIVE), default="16", help="latent sizes k"
+    )
+    sweep.add_argument(
+        "--beta", type=_comma_separated(NON_NEGATIVE_NUMBER), default="1", help="KL weights"
+    )
+    _add_vae_budget_arguments(sweep)
+    sweep.add_argument(
+        "--seed", type=NON_NEGATIVE, default=0, help="training and benchmark seed of every point"
+    )
+    sweep.add_argument(
+        "--bench-max-scans",
+        type=POSITIVE,
+        default=4000,
+        help="at most this many scans per split in each benchmark",
+    )
+    sweep.add_argument("--workers", type=POSITIVE, default=1, help="points trained at once")
+    _add_ray_address(sweep, "run one point per task on this Ray cluster")
+    sweep.add_argument(
+        "--storage",
+        help="where runs, checkpoints and weights stay: a folder every node sees or an fsspec "
+        "URL such as s3://bucket/sweep (default: <out>/storage)",
+    )
+    sweep.add_argument(
+        "--threads",
+        type=POSITIVE,
+        help="torch threads per point (default: 1 with workers or Ray, else torch's choice)",
+    )
+    sweep.set_defaults(run=_sweep_vae)
+
+
 def _add_pole_curve(commands) -> None:
     curve = commands.add_parser("pole-curve", help="pole metrics over a VAE's training snapshots")
     curve.add_argument(
@@ -1064,6 +1186,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_train(commands)
     _add_experiment(commands)
     _add_bench_encoders(commands)
+    _add_sweep_vae(commands)
     _add_pole_curve(commands)
     _add_export_vae(commands)
     _describe(commands)

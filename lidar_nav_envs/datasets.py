@@ -31,7 +31,6 @@ import json
 import math
 import os
 from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -40,6 +39,7 @@ import numpy as np
 
 from lidar_nav_envs import seeds
 from lidar_nav_envs._validation import check_integer, check_number
+from lidar_nav_envs.cluster import TaskOutput, run_tasks
 from lidar_nav_envs.io import atomic_write, write_json
 
 SPLITS = ("train", "validation", "test")
@@ -210,14 +210,24 @@ def _usable_room_seed(env, rng: np.random.Generator) -> int:
     raise WorldGenerationError(f"no usable room in {ROOM_ATTEMPTS} attempts")
 
 
+def _shard_file(room: int) -> str:
+    """A room's shard, relative to the dataset folder."""
+    return f"rooms/room-{room:05d}.npz"
+
+
 def _shard_path(folder: Path, room: int) -> Path:
-    return folder / "rooms" / f"room-{room:05d}.npz"
+    return folder / _shard_file(room)
+
+
+def _shard_bytes(arrays: dict[str, np.ndarray]) -> bytes:
+    """A shard's file content (a compressed ``.npz``; the same arrays give the same bytes)."""
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **arrays)
+    return buffer.getvalue()
 
 
 def _write_shard(path: Path, arrays: dict[str, np.ndarray]) -> str:
-    buffer = io.BytesIO()
-    np.savez_compressed(buffer, **arrays)
-    data = buffer.getvalue()
+    data = _shard_bytes(arrays)
     with atomic_write(path) as handle:
         handle.write(data)
     return hashlib.sha256(data).hexdigest()
@@ -227,11 +237,32 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def _collect_and_write(args: tuple[CollectionConfig, str, int]) -> tuple[int, str, int]:
-    config, folder, room = args
-    arrays = collect_room(config, room)
-    digest = _write_shard(_shard_path(Path(folder), room), arrays)
-    return room, digest, len(arrays["step"])
+@dataclass(frozen=True)
+class RoomTask:
+    """One room of a collection: a task of :func:`collect`'s executor."""
+
+    config: CollectionConfig
+    room: int
+
+    @property
+    def key(self) -> str:
+        return f"room-{self.room:05d}"
+
+
+def collect_shard(task: RoomTask) -> TaskOutput:
+    """Collect one room; its shard comes back as a file of the dataset folder (a task of
+    :func:`lidar_nav_envs.cluster.run_tasks`, in any process or on any node)."""
+    arrays = collect_room(task.config, task.room)
+    data = _shard_bytes(arrays)
+    return TaskOutput(
+        key=task.key,
+        summary={
+            "room": task.room,
+            "sha256": hashlib.sha256(data).hexdigest(),
+            "scans": len(arrays["step"]),
+        },
+        files={_shard_file(task.room): data},
+    )
 
 
 def _lidar_config(env_id: str) -> dict[str, Any]:
@@ -250,14 +281,19 @@ def collect(
     folder: str | os.PathLike,
     *,
     workers: int = 1,
+    ray_address: str | None = None,
     progress: Callable[[Iterable[Any], int], Iterable[Any]] | None = None,
 ) -> Path:
     """Collect (or resume collecting) a dataset into ``folder``; returns the manifest path.
 
     Rooms whose shard already exists with the checksum recorded in the manifest are kept; the
-    others are (re)collected, in ``workers`` processes. Re-running after an interruption thus
-    finishes the job, and the result equals an uninterrupted run (collection is deterministic).
-    ``progress(iterable, total)`` wraps the stream of finished rooms (e.g. a tqdm bar).
+    others are (re)collected, one task per room (:func:`collect_shard`), in ``workers``
+    processes or as tasks on the Ray cluster at ``ray_address``
+    (:func:`lidar_nav_envs.cluster.run_tasks`). Each shard comes back to this process, which
+    writes it and the manifest as rooms finish, so the workers need no access to ``folder``.
+    Re-running after an interruption thus finishes the job, and the result equals an
+    uninterrupted run, in one process, a pool or on a cluster (collection is deterministic).
+    ``progress(iterable, total)`` wraps the stream of finished rooms' outputs (e.g. a tqdm bar).
     """
     folder = Path(folder)
     manifest_path = folder / "manifest.json"
@@ -293,28 +329,22 @@ def collect(
         write_json(manifest_path, manifest)
 
     save()
-    jobs = [(config, str(folder), room) for room in todo]
-    if workers > 1 and len(jobs) > 1:
-        executor = ProcessPoolExecutor(max_workers=workers)
-        results = executor.map(_collect_and_write, jobs)
-    else:
-        executor = None
-        results = map(_collect_and_write, jobs)
-    if progress is not None:
-        results = progress(results, len(jobs))
+    tasks = [RoomTask(config, room) for room in todo]
+    runner = run_tasks(collect_shard, tasks, workers=workers, ray_address=ray_address, out=folder)
+    outputs: Iterable[TaskOutput] = runner if progress is None else progress(runner, len(tasks))
     try:
-        for count, (room, digest, scans) in enumerate(results, start=1):
+        for count, output in enumerate(outputs, start=1):
+            room = output.summary["room"]
             shards[str(room)] = {
-                "file": f"rooms/room-{room:05d}.npz",
-                "sha256": digest,
-                "scans": scans,
+                "file": _shard_file(room),
+                "sha256": output.summary["sha256"],
+                "scans": output.summary["scans"],
             }
-            if count % 10 == 0 or count == len(jobs):
+            if count % 10 == 0 or count == len(tasks):
                 save()
     finally:
         save()
-        if executor is not None:
-            executor.shutdown(cancel_futures=True)
+        runner.close()  # stops the executor where the loop ended early
     return manifest_path
 
 

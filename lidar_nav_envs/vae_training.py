@@ -28,6 +28,7 @@ import json
 import math
 import os
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any, Literal
@@ -413,6 +414,7 @@ def train_vae(
     *,
     resume: bool = False,
     progress: BarFactory | None = None,
+    on_checkpoint: Callable[[], None] | None = None,
 ) -> TrainingResult:
     """Train (or, with ``resume``, continue training) a VAE; returns the run's figures.
 
@@ -426,6 +428,8 @@ def train_vae(
         progress: ``progress(total_batches, done_batches)`` returns an object with
             ``update(n)``, ``set_postfix(**values)`` and ``close()`` (e.g.
             :func:`lidar_nav_envs.progress.bar_factory`).
+        on_checkpoint: called after every checkpoint, when the run folder is a consistent
+            state to resume from (e.g. to upload it: :meth:`lidar_nav_envs.cluster.Workspace.save`).
     """
     import torch
 
@@ -443,6 +447,7 @@ def train_vae(
         error=RunError,
     )
     session = _TrainingSession.start(config, dataset, run_dir, model, resume=resume)
+    session.on_checkpoint = on_checkpoint
     session.run(progress)
     return session.result()
 
@@ -499,6 +504,7 @@ class _TrainingSession:
     position: _Position
     rows: list[dict[str, Any]]
     bar: Bar | None = None
+    on_checkpoint: Callable[[], None] | None = None
     images_this_session: int = 0
     started_at: float = field(default_factory=time.perf_counter)
 
@@ -624,7 +630,10 @@ class _TrainingSession:
             self.checkpoint()
 
     def end_epoch(self, finished: bool, started: float, images: int) -> None:
-        """Score the validation scans, log the epoch, move to the next one, checkpoint."""
+        """Score the validation scans, log the epoch, move to the next one, checkpoint.
+
+        The log is written before the checkpoint: a run stopped between the two resumes from
+        the previous checkpoint, which drops the new log row and logs the epoch again."""
         position = self.position
         validation = evaluate(self.model, self.config, self.inputs, self.validation)
         train = position.sums / max(position.count, 1)
@@ -646,8 +655,8 @@ class _TrainingSession:
         if finished:
             position.epoch += 1
             position.batch = 0
-        self.checkpoint()
         write_csv_rows(self.run_dir / "log.csv", self.rows, LOG_COLUMNS)
+        self.checkpoint()
         if self.bar is not None:
             self.bar.set_postfix(val_loss=f"{validation[0]:.1f}")
 
@@ -661,6 +670,8 @@ class _TrainingSession:
             position.sums,
             position.count,
         )
+        if self.on_checkpoint is not None:
+            self.on_checkpoint()
 
     def result(self) -> TrainingResult:
         rows = self.rows

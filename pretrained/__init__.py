@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
@@ -80,7 +81,10 @@ def _sidecar(name: str) -> dict[str, Any]:
     if not isinstance(name, str) or name not in list_models():
         known = ", ".join(list_models()) or "none"
         raise KeyError(f"unknown pretrained model {name!r}; bundled models: {known}")
-    path = _folder() / f"{name}{SIDECAR_SUFFIX}"
+    return _read_sidecar(name, _folder() / f"{name}{SIDECAR_SUFFIX}")
+
+
+def _read_sidecar(name: str, path) -> dict[str, Any]:
     try:
         return json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as error:
@@ -106,15 +110,24 @@ def load_weights_file(path, expected_sha256: str | None = None) -> dict[str, Any
         raise PretrainedError(f"{path} is not a readable safetensors file: {error}") from error
 
 
-def load(name: str):
+def load(name: str, *, folder: str | os.PathLike | None = None):
     """A bundled model by name: a float32 torch module in eval mode, with ``.metadata``.
 
     It follows the encoder protocol, so ``LatentObservation(env, encoder=name)`` runs it.
+    ``folder``: load the model ``name`` exported into this folder instead (by
+    ``lidar-nav export-vae``, :func:`lidar_nav_envs.vae_training.export_pretrained`).
     Raises ``KeyError`` (unknown name, listing the known ones) or :class:`PretrainedError`
-    (damaged or truncated files, weights that do not fit the architecture).
+    (missing, damaged or truncated files, weights that do not fit the architecture).
     """
-    name = _current_name(name)
-    meta = _sidecar(name)
+    if folder is None:
+        name = _current_name(name)
+        meta, weights_folder = _sidecar(name), _folder()
+    else:
+        weights_folder = Path(folder)
+        path = weights_folder / f"{name}{SIDECAR_SUFFIX}"
+        if not path.is_file():
+            raise PretrainedError(f"{path} not found: no model {name!r} exported into {folder}")
+        meta = _read_sidecar(name, path)
     try:
         import torch  # noqa: F401
     except ImportError as error:
@@ -126,7 +139,7 @@ def load(name: str):
     from lidar_nav_envs.models import build_model
 
     weights = meta["weights"]
-    tensors = load_weights_file(_folder() / weights["file"], weights["sha256"])
+    tensors = load_weights_file(weights_folder / weights["file"], weights["sha256"])
     model = build_model(meta["architecture"], **meta["params"])
     reference = model.state_dict()
     missing, unexpected = (

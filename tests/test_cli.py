@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import socket
 import sys
 from importlib.metadata import version
 
@@ -38,6 +39,13 @@ def dataset(tmp_path_factory):
     return folder
 
 
+def closed_port() -> int:
+    """A local port nothing listens on."""
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
 @pytest.fixture
 def a_file(tmp_path):
     path = tmp_path / "a-file"
@@ -57,6 +65,9 @@ CASES = {
         "unknown name": ["--preset", "no-such-preset", "--out", "{tmp}/d"],
         "missing path": ["--rooms", "1", "--out", "{file}/data"],
         "bad value": ["--rooms", "-3", "--out", "{tmp}/d"],
+        "unreachable cluster": [
+            "--rooms", "1", "--out", "{tmp}/d", "--ray-address", "127.0.0.1:{closed_port}"
+        ],
     },
     "models": {"unknown name": ["no-such-model"]},
     "import-scans": {
@@ -95,6 +106,14 @@ CASES = {
             "--max-scans", "0",
         ],
     },
+    "sweep-vae": {
+        "unknown name": ["--data", "{data}", "--out", "{tmp}/o", "--model", "no-such-model"],
+        "missing path": ["--data", "{tmp}/missing", "--out", "{tmp}/o"],
+        "bad value": ["--data", "{data}", "--out", "{tmp}/o", "--latent", "16,many"],
+        "unreachable cluster": [
+            "--data", "{data}", "--out", "{tmp}/o", "--ray-address", "127.0.0.1:{closed_port}"
+        ],
+    },
     "pole-curve": {
         "missing path": ["--run-dir", "{tmp}/missing", "--dataset", "{data}", "--out", "{tmp}/o"],
         "bad value": ["--run-dir", "{tmp}", "--dataset", "{data}", "--out", "{tmp}/o",
@@ -112,7 +131,7 @@ def test_every_command_has_its_error_cases():
 def test_user_errors_are_one_line_on_stderr_and_exit_2(
     command, case, capsys, tmp_path, a_file, request
 ):
-    values = {"tmp": tmp_path, "file": a_file}
+    values = {"tmp": tmp_path, "file": a_file, "closed_port": closed_port()}
     if any("{data}" in word for word in CASES[command][case]):
         values["data"] = request.getfixturevalue("dataset")
     argv = [word.format(**values) for word in CASES[command][case]]

@@ -100,6 +100,7 @@ def test_interrupted_collection_resumes_to_the_same_result(tmp_path):
 def test_parallel_workers_give_the_same_dataset(tmp_path):
     collect(TINY, tmp_path / "one")
     collect(TINY, tmp_path / "two", workers=2)
+    assert read_manifest(tmp_path / "one") == read_manifest(tmp_path / "two")  # same shard bytes
     for a, b in zip(
         arrays(tmp_path / "one", "train"), arrays(tmp_path / "two", "train"), strict=True
     ):

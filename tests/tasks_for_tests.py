@@ -1,0 +1,80 @@
+"""Task functions for the executor tests: they run in worker processes and on Ray workers
+(Ray pickles this module by value: see ``test_cluster.ray_cluster``)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from lidar_nav_envs.cluster import Storage, TaskOutput
+from lidar_nav_envs.run_folder import CONFIG_FILE
+from lidar_nav_envs.vae_sweep import SweepPoint, sweep_point
+
+WAIT_LIMIT_S = 120.0
+"""How long a waiting task waits before it fails (so a broken test fails rather than hangs)."""
+
+
+@dataclass(frozen=True)
+class Step:
+    """A task that writes one file; ``wait_for``: first wait until this file exists;
+    ``error``: raise a ``ValueError`` with this message instead; ``kill_once``: unless this
+    file exists, create it and kill the task's own process (SIGKILL)."""
+
+    key: str
+    wait_for: str | None = None
+    error: str | None = None
+    kill_once: str | None = None
+
+
+def step(task: Step) -> TaskOutput:
+    if task.error is not None:
+        raise ValueError(task.error)
+    if task.kill_once is not None and not Path(task.kill_once).exists():
+        Path(task.kill_once).write_text(str(os.getpid()))
+        os.kill(os.getpid(), signal.SIGKILL)
+    if task.wait_for is not None:
+        waited = 0.0
+        while not Path(task.wait_for).exists():
+            if waited > WAIT_LIMIT_S:
+                raise TimeoutError(f"{task.key}: {task.wait_for} never appeared")
+            time.sleep(0.02)
+            waited += 0.02
+    return TaskOutput(
+        key=task.key,
+        summary={"pid": os.getpid()},
+        files={f"steps/{task.key}.txt": task.key.encode()},
+    )
+
+
+KILL_MARKER = "killed-after-first-checkpoint.csv"
+"""In a point's storage folder: the log as it stood when the first attempt killed itself."""
+
+
+def sweep_point_killed_once(point: SweepPoint) -> TaskOutput:
+    """:func:`sweep_point`, but the first attempt kills its own process (SIGKILL, as a node
+    failure would) right after the training's first checkpoint, leaving the log it had then
+    as :data:`KILL_MARKER` in the point's storage folder."""
+    folder = Path(Storage(point.storage).location(point.key))
+    marker = folder / KILL_MARKER
+    if not marker.exists():
+        import torch
+
+        from lidar_nav_envs.vae_training import train_vae
+
+        if point.threads is not None:
+            torch.set_num_threads(point.threads)
+
+        run_dir = folder / "run"
+
+        def die() -> None:
+            marker.write_bytes((run_dir / "log.csv").read_bytes())
+            os.kill(os.getpid(), signal.SIGKILL)
+
+        train_vae(
+            point.training, point.dataset, run_dir, resume=(run_dir / CONFIG_FILE).exists(),
+            on_checkpoint=die,
+        )  # fmt: skip
+    return sweep_point(point)

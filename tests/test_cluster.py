@@ -1,0 +1,276 @@
+"""The executor (lidar_nav_envs.cluster): completion order, errors, retries, atomic files and
+storage; collection and the VAE sweep on it, in worker processes and on a local Ray cluster
+(head and one worker node on this machine)."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from tasks_for_tests import KILL_MARKER, Step, step, sweep_point_killed_once
+
+from lidar_nav_envs.cluster import (
+    RAY_INSTALL_HINT,
+    ClusterError,
+    Storage,
+    TaskFailure,
+    TaskOutput,
+    run_tasks,
+    write_files,
+)
+from lidar_nav_envs.datasets import collect, preset, read_manifest
+from lidar_nav_envs.io import read_csv_rows
+from lidar_nav_envs.vae_sweep import plan_sweep, run_sweep
+from lidar_nav_envs.vae_training import TrainingConfig
+
+COLLECTION = preset("simple", rooms=8, trajectories_per_room=4, max_steps=10, seed=0)
+"""A few hundred scans."""
+
+TRAINING = TrainingConfig(model="range", epochs=2, batch_size=32, precision="fp32")
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory) -> Path:
+    folder = tmp_path_factory.mktemp("data")
+    collect(COLLECTION, folder)
+    return folder
+
+
+def sweep(dataset: Path, storage: Path | str, latent_dims=(4,), betas=(1.0, 3.0)):
+    return plan_sweep(
+        TRAINING,
+        latent_dims=latent_dims,
+        betas=betas,
+        dataset=dataset,
+        storage=str(storage),
+        bench_max_scans=100,
+        threads=1,
+    )
+
+
+# -- the executor on this machine ----------------------------------------------------------------
+
+
+def test_the_pool_hands_outputs_over_in_completion_order(tmp_path):
+    # The first task finishes only after the driver has received the second one's output, so
+    # an executor that hands outputs over in submission order would wait forever (and fail).
+    received = tmp_path / "second-received"
+    tasks = [Step("first", wait_for=str(received)), Step("second")]
+    order = []
+    for output in run_tasks(step, tasks, workers=2, out=tmp_path / "out"):
+        order.append(output.key)
+        if output.key == "second":
+            received.touch()
+    assert order == ["second", "first"]
+    assert (tmp_path / "out/steps/first.txt").read_text() == "first"
+    assert (tmp_path / "out/steps/second.txt").read_text() == "second"
+
+
+def test_in_this_process_the_tasks_run_in_order(tmp_path):
+    outputs = list(run_tasks(step, [Step("b"), Step("a")], out=tmp_path))
+    assert [output.key for output in outputs] == ["b", "a"]
+    assert {output.summary["pid"] for output in outputs} == {os.getpid()}
+
+
+def test_a_task_error_is_the_task_own_exception_and_finished_outputs_still_arrive(tmp_path):
+    tasks = [Step("broken", error="room 3 is broken"), Step("fine")]
+    received = []
+    with pytest.raises(ValueError, match=r"^room 3 is broken$") as caught:
+        for output in run_tasks(step, tasks, workers=2, out=tmp_path):
+            received.append(output.key)
+    assert isinstance(caught.value.__cause__, TaskFailure)
+    assert caught.value.__cause__.key == "broken"
+    assert "room 3 is broken" in caught.value.__cause__.traceback_text
+    assert received == ["fine"] and (tmp_path / "steps/fine.txt").exists()
+
+
+def test_a_pool_whose_worker_was_killed_is_restarted_for_the_unfinished_tasks(tmp_path):
+    marker = tmp_path / "killed"
+    tasks = [Step("dies-once", kill_once=str(marker)), Step("other")]
+    outputs = list(run_tasks(step, tasks, workers=2, out=tmp_path / "out"))
+    assert marker.exists()  # the first attempt did die
+    assert sorted(output.key for output in outputs) == ["dies-once", "other"]
+    assert (tmp_path / "out/steps/dies-once.txt").exists()
+    marker.unlink()
+    with pytest.raises(ClusterError, match="died 1 times"):
+        list(run_tasks(step, tasks, workers=2, retries=0))
+
+
+def test_task_keys_and_outputs_are_checked():
+    with pytest.raises(ValueError, match="repeated"):
+        list(run_tasks(step, [Step("a"), Step("a")]))
+    for path in ("/etc/passwd", "../outside.txt", "a/../../b", "", "a//b"):
+        with pytest.raises(ValueError, match="relative path inside"):
+            TaskOutput("k", files={path: b""})
+    with pytest.raises(TypeError, match="bytes"):
+        TaskOutput("k", files={"a.txt": "text"})
+
+
+def test_the_driver_writes_files_atomically(tmp_path, monkeypatch):
+    write_files(TaskOutput("k", files={"a/b.json": b"old"}), tmp_path)
+
+    def failing_replace(source, target):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(os, "replace", failing_replace)
+    with pytest.raises(OSError, match="disk full"):
+        write_files(TaskOutput("k", files={"a/b.json": b"new"}), tmp_path)
+    assert (tmp_path / "a/b.json").read_bytes() == b"old"
+    assert os.listdir(tmp_path / "a") == ["b.json"]  # no temporary file left behind
+
+
+def test_without_ray_an_address_names_the_extra_to_install(monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)
+    with pytest.raises(ImportError, match=re.escape(RAY_INSTALL_HINT)):
+        list(run_tasks(step, [Step("a")], ray_address="auto"))
+
+
+def test_an_unreachable_ray_address_is_one_clear_error():
+    ray = pytest.importorskip("ray")
+    assert not ray.is_initialized()
+    with socket.socket() as probe:  # a port nothing listens on
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    with pytest.raises(ClusterError, match=rf"127.0.0.1:{port}.*ray start --head") as caught:
+        list(run_tasks(step, [Step("a")], ray_address=f"127.0.0.1:{port}"))
+    assert "\n" not in str(caught.value)
+
+
+def test_importing_the_executor_and_the_sweep_imports_neither_ray_nor_torch():
+    code = (
+        "import sys, lidar_nav_envs.cluster, lidar_nav_envs.vae_sweep; "
+        "print(sorted({'ray', 'torch', 'fsspec'} & set(sys.modules)))"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "[]"
+
+
+# -- storage --------------------------------------------------------------------------------------
+
+
+def test_storage_tells_shared_folders_from_object_stores(tmp_path):
+    assert Storage(str(tmp_path)).shared_path == tmp_path
+    assert Storage(f"file://{tmp_path}").shared_path == tmp_path
+    assert Storage(f"file://{tmp_path}").location("run/a") == str(tmp_path / "run/a")
+    for url in ("s3://bucket/sweep", "memory://sweep", "simplecache::s3://bucket/x"):
+        assert Storage(url).shared_path is None
+    assert Storage("s3://bucket/sweep/").location("p/run") == "s3://bucket/sweep/p/run"
+    with pytest.raises(ValueError, match="relative path inside"):
+        Storage(str(tmp_path)).location("../elsewhere")
+    with pytest.raises(ValueError, match="path or a URL"):
+        Storage("  ")
+
+
+def test_a_training_run_in_an_object_store_workspace_resumes_as_if_uninterrupted(dataset, tmp_path):
+    pytest.importorskip("torch")
+    pytest.importorskip("fsspec")
+    import torch
+
+    from lidar_nav_envs.vae_training import load_checkpoint, train_vae
+
+    torch.set_num_threads(1)
+    whole = TrainingConfig(model="range", latent_dim=4, epochs=3, precision="fp32")
+    storage = Storage(f"memory://{tmp_path.name}")
+    uploads = []
+    with storage.workspace("point") as workspace:
+        scratch = workspace.folder
+        train_vae(
+            TrainingConfig(model="range", latent_dim=4, epochs=1, precision="fp32"),
+            dataset,
+            workspace.folder / "run",
+            on_checkpoint=lambda: (workspace.save(), uploads.append(1)),
+        )
+    assert uploads and not scratch.exists()  # uploaded at checkpoints; the scratch copy is gone
+    with storage.workspace("point") as workspace:
+        assert workspace.folder != scratch
+        resumed = train_vae(whole, dataset, workspace.folder / "run", resume=True)
+        resumed_state = load_checkpoint(workspace.folder / "run/checkpoint.pt")
+        resumed_log = read_csv_rows(workspace.folder / "run/log.csv")
+    straight = train_vae(whole, dataset, tmp_path / "straight")
+    straight_state = load_checkpoint(tmp_path / "straight/checkpoint.pt")
+    assert resumed.images_seen == straight.images_seen
+    for key, value in straight_state["model"].items():
+        assert torch.equal(resumed_state["model"][key], value), key
+
+    def losses(rows):
+        return [{k: v for k, v in row.items() if k != "images_per_s"} for row in rows]
+
+    assert losses(resumed_log) == losses(read_csv_rows(tmp_path / "straight/log.csv"))
+
+
+# -- a local Ray cluster: a head and one worker node, one CPU each --------------------------------
+
+
+@pytest.fixture(scope="module")
+def ray_cluster():
+    pytest.importorskip("ray")
+    import ray
+    import tasks_for_tests
+    from ray.cluster_utils import Cluster
+
+    ray.cloudpickle.register_pickle_by_value(tasks_for_tests)  # test tasks travel with the call
+    cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 1})
+    cluster.add_node(num_cpus=1)
+    try:
+        yield cluster
+    finally:
+        cluster.shutdown()
+
+
+@pytest.mark.slow
+def test_collection_on_ray_equals_the_local_pool(ray_cluster, tmp_path):
+    collect(COLLECTION, tmp_path / "pool", workers=2)
+    collect(COLLECTION, tmp_path / "ray", ray_address=ray_cluster.address)
+    pool, on_ray = read_manifest(tmp_path / "pool"), read_manifest(tmp_path / "ray")
+    assert on_ray["complete"] and on_ray == pool
+    for entry in on_ray["shards"].values():
+        ray_file, pool_file = tmp_path / "ray" / entry["file"], tmp_path / "pool" / entry["file"]
+        assert ray_file.read_bytes() == pool_file.read_bytes()
+
+
+@pytest.mark.slow
+def test_sweep_on_ray_with_a_killed_worker_equals_the_local_pool(ray_cluster, dataset, tmp_path):
+    pool_rows = run_sweep(sweep(dataset, tmp_path / "pool-storage"), tmp_path / "pool", workers=2)
+
+    storage = tmp_path / "ray-storage"  # the driver never reads it
+    points = sweep(dataset, storage)
+    finished = [
+        output.key
+        for output in run_tasks(
+            sweep_point_killed_once, points, ray_address=ray_cluster.address, out=tmp_path / "ray"
+        )
+    ]
+    assert sorted(finished) == sorted(point.key for point in points)
+    killed_logs = {p.key: read_csv_rows(storage / p.key / KILL_MARKER) for p in points}
+    shutil.rmtree(storage)
+    # A re-run finds every point finished in the driver's folder: it runs nothing (it would
+    # have to recreate the storage) and writes the table from that folder alone.
+    ray_rows = run_sweep(points, tmp_path / "ray")
+    assert not storage.exists()
+
+    def comparable(row):
+        return {k: v for k, v in row.items() if k != "weights"}
+
+    assert [comparable(r) for r in ray_rows] == [comparable(r) for r in pool_rows]
+    assert json.loads((tmp_path / "ray/sweep.json").read_text())["points"] == ray_rows
+    for point in points:
+        folder = tmp_path / "ray/points" / point.key
+        for name in ("point.json", "model.json", "benchmark/results.json", "benchmark/results.md"):
+            assert (folder / name).is_file(), name
+        log = read_csv_rows(folder / "log.csv")
+        pool_log = read_csv_rows(tmp_path / "pool/points" / point.key / "log.csv")
+        # The curve continues where the killed attempt's checkpoint was: its first epoch is the
+        # row written before the kill (throughput included), the rest equals an unbroken run.
+        assert len(killed_logs[point.key]) == 1 and log[0] == killed_logs[point.key][0]
+        assert [row["validation_loss"] for row in log] == [
+            row["validation_loss"] for row in pool_log
+        ]
+    assert (tmp_path / "ray/sweep.md").read_text().count("| range-vae-k4-beta") == 2
