@@ -94,6 +94,34 @@ def test_resume_equals_an_uninterrupted_run(dataset, tmp_path):
     assert losses("whole") == losses("parts")
 
 
+def test_a_run_stopped_while_logging_an_epoch_resumes_with_the_whole_log(
+    dataset, tmp_path, monkeypatch
+):
+    # The epoch's checkpoint comes after its log row: stopped in between, the run resumes
+    # before the epoch's end and logs it again (it used to resume after it, without its row).
+    from lidar_nav_envs import vae_training
+
+    train_vae(RANGE, dataset, tmp_path / "whole")
+    write_log = vae_training.write_csv_rows
+    logs = []
+
+    def stop_instead_of_logging(*args, **kwargs):
+        logs.append(1)
+        raise Stop
+
+    monkeypatch.setattr(vae_training, "write_csv_rows", stop_instead_of_logging)
+    with pytest.raises(Stop):
+        train_vae(RANGE, dataset, tmp_path / "parts")
+    monkeypatch.setattr(vae_training, "write_csv_rows", write_log)
+    train_vae(RANGE, dataset, tmp_path / "parts", resume=True)
+
+    def losses(run):  # every column but the last (images/s, a timing)
+        lines = (tmp_path / run / "log.csv").read_text().splitlines()
+        return [line.rsplit(",", 1)[0] for line in lines]
+
+    assert logs == [1] and losses("whole") == losses("parts")
+
+
 def test_image_budget_stops_within_an_epoch(dataset, tmp_path):
     config = TrainingConfig(
         model="image", latent_dim=4, epochs=3, max_images=4, batch_size=2, validation_scans=2
@@ -145,6 +173,12 @@ def test_export_round_trip_float16_latents_match_float32(dataset, tmp_path, monk
         a, _ = original.encode(scans)
         b, _ = loaded.encode(scans)
     np.testing.assert_allclose(a.numpy(), b.numpy(), atol=2e-2, rtol=2e-2)
+    monkeypatch.undo()  # the bundled folder again: an exported model loads from its own folder
+    from_folder = pretrained.load("tiny-range", folder=tmp_path / "bundle")
+    for key, value in loaded.state_dict().items():
+        assert torch.equal(from_folder.state_dict()[key], value), key
+    with pytest.raises(pretrained.PretrainedError, match="no model 'other' exported"):
+        pretrained.load("other", folder=tmp_path / "bundle")
 
 
 def test_resume_may_extend_the_budget(dataset, tmp_path):
