@@ -372,9 +372,10 @@ class Storage:
     """Where tasks keep their large artefacts (run folders, checkpoints, weights).
 
     Attributes:
-        uri: a folder every node sees (a plain path, or ``file:///...``), or an fsspec URL of an
-            object store (``s3://bucket/prefix``, ``gs://...``; needs that fsspec backend, e.g.
-            ``pip install s3fs``; ``memory://`` works within one process).
+        uri: a folder every node sees (a plain path, or ``file:///...``; kept as an absolute
+            path), or an fsspec URL of an object store (``s3://bucket/prefix``, ``gs://...``;
+            needs that fsspec backend, e.g. ``pip install s3fs``; ``memory://`` works within one
+            process).
     """
 
     uri: str
@@ -382,6 +383,9 @@ class Storage:
     def __post_init__(self) -> None:
         if not isinstance(self.uri, str) or not self.uri.strip():
             raise ValueError(f"Storage.uri must be a path or a URL, got {self.uri!r}")
+        shared = self.shared_path
+        if shared is not None:  # absolute here, so that it means the same on every node
+            object.__setattr__(self, "uri", str(shared))
 
     @property
     def shared_path(self) -> Path | None:

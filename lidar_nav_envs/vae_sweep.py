@@ -80,7 +80,7 @@ class SweepPoint:
             json.dumps(
                 {
                     "training": asdict(self.training),
-                    "dataset": str(Path(self.dataset).resolve()),
+                    "dataset": self.dataset,
                     "bench_max_scans": self.bench_max_scans,
                 }
             )
@@ -103,7 +103,7 @@ def plan_sweep(
     points = [
         SweepPoint(
             training=replace(base, latent_dim=int(latent), beta=float(beta)),
-            dataset=str(dataset),
+            dataset=str(Path(dataset).resolve()),  # the same folder in every worker
             storage=Storage(storage).uri,
             bench_max_scans=bench_max_scans,
             threads=threads,

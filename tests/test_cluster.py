@@ -160,6 +160,7 @@ def test_storage_tells_shared_folders_from_object_stores(tmp_path):
     assert Storage(str(tmp_path)).shared_path == tmp_path
     assert Storage(f"file://{tmp_path}").shared_path == tmp_path
     assert Storage(f"file://{tmp_path}").location("run/a") == str(tmp_path / "run/a")
+    assert Storage("relative/folder").uri == str(Path.cwd() / "relative/folder")
     for url in ("s3://bucket/sweep", "memory://sweep", "simplecache::s3://bucket/x"):
         assert Storage(url).shared_path is None
     assert Storage("s3://bucket/sweep/").location("p/run") == "s3://bucket/sweep/p/run"
