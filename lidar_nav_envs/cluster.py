@@ -116,6 +116,18 @@ def _relative_path(owner: str, path: str) -> PurePosixPath:
     return pure
 
 
+def folder_files(
+    folder: str | os.PathLike, names: Sequence[str], *, under: str
+) -> dict[str, bytes]:
+    """``{"<under>/<name>": content}`` of those files ``names`` of ``folder`` that exist: a
+    task's small files for :attr:`TaskOutput.files`, to land in ``<out>/<under>/``."""
+    return {
+        f"{under}/{name}": Path(folder, name).read_bytes()
+        for name in names
+        if Path(folder, name).is_file()
+    }
+
+
 def write_files(output: TaskOutput, folder: str | os.PathLike) -> list[Path]:
     """Write ``output.files`` into ``folder`` (each file atomically); the paths written."""
     written = []
@@ -503,6 +515,7 @@ __all__ = [
     "TaskFailure",
     "TaskOutput",
     "Workspace",
+    "folder_files",
     "ray_connection",
     "run_tasks",
     "write_files",

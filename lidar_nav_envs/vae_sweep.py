@@ -32,7 +32,13 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from lidar_nav_envs.cluster import DEFAULT_RETRIES, Storage, TaskOutput, run_tasks
+from lidar_nav_envs.cluster import (
+    DEFAULT_RETRIES,
+    Storage,
+    TaskOutput,
+    folder_files,
+    run_tasks,
+)
 from lidar_nav_envs.io import write_json, write_text
 from lidar_nav_envs.vae_training import TrainingConfig
 
@@ -156,12 +162,8 @@ def sweep_point(point: SweepPoint) -> TaskOutput:
         prefix = f"points/{name}"
         files = {
             f"{prefix}/model.json": sidecar_path.read_bytes(),
-            f"{prefix}/log.csv": (run_dir / "log.csv").read_bytes(),
-            **{
-                f"{prefix}/benchmark/{file}": (bench_dir / file).read_bytes()
-                for file in BENCHMARK_FILES
-                if (bench_dir / file).is_file()
-            },
+            **folder_files(run_dir, ["log.csv"], under=prefix),
+            **folder_files(bench_dir, BENCHMARK_FILES, under=f"{prefix}/benchmark"),
             f"{prefix}/{POINT_FILE}": _json_bytes({"point": point.record(), "row": summary}),
         }
     return TaskOutput(key=name, summary=summary, files=files)

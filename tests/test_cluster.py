@@ -22,6 +22,7 @@ from lidar_nav_envs.cluster import (
     Storage,
     TaskFailure,
     TaskOutput,
+    folder_files,
     run_tasks,
     write_files,
 )
@@ -126,6 +127,15 @@ def test_the_driver_writes_files_atomically(tmp_path, monkeypatch):
     assert os.listdir(tmp_path / "a") == ["b.json"]  # no temporary file left behind
 
 
+def test_a_task_small_files_are_named_under_the_driver_folder(tmp_path):
+    (tmp_path / "run").mkdir()
+    (tmp_path / "run/log.csv").write_text("epoch\n0\n")
+    files = folder_files(tmp_path / "run", ["log.csv", "not-written.png"], under="a/seed-1")
+    assert files == {"a/seed-1/log.csv": b"epoch\n0\n"}
+    write_files(TaskOutput("a/seed-1", files=files), tmp_path / "out")
+    assert (tmp_path / "out/a/seed-1/log.csv").read_text() == "epoch\n0\n"
+
+
 def test_without_ray_an_address_names_the_extra_to_install(monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)
     with pytest.raises(ImportError, match=re.escape(RAY_INSTALL_HINT)):
@@ -205,6 +215,33 @@ def test_a_training_run_in_an_object_store_workspace_resumes_as_if_uninterrupted
         return [{k: v for k, v in row.items() if k != "images_per_s"} for row in rows]
 
     assert losses(resumed_log) == losses(read_csv_rows(tmp_path / "straight/log.csv"))
+
+
+def test_sweep_command_trains_exports_and_benchmarks_and_a_rerun_skips_finished_points(
+    dataset, tmp_path, capsys
+):
+    pytest.importorskip("torch")
+    from lidar_nav_envs.cli import main
+
+    argv = [
+        "sweep-vae", "--data", str(dataset), "--out", str(tmp_path / "sweep"), "--model",
+        "range", "--latent", "4", "--beta", "1", "--epochs", "1", "--precision", "fp32",
+        "--bench-max-scans", "50", "--threads", "1",
+    ]  # fmt: skip
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "finished range-vae-k4-beta1: validation -ELBO" in out
+    (row,) = json.loads((tmp_path / "sweep/sweep.json").read_text())["points"]
+    assert row["name"] == "range-vae-k4-beta1" and row["images_seen"] > 0 and row["mse"] > 0
+    assert (
+        tmp_path / "sweep/storage/range-vae-k4-beta1/model/range-vae-k4-beta1.safetensors"
+    ).is_file()
+    results = json.loads(
+        (tmp_path / "sweep/points/range-vae-k4-beta1/benchmark/results.json").read_text()
+    )
+    assert results["encoders"][0]["mse"]["mean"] == row["mse"]
+    assert main(argv) == 0
+    assert "finished" not in capsys.readouterr().out  # nothing ran again
 
 
 # -- a local Ray cluster: a head and one worker node, one CPU each --------------------------------
