@@ -1093,10 +1093,16 @@ def _add_sweep_vae(commands) -> None:
     )
     sweep.add_argument("--model", default="image", choices=MODEL_KINDS, help="image or range VAE")
     sweep.add_argument(
-        "--latent", type=_comma_separated(POSITIVE), default="16", help="latent sizes k"
+        "--latent",
+        type=_comma_separated(POSITIVE),
+        default="16",
+        help="comma-separated latent sizes k",
     )
     sweep.add_argument(
-        "--beta", type=_comma_separated(NON_NEGATIVE_NUMBER), default="1", help="KL weights"
+        "--beta",
+        type=_comma_separated(NON_NEGATIVE_NUMBER),
+        default="1",
+        help="comma-separated KL weights",
     )
     _add_vae_budget_arguments(sweep)
     sweep.add_argument(
