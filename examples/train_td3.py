@@ -1,10 +1,13 @@
-"""Train TD3 on SimpleRoom-v0 with the bundled image-VAE latent, in plain stable-baselines3.
+"""Train TD3 on SimpleRoom-v0 on a bundled encoder's latent alone, in plain stable-baselines3.
 
     python examples/train_td3.py --steps 30000
 
-The same setup as ``lidar-nav train`` (which adds vector envs with batched encoding, per-epoch
-evaluation beside the reference agents, resumable runs and a learning-curve plot), written out
-so that every piece is visible.
+The paper's agent written out so that every piece is visible: one env, one update per step,
+batch 256 (``lidar-nav train --engine sb3 --envs 1 --gradient-steps 1 --batch-size 256`` trains
+the same). ``lidar-nav train`` adds vector envs with batched encoding, per-epoch evaluation
+beside the reference agents, resumable runs, a learning-curve plot and, by default, the fast
+batched engine (8 envs, batch 128, update-to-data ratio 0.5). The default encoder is the bundled
+range VAE whose latent carries the target pole.
 """
 
 from __future__ import annotations
@@ -23,11 +26,11 @@ import lidar_nav_envs  # noqa: F401  (registers the ids)
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=30_000)
-    parser.add_argument("--encoder", default="image-vae-simple-k16")
+    parser.add_argument("--encoder", default="range-vae-simple-k16-small-objects-x20")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
 
-    # The observation is the frozen encoder's latent (posterior mean) of the occupancy image.
+    # The observation is the frozen encoder's latent (posterior mean) of the scan.
     env = gym.make("SimpleRoom-v0", observation="latent", encoder=args.encoder, backend="analytic")
     eval_env = gym.make(
         "SimpleRoom-v0", observation="latent", encoder=args.encoder, backend="analytic"
@@ -40,7 +43,8 @@ def main() -> None:
         learning_rate=1e-3,
         batch_size=256,
         learning_starts=1_000,
-        action_noise=NormalActionNoise(np.zeros(2), np.full(2, 0.6)),  # metres
+        # in TD3's scaled action units: the +-2 m box maps to +-1, so 0.6 is 1.2 m
+        action_noise=NormalActionNoise(np.zeros(2), np.full(2, 0.6)),
         policy_kwargs={"net_arch": [128, 128]},
         seed=args.seed,
         verbose=1,

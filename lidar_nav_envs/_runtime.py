@@ -54,6 +54,16 @@ def resolve_precision(precision: str) -> str:
     return precision
 
 
+def resolve_device(device: str) -> str:
+    """``"auto"`` -> ``"cuda"`` where torch sees a GPU, else ``"cpu"``; other names unchanged
+    (checked by torch when used)."""
+    if device != "auto":
+        return device
+    import torch
+
+    return "cuda" if torch.cuda.is_available() else "cpu"
+
+
 def find_jemalloc() -> str | None:
     """Path of ``libjemalloc.so.2`` where installed, else ``None``."""
     for candidate in JEMALLOC_CANDIDATES:

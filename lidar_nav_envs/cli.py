@@ -74,12 +74,14 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "train": (
         "Train a TD3 agent (the paper's RL setup) on one observation: a frozen encoder's latent, "
         "an untrained encoder trained end to end, normalised ranges or the privileged oracle "
-        "state; evaluated on seeded episodes after every epoch, beside the reference agents.",
+        "state; evaluated on seeded episodes after every epoch, beside the reference agents. "
+        "Runs on the fast batched engine (stable-baselines3 with --engine sb3).",
         "lidar-nav train --obs latent --encoder range-vae-simple-k16 --steps 30000 --seed 1",
     ),
     "experiment": (
-        "The paper's RL experiment: every setup x seed trains in its own run folder (resumable), "
-        "in parallel workers or on a Ray cluster; writes curves, a figure and a summary.",
+        "The paper's RL experiment: setups x seeds, each seed with its own run folder "
+        "(resumable; the fast engine trains a setup's seeds together), in parallel workers or on "
+        "a Ray cluster; writes curves, a figure and a summary.",
         "lidar-nav experiment --setups range-vae,image-vae --seeds 3 --out runs/experiment",
     ),
     "bench-encoders": (
@@ -200,6 +202,27 @@ def _renamed(flag: str, renames: dict[str, str]) -> Callable[[str], str]:
     return convert
 
 
+def _device(text: str) -> str:
+    if not re.fullmatch(r"auto|cpu|mps|(cuda|xpu)(:\d+)?", text):
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a torch device; use auto, cpu, cuda or cuda:N"
+        )
+    return text
+
+
+def _usable_device(device: str) -> str:
+    """``device`` where torch can use it (a one-line error where it cannot)."""
+    from lidar_nav_envs._runtime import resolve_device
+
+    resolved = resolve_device(device)
+    if resolved.startswith("cuda"):
+        import torch
+
+        if not torch.cuda.is_available():
+            raise CliError(f"--device {device}: torch sees no CUDA GPU here; use cpu or auto")
+    return resolved
+
+
 def _env_id(text: str) -> str:
     from lidar_nav_envs.registration import ENV_IDS
 
@@ -265,15 +288,13 @@ def _setup_names(text: str) -> list[str]:
 
 
 def _setup(name: str) -> str:
-    from lidar_nav_envs.experiment import DEPRECATED_SETUPS, PAPER_SETUPS
+    from lidar_nav_envs.experiment import DEPRECATED_SETUPS, SETUPS
 
     if name in DEPRECATED_SETUPS:
         _notice(f"the setup {name} is now called {DEPRECATED_SETUPS[name]}; use that name")
         name = DEPRECATED_SETUPS[name]
-    if name not in PAPER_SETUPS:
-        raise argparse.ArgumentTypeError(
-            f"unknown setup {name!r}; choose from {', '.join(PAPER_SETUPS)}"
-        )
+    if name not in SETUPS:
+        raise argparse.ArgumentTypeError(f"unknown setup {name!r}; choose from {', '.join(SETUPS)}")
     return name
 
 
@@ -517,9 +538,21 @@ def _agent_config(args: argparse.Namespace, **fields: Any):
         epoch_steps=args.epoch_steps,
         eval_episodes=args.eval_episodes,
         num_envs=args.envs,
+        batch_size=args.batch_size,
+        gradient_steps=args.gradient_steps,
         goal_in_observation=args.goal,
         target_in_scan=not args.hide_target,
+        engine=args.engine,
         **fields,
+    )
+
+
+def _engine_words(config) -> str:
+    """``fast engine, 8 envs, batch 128, update-to-data ratio 0.5``."""
+    engine = "fast engine" if config.engine == "fast" else "stable-baselines3"
+    return (
+        f"{engine}, {config.num_envs} envs, batch {config.batch_size}, update-to-data ratio "
+        f"{config.utd_ratio:g}"
     )
 
 
@@ -536,17 +569,16 @@ def _train(args: argparse.Namespace) -> int:
     )
     run_dir = args.run_dir or f"runs/td3-{args.env.split('-')[0].lower()}-{args.obs}-s{args.seed}"
     print(
-        f"training TD3 on {args.env} with {args.obs} observations"
+        f"training TD3 ({_engine_words(config)}) on {args.env} with {args.obs} observations"
         + (f" from {encoder}" if encoder else "")
-        + f" for {args.steps} steps "
-        f"({args.envs} envs, evaluation every {args.epoch_steps} steps on "
+        + f" for {args.steps} steps (evaluation every {args.epoch_steps} steps on "
         f"{args.eval_episodes} seeded episodes); run folder {run_dir}",
         flush=True,
     )
     resume = args.resume or holds_this_run(config, run_dir)
     if resume and not args.resume:
         print(f"{run_dir} holds this very run: resuming it (finished runs just report)")
-    result = train_agent(config, run_dir, resume=resume)
+    result = train_agent(config, run_dir, resume=resume, device=_usable_device(args.device))
     print(summarize(result))
     curve = result.run_dir / "learning_curve.png"
     if curve.exists():
@@ -555,10 +587,10 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def _experiment(args: argparse.Namespace) -> int:
-    from lidar_nav_envs.experiment import PAPER_SETUPS, run_experiment
+    from lidar_nav_envs.experiment import PAPER_SETUPS, SETUPS, run_experiment
 
     names = args.setups or list(PAPER_SETUPS)
-    setups = {name: dict(PAPER_SETUPS[name]) for name in names}
+    setups = {name: dict(SETUPS[name]) for name in names}
     for setup, steps in args.setup_steps:
         if setup not in setups:
             raise CliError(
@@ -580,6 +612,7 @@ def _experiment(args: argparse.Namespace) -> int:
         base=base,
         workers=args.workers,
         ray_address=args.ray_address,
+        device=_usable_device(args.device),
     )
     print((Path(args.out) / "summary.md").read_text())
     print(f"figure: {Path(args.out) / 'curves.png'}; {len(summary)} setups")
@@ -674,6 +707,8 @@ def _bench_encoders(args: argparse.Namespace) -> int:
 
 def _add_agent_arguments(parser: argparse.ArgumentParser) -> None:
     """The flags ``train`` and ``experiment`` share (one :func:`_agent_config` reads them)."""
+    from lidar_nav_envs.rl import ENGINES, AgentConfig
+
     parser.add_argument(
         "--env", type=_env_id, default="SimpleRoom-v0", help="the env id to train in"
     )
@@ -692,8 +727,34 @@ def _add_agent_arguments(parser: argparse.ArgumentParser) -> None:
         default=20,
         help="seeded evaluation episodes after every epoch",
     )
+    defaults = AgentConfig()
     parser.add_argument(
-        "--envs", type=POSITIVE, default=4, help="vector envs stepped (and encoded) together"
+        "--engine",
+        choices=ENGINES,
+        help="fast: the batched TD3 engine (lidar_nav_envs.td3); sb3: stable-baselines3's TD3 "
+        "(default: fast, except for the end-to-end encoders --obs range-encoder/image-encoder, "
+        "which only sb3 trains)",
+    )
+    parser.add_argument(
+        "--envs",
+        type=POSITIVE,
+        default=defaults.num_envs,
+        help="vector envs stepped (and encoded) together",
+    )
+    parser.add_argument(
+        "--batch-size", type=POSITIVE, default=defaults.batch_size, help="TD3's minibatch"
+    )
+    parser.add_argument(
+        "--gradient-steps",
+        type=NON_NEGATIVE,
+        default=defaults.gradient_steps,
+        help="gradient updates per vector step; the update-to-data ratio is this / --envs",
+    )
+    parser.add_argument(
+        "--device",
+        type=_device,
+        default="auto",
+        help="torch device of the networks: auto (a GPU where torch sees one), cpu, cuda",
     )
     parser.add_argument(
         "--goal",
@@ -906,7 +967,7 @@ def _add_train(commands) -> None:
     train.add_argument(
         "--encoder",
         type=_encoder,
-        default="image-vae-simple-k16",
+        default="range-vae-simple-k16-small-objects-x20",
         help="with --obs latent: a bundled model name (lidar-nav models) or "
         "package.module:attribute",
     )
@@ -941,8 +1002,10 @@ def _add_experiment(commands) -> None:
     experiment.add_argument(
         "--setups",
         type=_setup_names,
-        help="comma-separated subset of the paper's setups (default: all of no-pretraining, "
-        "range-vae, image-vae, image-beta-vae, oracle-observation)",
+        help="comma-separated setups: the paper's no-pretraining (always on stable-baselines3), "
+        "range-vae, image-vae, image-beta-vae, oracle-observation, and "
+        "range-vae-small-objects (an encoder that carries the pole), learned-pole-blind (the "
+        "same agent with the pole left out of the scans) (default: the paper's five)",
     )
     experiment.add_argument("--seeds", type=POSITIVE, default=3, help="seeds 0..N-1 per setup")
     experiment.add_argument(

@@ -1,9 +1,12 @@
 """The paper's reinforcement-learning experiment: several setups x seeds, one figure.
 
 Each setup is an :class:`~lidar_nav_envs.rl.AgentConfig` template; every (setup, seed) pair
-trains in its own run folder (``<out>/<setup>/seed-<k>``), so an interrupted experiment resumes
-per seed. Pairs run in parallel worker processes on one machine, or as Ray tasks when a Ray
-address is given (the optional ``ray`` package; the same task function either way).
+has its own run folder (``<out>/<setup>/seed-<k>``: config, evaluations, references, learning
+curve). On the fast engine the seeds of a setup train together as one task (a *stack*, whose
+engine state lives in ``<out>/<setup>/engine-seeds-<k1>-<k2>...``); on stable-baselines3 each
+seed is a task. An interrupted experiment resumes every task from its checkpoint; seeds added
+later form a new stack. Tasks run in parallel worker processes on one machine, or as Ray tasks
+when a Ray address is given (the optional ``ray`` package; the same task function either way).
 
 Outputs in ``<out>``: ``curves.csv`` (setup, seed, epoch, steps, reward, success), ``curves.png``
 (mean reward per epoch with the min-max band across seeds, as the paper's figure, and the
@@ -39,13 +42,32 @@ SOLVED_SUCCESS = 0.9
 """An epoch counts as solved when the evaluation success rate reaches this."""
 
 PAPER_SETUPS: dict[str, dict[str, Any]] = {
-    "no-pretraining": {"observation": "range-encoder", "encoder": None},
+    # the fast engine has no end-to-end encoder: stable-baselines3 trains this one
+    "no-pretraining": {"observation": "range-encoder", "encoder": None, "engine": "sb3"},
     "range-vae": {"observation": "latent", "encoder": "range-vae-simple-k16"},
     "image-vae": {"observation": "latent", "encoder": "image-vae-simple-k16"},
     "image-beta-vae": {"observation": "latent", "encoder": "image-vae-simple-k16-beta3"},
     "oracle-observation": {"observation": "oracle", "encoder": None},
 }
 """The paper's four setups plus the privileged-state ceiling."""
+
+POLE_ENCODER = "range-vae-simple-k16-small-objects-x20"
+"""The bundled encoder whose latent carries the target pole (a weighted likelihood)."""
+
+EXTRA_SETUPS: dict[str, dict[str, Any]] = {
+    "range-vae-small-objects": {"observation": "latent", "encoder": POLE_ENCODER},
+    "learned-pole-blind": {
+        "observation": "latent",
+        "encoder": POLE_ENCODER,
+        "target_in_scan": False,
+    },
+}
+"""Beyond the paper: the latent of an encoder that carries the pole, and the same agent on
+scans without the target pole (the learned pole-blind control: what exploring the room alone
+achieves)."""
+
+SETUPS: dict[str, dict[str, Any]] = {**PAPER_SETUPS, **EXTRA_SETUPS}
+"""Every named setup (``lidar-nav experiment --setups``)."""
 
 DEPRECATED_SETUPS: dict[str, str] = {"raw-vae": "range-vae"}
 """Old setup names -> their current names."""
@@ -69,41 +91,101 @@ def setup_folder(out: Path, setup: str) -> Path:
 
 @dataclass(frozen=True)
 class Task:
+    """One training task: the seeds of a setup trained together (fast engine) or one seed.
+
+    ``run_dir``: the engine's folder of a stack, or the seed's own folder; ``seed_dirs``: each
+    seed's run folder, in the order of ``seeds``; ``device``: the networks' torch device
+    (``"auto"``: a GPU where the worker's torch sees one).
+    """
+
     setup: str
-    seed: int
+    seeds: tuple[int, ...]
     config: AgentConfig
     run_dir: str
+    seed_dirs: tuple[str, ...]
+    device: str = "auto"
 
 
-def _run_task(task: Task) -> dict[str, Any]:
-    """Train one (setup, seed) pair (resuming its folder); runs in a worker."""
+def _run_task(task: Task) -> list[dict[str, Any]]:
+    """Train one task (resuming its folders); runs in a worker. One result per seed."""
     import torch
 
-    from lidar_nav_envs.rl import train_agent
+    from lidar_nav_envs.rl import train_agents
 
     torch.set_num_threads(1)
-    run_dir = Path(task.run_dir)
-    resume = (run_dir / "config.json").exists()
-    result = train_agent(task.config, run_dir, resume=resume, progress=False)
-    return {
-        "setup": task.setup,
-        "seed": task.seed,
-        "steps": result.steps,
-        "final_success_rate": result.final_success_rate,
-        "steps_per_second": result.steps_per_second,
-    }
+    marker = "engine.json" if task.config.engine == "fast" else "config.json"
+    resume = (Path(task.run_dir) / marker).exists()
+    results = train_agents(
+        task.config,
+        task.seeds,
+        task.run_dir,
+        seed_folders=task.seed_dirs,
+        resume=resume,
+        progress=False,
+        device=task.device,
+    )
+    return [
+        {
+            "setup": task.setup,
+            "seed": seed,
+            "steps": result.steps,
+            "final_success_rate": result.final_success_rate,
+            "steps_per_second": result.steps_per_second,
+        }
+        for seed, result in zip(task.seeds, results, strict=True)
+    ]
+
+
+def setup_config(base: AgentConfig, overrides: dict[str, Any]) -> AgentConfig:
+    """``base`` with a setup's fields; a setup that trains its encoder end to end runs on
+    stable-baselines3 (the fast engine has no end-to-end encoder) unless it names an engine."""
+    from lidar_nav_envs.rl import END_TO_END_ENCODERS
+
+    if overrides.get("observation", base.observation) in END_TO_END_ENCODERS:
+        overrides = {"engine": "sb3", **overrides}
+    return replace(base, **overrides)
+
+
+def stack_folder(folder: Path, seeds: Sequence[int]) -> Path:
+    """The engine's folder of the stack of ``seeds`` in a setup's folder."""
+    return folder / ("engine-seeds-" + "-".join(str(s) for s in seeds))
+
+
+def _stacks(folder: Path, seeds: Sequence[int]) -> list[tuple[int, ...]]:
+    """The stacks of a setup: those begun in ``folder`` that hold any of ``seeds`` (resumed
+    whole), then one new stack of the seeds that none of them holds."""
+    stacks: list[tuple[int, ...]] = []
+    for record in sorted(folder.glob("engine-seeds-*/engine.json")):
+        recorded = tuple(int(s) for s in json.loads(record.read_text())["seeds"])
+        if set(recorded) & set(seeds):
+            stacks.append(recorded)
+    covered = {s for stack in stacks for s in stack}
+    rest = tuple(int(s) for s in seeds if s not in covered)
+    return stacks + ([rest] if rest else [])
 
 
 def plan(
-    setups: dict[str, dict[str, Any]], seeds: Sequence[int], base: AgentConfig, out: Path
+    setups: dict[str, dict[str, Any]],
+    seeds: Sequence[int],
+    base: AgentConfig,
+    out: Path,
+    *,
+    device: str = "auto",
 ) -> list[Task]:
-    """One task per (setup, seed); a setup's fields override ``base``."""
+    """The tasks of the experiment; a setup's fields override ``base``.
+
+    A fast-engine setup is one task per stack of seeds (see :func:`_stacks`), a
+    stable-baselines3 setup one task per seed.
+    """
     tasks = []
     for name, overrides in setups.items():
-        for seed in seeds:
-            config = replace(base, seed=int(seed), **overrides)
-            folder = setup_folder(out, name)
-            tasks.append(Task(name, int(seed), config, str(folder / f"seed-{seed}")))
+        config = setup_config(base, overrides)
+        folder = setup_folder(out, name)
+        groups = _stacks(folder, seeds) if config.engine == "fast" else [(int(s),) for s in seeds]
+        for group in groups:
+            seed_dirs = tuple(str(folder / f"seed-{s}") for s in group)
+            run_dir = str(stack_folder(folder, group)) if config.engine == "fast" else seed_dirs[0]
+            tasks.append(Task(name, group, replace(config, seed=group[0]), run_dir, seed_dirs))
     return tasks
 
 
@@ -112,9 +194,12 @@ def run(
     *,
     workers: int = 1,
     ray_address: str | None = None,
-    on_done: Callable[[dict[str, Any]], None] | None = None,
+    on_done: Callable[[list[dict[str, Any]]], None] | None = None,
 ) -> list[dict[str, Any]]:
-    """Run the tasks in ``workers`` processes, or on the Ray cluster at ``ray_address``."""
+    """Run the tasks in ``workers`` processes, or on the Ray cluster at ``ray_address``.
+
+    Returns one result per seed; ``on_done(results)`` gets each task's results as it ends.
+    """
     results = []
     if ray_address:
         try:
@@ -127,37 +212,46 @@ def run(
         while pending:
             finished, pending = ray.wait(pending, num_returns=1)
             result = ray.get(finished[0])
-            results.append(result)
+            results.extend(result)
             if on_done:
                 on_done(result)
         return results
     if workers <= 1:
         for task in tasks:
             result = _run_task(task)
-            results.append(result)
+            results.extend(result)
             if on_done:
                 on_done(result)
         return results
     with ProcessPoolExecutor(max_workers=workers) as pool:
         for result in pool.map(_run_task, tasks):
-            results.append(result)
+            results.extend(result)
             if on_done:
                 on_done(result)
     return results
 
 
+def _seed_folders(tasks: Sequence[Task]) -> list[tuple[str, int, Path]]:
+    """``(setup, seed, run folder)`` of every seed of the tasks."""
+    return [
+        (task.setup, seed, Path(folder))
+        for task in tasks
+        for seed, folder in zip(task.seeds, task.seed_dirs, strict=True)
+    ]
+
+
 def _curves(tasks: Sequence[Task]) -> list[dict[str, Any]]:
     rows = []
-    for task in tasks:
-        path = Path(task.run_dir) / "evaluations.csv"
+    for setup, seed, folder in _seed_folders(tasks):
+        path = folder / "evaluations.csv"
         if not path.exists():
             continue
         with path.open() as handle:
             for row in csv.DictReader(handle):
                 rows.append(
                     {
-                        "setup": task.setup,
-                        "seed": task.seed,
+                        "setup": setup,
+                        "seed": seed,
                         "epoch": int(row["epoch"]),
                         "steps": int(row["steps"]),
                         "mean_reward": float(row["mean_reward"]),
@@ -220,8 +314,8 @@ def report(tasks: Sequence[Task], out: Path, *, title: str = "") -> dict[str, An
             [[r["mean_reward"] for r in p] for p in per_seed],
         )
     references = {}
-    for task in tasks:
-        path = Path(task.run_dir) / "references.json"
+    for _, _, folder in _seed_folders(tasks):
+        path = folder / "references.json"
         if path.exists():
             references = json.loads(path.read_text())
             break
@@ -242,15 +336,17 @@ def _summary_markdown(
 ) -> str:
     base = tasks[0].config if tasks else None
     steps = {task.setup: task.config.total_steps for task in tasks}
+    engines = {task.setup: task.config.engine for task in tasks}
     lines = [
-        "| setup | steps per seed | seeds solved | epochs until solved (per seed) | final "
-        "reward mean [min, max] | forgetting drops (per seed) |",
-        "|---|---:|---:|---|---|---|",
+        "| setup | engine | steps per seed | seeds solved | epochs until solved (per seed) | "
+        "final reward mean [min, max] | forgetting drops (per seed) |",
+        "|---|---|---:|---:|---|---|---|",
     ]
     for setup, s in summary.items():
         epochs = ", ".join("-" if e is None else str(e) for e in s["epochs_until_solved"])
         lines.append(
-            f"| {setup} | {steps.get(setup, 0):,} | {s['seeds_solved']}/{s['seeds']} | "
+            f"| {setup} | {engines.get(setup, '')} | {steps.get(setup, 0):,} | "
+            f"{s['seeds_solved']}/{s['seeds']} | "
             f"{epochs} | {s['final_reward_mean']:+.2f} [{s['final_reward_min']:+.2f}, "
             f"{s['final_reward_max']:+.2f}] | {', '.join(str(d) for d in s['forgetting_drops'])} |"
         )
@@ -328,12 +424,16 @@ def run_experiment(
     workers: int = 1,
     ray_address: str | None = None,
     progress: bool = True,
+    device: str = "auto",
 ) -> dict[str, Any]:
-    """Plan, run (resuming finished seeds' folders) and report the experiment."""
+    """Plan, run (resuming finished seeds' folders) and report the experiment.
+
+    ``device``: the networks' torch device in every task (``"auto"``: a GPU where one is seen).
+    """
     out = Path(out)
     setups = setups or PAPER_SETUPS
     base = base or AgentConfig()
-    tasks = plan(setups, seeds, base, out)
+    tasks = plan(setups, seeds, base, out, device=device)
     write_json(
         out / "experiment.json",
         {
@@ -344,15 +444,17 @@ def run_experiment(
             "ray_address": ray_address,
         },
     )
-    bar = progress_bar(len(tasks), description="experiment runs", unit="run") if progress else None
+    bar = (
+        progress_bar(len(tasks), description="experiment tasks", unit="task") if progress else None
+    )
 
-    def on_done(result: dict[str, Any]) -> None:
+    def on_done(results: list[dict[str, Any]]) -> None:
         report(tasks, out)
         if bar is not None:
             bar.update(1)
-            bar.set_postfix(
-                last=f"{result['setup']}/s{result['seed']}: {result['final_success_rate']:.2f}"
-            )
+            setup = results[0]["setup"]
+            finals = ", ".join(f"s{r['seed']} {r['final_success_rate']:.2f}" for r in results)
+            bar.set_postfix(last=f"{setup}: {finals}")
 
     try:
         run(tasks, workers=workers, ray_address=ray_address, on_done=on_done)

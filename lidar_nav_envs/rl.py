@@ -1,4 +1,12 @@
-"""Training TD3 agents with stable-baselines3, as in the paper, with readable evaluations.
+"""Training TD3 agents as in the paper, with readable evaluations, on one of two engines.
+
+Engines (``engine=``):
+
+- ``"fast"`` (the default wherever it applies): :mod:`lidar_nav_envs.td3`, the same TD3 with
+  the whole loop batched (one policy call and one encoder batch per vector step; several seeds
+  stacked in one process by :func:`train_agents`); checkpoints in safetensors (no pickle).
+- ``"sb3"``: stable-baselines3's ``TD3`` (also the only engine for the end-to-end encoders
+  ``"range-encoder"`` / ``"image-encoder"``, whose encoder TD3 trains).
 
 Setups (``observation=``):
 
@@ -24,9 +32,10 @@ epoch the deterministic policy plays ``eval_episodes`` episodes of a separate en
 TensorBoard when installed, the progress bar). The reference agents (random, pole-blind,
 scripted oracle) play the same episodes once per run.
 
-A run folder holds ``config.json``, ``evaluations.csv``, ``references.json``,
-``learning_curve.png``, ``model.zip`` and ``replay_buffer.pkl`` (stable-baselines3's own formats,
-which use pickle: resume only runs you made yourself), and TensorBoard logs.
+A run folder holds ``config.json``, ``evaluations.csv``, ``references.json`` and
+``learning_curve.png``; besides, with ``"sb3"``, ``model.zip`` and ``replay_buffer.pkl``
+(stable-baselines3's own formats, which use pickle: resume only runs you made yourself) and
+TensorBoard logs, with ``"fast"`` the engine's ``engine.json`` and ``checkpoint.safetensors``.
 """
 
 from __future__ import annotations
@@ -35,7 +44,8 @@ import json
 import math
 import os
 import time
-from dataclasses import asdict, dataclass, field, replace
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -50,6 +60,8 @@ from lidar_nav_envs.progress import Bar, progress_bar
 from lidar_nav_envs.run_folder import RunFolderError, holds_run, open_run_folder
 
 Observation = Literal["latent", "range-encoder", "image-encoder", "ranges", "oracle"]
+Engine = Literal["fast", "sb3"]
+ENGINES: tuple[Engine, ...] = ("fast", "sb3")
 OBSERVATIONS: tuple[Observation, ...] = (
     "latent",
     "range-encoder",
@@ -102,14 +114,23 @@ class AgentConfig:
         num_envs: vector envs stepped together (their observations are encoded in one batch).
         seed: the agent's and the training envs' seed.
         learning_rate, batch_size, buffer_size, learning_starts, gamma: TD3's.
-        action_noise: std of the Gaussian exploration noise, metres (the action box is +-2 m).
+        gradient_steps: gradient updates after every vector step of ``num_envs`` env steps;
+            the update-to-data ratio is ``gradient_steps / num_envs`` (default 4 / 8 = 0.5, with
+            batch 128: the engine's wall-clock settings, see ``speed/rl_engine.py``; the paper
+            fixes neither; earlier runs of ``lidar-nav train`` used 4 / 4 with batch 256, as
+            their ``config.json`` records).
+        action_noise: std of the Gaussian exploration noise in TD3's scaled action units
+            (the action box +-2 m maps to +-1, so 0.6 is 1.2 m).
         net_arch: hidden layers of actor and critic.
         backend: the envs' lidar backend.
+        engine: ``"fast"`` or ``"sb3"`` (see the module docstring); ``None`` (default): the
+            fast engine, except for the end-to-end encoders, which only ``"sb3"`` trains. The
+            resolved engine is what the config holds (and records).
     """
 
     env_id: str = "SimpleRoom-v0"
     observation: Observation = "latent"
-    encoder: str | None = "image-vae-simple-k16"
+    encoder: str | None = "range-vae-simple-k16-small-objects-x20"
     encoder_precision: str = "auto"
     target_in_scan: bool = True
     goal_in_observation: bool = False
@@ -118,16 +139,18 @@ class AgentConfig:
     epoch_steps: int = 2_000
     eval_episodes: int = 20
     eval_seed: int = 10_000
-    num_envs: int = 4
+    num_envs: int = 8
     seed: int = 0
     learning_rate: float = 1e-3
-    batch_size: int = 256
+    batch_size: int = 128
     buffer_size: int = 200_000
     learning_starts: int = 1_000
     gamma: float = 0.99
+    gradient_steps: int = 4
     action_noise: float = 0.6
     net_arch: tuple[int, ...] = (128, 128)
     backend: str = "analytic"
+    engine: Engine | None = None
 
     def __post_init__(self) -> None:
         name = type(self).__name__
@@ -159,6 +182,7 @@ class AgentConfig:
             ("batch_size", 1),
             ("buffer_size", 1),
             ("learning_starts", 0),
+            ("gradient_steps", 0),
             ("seed", 0),
             ("eval_seed", 0),
         ):
@@ -171,6 +195,29 @@ class AgentConfig:
             raise TypeError(f"{name}.target_in_scan must be a bool, got {self.target_in_scan!r}")
         check_number(name, "action_noise", self.action_noise, low=0.0, high=100.0)
         object.__setattr__(self, "net_arch", tuple(int(u) for u in self.net_arch))
+        object.__setattr__(self, "engine", self._resolved_engine())
+
+    def _resolved_engine(self) -> Engine:
+        end_to_end = self.observation in END_TO_END_ENCODERS
+        if self.engine is None:
+            return "sb3" if end_to_end else "fast"
+        if self.engine not in ENGINES:
+            raise ValueError(
+                f"{type(self).__name__}.engine must be one of {ENGINES} or None, got "
+                f"{self.engine!r}"
+            )
+        if self.engine == "fast" and end_to_end:
+            raise ValueError(
+                f"the fast engine trains frozen encoders and plain observations; observation "
+                f"{self.observation!r} trains its encoder end to end: use engine='sb3' "
+                "(--engine sb3) or leave the engine unset"
+            )
+        return self.engine
+
+    @property
+    def utd_ratio(self) -> float:
+        """Gradient updates per env step."""
+        return self.gradient_steps / self.num_envs
 
 
 class TrainingRunError(RunFolderError):
@@ -183,6 +230,10 @@ def run_identity(record: dict[str, Any]) -> dict[str, Any]:
 
     observation = record.get("observation")
     return {
+        # records made before the engines and gradient_steps were fields trained with SB3,
+        # one update per env step
+        "engine": "sb3",
+        "gradient_steps": record.get("num_envs"),
         **record,
         "observation": DEPRECATED_OBSERVATIONS.get(observation, observation),
         "encoder": canonical_name(record.get("encoder")),
@@ -272,8 +323,10 @@ def __getattr__(name: str) -> Any:
 # -- policies ---------------------------------------------------------------------------------
 
 
-def build_agent(config: AgentConfig, venv, *, tensorboard_log: str | None = None):
-    """The SB3 TD3 agent for the setup."""
+def build_agent(
+    config: AgentConfig, venv, *, tensorboard_log: str | None = None, device: str = "auto"
+):
+    """The SB3 TD3 agent for the setup (``device``: torch's; ``"auto"`` as SB3's)."""
     from stable_baselines3 import TD3
     from stable_baselines3.common.noise import NormalActionNoise
 
@@ -304,12 +357,13 @@ def build_agent(config: AgentConfig, venv, *, tensorboard_log: str | None = None
         batch_size=config.batch_size,
         gamma=config.gamma,
         train_freq=1,
-        gradient_steps=config.num_envs,
+        gradient_steps=config.gradient_steps,
         action_noise=noise,
         policy_kwargs=policy_kwargs,
         seed=config.seed,
         verbose=0,
         tensorboard_log=tensorboard_log,
+        device=device,
     )
 
 
@@ -381,9 +435,146 @@ class RunResult:
 
 
 def train_agent(
-    config: AgentConfig, run_dir: str | os.PathLike, *, resume: bool = False, progress: bool = True
+    config: AgentConfig,
+    run_dir: str | os.PathLike,
+    *,
+    resume: bool = False,
+    progress: bool = True,
+    device: str = "auto",
 ) -> RunResult:
-    """Train (or resume) a TD3 agent, evaluating after every epoch; returns the final figures."""
+    """Train (or resume) a TD3 agent, evaluating after every epoch; returns the final figures.
+
+    ``device``: the torch device of the networks (``"auto"``: a GPU where torch sees one).
+    """
+    if config.engine == "fast":
+        (result,) = train_agents(
+            config,
+            [config.seed],
+            run_dir,
+            seed_folders=[run_dir],
+            resume=resume,
+            progress=progress,
+            device=device,
+        )
+        return result
+    return _train_with_sb3(config, run_dir, resume=resume, progress=progress, device=device)
+
+
+def train_agents(
+    config: AgentConfig,
+    seeds: Sequence[int],
+    run_dir: str | os.PathLike,
+    *,
+    seed_folders: Sequence[str | os.PathLike] | None = None,
+    resume: bool = False,
+    progress: bool = True,
+    device: str = "auto",
+) -> list[RunResult]:
+    """Train (or resume) the agents of ``seeds`` for one setup (``config.seed`` is ignored).
+
+    The fast engine trains the seeds together in one process (the engine's state in
+    ``run_dir``); stable-baselines3 trains them one after the other. Each seed's run folder
+    (``seed_folders``, default ``run_dir/seed-<k>``) holds ``config.json`` (the config with
+    that seed), ``evaluations.csv``, ``references.json`` and ``learning_curve.png``.
+    """
+    seeds = [int(s) for s in seeds]
+    folders = [Path(f) for f in seed_folders] if seed_folders else None
+    folders = folders or [Path(run_dir) / f"seed-{s}" for s in seeds]
+    if len(folders) != len(seeds) or len(set(seeds)) != len(seeds):
+        raise TrainingRunError(
+            f"train_agents needs distinct seeds and one folder per seed; got seeds {seeds} and "
+            f"{len(folders)} folders"
+        )
+    configs = [replace(config, seed=s) for s in seeds]
+    if config.engine == "sb3":
+        return [
+            _train_with_sb3(c, f, resume=resume, progress=progress, device=device)
+            for c, f in zip(configs, folders, strict=True)
+        ]
+    return _train_with_engine(configs, Path(run_dir), folders, resume, progress, device)
+
+
+def _train_with_engine(
+    configs: list[AgentConfig],
+    run_dir: Path,
+    folders: list[Path],
+    resume: bool,
+    progress: bool,
+    device: str,
+) -> list[RunResult]:
+    """The fast engine on the seeds of ``configs`` (one setup); see :func:`train_agents`."""
+    from lidar_nav_envs._runtime import resolve_device
+    from lidar_nav_envs.td3 import EngineRunError, Schedule, TD3Config, train_seeds
+
+    config = configs[0]
+    for c, folder in zip(configs, folders, strict=True):
+        open_run_folder(
+            folder, recorded_config(c), resume=resume, identity=run_identity, error=TrainingRunError
+        )
+    references = _reference_levels(config, folders[0])
+    for folder in folders[1:]:
+        if not (folder / "references.json").exists():
+            write_json(folder / "references.json", references)
+    folder_of = {c.seed: f for c, f in zip(configs, folders, strict=True)}
+    title = _curve_title(config)
+
+    def on_evaluation(seed: int, rows: list[dict[str, Any]]) -> None:
+        plot_learning_curve(folder_of[seed], rows, references, title)
+
+    setup = {k: v for k, v in recorded_config(config).items() if k != "seed"}
+    try:
+        engine = train_seeds(
+            lambda: _scan_env(config),
+            run_dir,
+            seeds=[c.seed for c in configs],
+            td3=_shared_fields(TD3Config, config),
+            schedule=_shared_fields(Schedule, config),
+            encoder=_frozen_encoder(config),
+            encoder_precision=config.encoder_precision,
+            resume=resume,
+            device=resolve_device(device),
+            progress=progress,
+            description={"agent": setup},
+            seed_folders=folders,
+            on_evaluation=on_evaluation,
+        )
+    except EngineRunError as error:
+        raise TrainingRunError(str(error)) from error
+    results = []
+    for folder in folders:
+        rows = read_csv_rows(folder / "evaluations.csv")
+        results.append(
+            RunResult(
+                run_dir=folder,
+                steps=engine.steps,
+                final_success_rate=float(rows[-1]["success_rate"]),
+                final_mean_reward=float(rows[-1]["mean_reward"]),
+                best_success_rate=max(float(r["success_rate"]) for r in rows),
+                references=references,
+                steps_per_second=engine.steps_per_second,
+            )
+        )
+    return results
+
+
+def _shared_fields(cls: type, config: AgentConfig) -> Any:
+    """A ``cls`` (the engine's TD3Config or Schedule) holding ``config``'s values of the fields
+    both have; its own defaults for the rest."""
+    names = {f.name for f in fields(cls)} & {f.name for f in fields(AgentConfig)}
+    return cls(**{name: getattr(config, name) for name in names})
+
+
+def _scan_env(config: AgentConfig) -> gym.Env:
+    """One env of the setup as the fast engine steps it (latents are encoded by the engine)."""
+    return gym.make(config.env_id, observation=_base_observation(config), **_env_kwargs(config))
+
+
+def _train_with_sb3(
+    config: AgentConfig, run_dir: str | os.PathLike, *, resume: bool, progress: bool, device: str
+) -> RunResult:
+    """Train (or resume) one seed with stable-baselines3's TD3."""
+    from lidar_nav_envs._runtime import resolve_device
+
     run_dir = open_run_folder(
         run_dir,
         recorded_config(config),
@@ -396,7 +587,9 @@ def train_agent(
     eval_env = make_env(replace(config, num_envs=1), encoder=encoder)
     try:
         references = _reference_levels(config, run_dir)
-        model = _load_or_build_agent(config, venv, run_dir, resume=resume)
+        model = _load_or_build_agent(
+            config, venv, run_dir, resume=resume, device=resolve_device(device)
+        )
         session = _TrainingSession(
             config=config,
             run_dir=run_dir,
@@ -433,18 +626,18 @@ def _reference_levels(config: AgentConfig, run_dir: Path) -> dict[str, dict[str,
     return references
 
 
-def _load_or_build_agent(config: AgentConfig, venv, run_dir: Path, *, resume: bool):
+def _load_or_build_agent(config: AgentConfig, venv, run_dir: Path, *, resume: bool, device: str):
     """The run's saved agent and replay buffer when resuming one, else a new agent; logging set."""
     from stable_baselines3 import TD3
     from stable_baselines3.common.logger import configure
 
     model_path, buffer_path = run_dir / "model.zip", run_dir / "replay_buffer.pkl"
     if resume and model_path.exists():
-        model = TD3.load(model_path, env=venv)
+        model = TD3.load(model_path, env=venv, device=device)
         if buffer_path.exists():
             model.load_replay_buffer(buffer_path)
     else:
-        model = build_agent(config, venv)
+        model = build_agent(config, venv, device=device)
     outputs = ["csv", "tensorboard"] if _tensorboard_available() else ["csv"]
     model.set_logger(configure(str(run_dir / "logs"), outputs))
     return model

@@ -39,16 +39,25 @@ ROOT = Path(__file__).resolve().parents[1]
 
 SETUPS = {  # lidar-nav experiment's setups the engine trains (frozen encoders, the oracle)
     "oracle": {"observation": "oracle", "encoder": None},
-    "range-vae": {"observation": "latent", "encoder": "raw-vae-simple-k16"},
+    "range-vae": {"observation": "latent", "encoder": "range-vae-simple-k16"},
     "image-vae": {"observation": "latent", "encoder": "image-vae-simple-k16"},
 }
 SOLVED_SUCCESS = 0.9
 
 
-def engine_configs():
-    from lidar_nav_envs.td3 import FAST_TD3, TD3Config
+def todays_path() -> dict:
+    """stable-baselines3 as ``lidar-nav train`` ran before the fast engine (4 envs, batch 256,
+    update-to-data ratio 1): the baseline of every speed-up here, as AgentConfig fields."""
+    from lidar_nav_envs.td3 import SB3_SETTINGS
 
-    return {"engine-sb3-settings": TD3Config(), "engine-fast": FAST_TD3}
+    fields = ("num_envs", "batch_size", "gradient_steps")
+    return {"engine": "sb3", **{name: getattr(SB3_SETTINGS, name) for name in fields}}
+
+
+def engine_configs():
+    from lidar_nav_envs.td3 import FAST_TD3, SB3_SETTINGS
+
+    return {"engine-sb3-settings": SB3_SETTINGS, "engine-fast": FAST_TD3}
 
 
 @dataclass
@@ -96,7 +105,7 @@ def make_env_factory(setup: str):
 def sb3_throughput(setup: str, warmup: int, steps: int) -> Throughput:
     from lidar_nav_envs.rl import build_agent, make_vec_env
 
-    config = agent_config(setup, learning_starts=warmup)
+    config = agent_config(setup, learning_starts=warmup, **todays_path())
     venv = make_vec_env(config)
     agent = build_agent(config, venv)
     agent.learn(total_timesteps=warmup)
@@ -178,7 +187,9 @@ def sb3_solved(seeds: int, max_steps: int) -> Solved:
         for seed in range(seeds):
             run = Path(tmp) / f"seed-{seed}"
             train_agent(
-                agent_config("oracle", seed=seed, total_steps=max_steps), run, progress=False
+                agent_config("oracle", seed=seed, total_steps=max_steps, **todays_path()),
+                run,
+                progress=False,
             )
             s, n = _first_solved(read_csv_rows(run / "evaluations.csv"))
             seconds.append(s)

@@ -79,6 +79,8 @@ CASES = {
         "unknown name": ["--encoder", "nonexistent-model"],
         "missing path": ["--obs", "oracle", "--resume", "--run-dir", "{tmp}/missing"],
         "bad value": ["--steps", "0"],
+        "engine without end-to-end encoders": ["--obs", "range-encoder", "--engine", "fast"],
+        "not a device": ["--obs", "oracle", "--device", "gpu", "--run-dir", "{tmp}/run"],
     },
     "experiment": {
         "unknown name": ["--setups", "no-such-setup"],
@@ -187,6 +189,23 @@ def test_top_level_help_says_what_the_tool_is_for_and_version_comes_from_metadat
         (["experiment", "--setup-steps", "raw-vae=100"], "setup_steps", [("range-vae", 100)]),
     ],
 )
+def test_the_engine_flags_make_the_agent_config():
+    from lidar_nav_envs.rl import AgentConfig
+
+    argv = ["train", "--engine", "sb3", "--envs", "4", "--batch-size", "256"]
+    args = build_parser().parse_args([*argv, "--gradient-steps", "4", "--obs", "oracle"])
+    config = cli._agent_config(args, observation="oracle", encoder=None)
+    assert (config.engine, config.num_envs, config.batch_size, config.utd_ratio) == (
+        "sb3",
+        4,
+        256,
+        1.0,
+    )
+    default = cli._agent_config(build_parser().parse_args(["train"]))
+    assert default == AgentConfig()  # the flags' defaults are the config's
+    assert default.engine == "fast"
+
+
 def test_deprecated_names_still_work_with_a_one_line_notice(argv, field, value, capsys):
     args = build_parser().parse_args(argv)
     assert getattr(args, field) == value

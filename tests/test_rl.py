@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+from dataclasses import replace
 from typing import ClassVar
 
 import numpy as np
@@ -39,17 +40,23 @@ END_TO_END = dict(TINY, total_steps=150, epoch_steps=50, learning_starts=120, ba
 
 
 @pytest.mark.parametrize(
-    ("observation", "encoder", "budget"),
+    ("observation", "encoder", "budget", "engine"),
     [
-        ("latent", ENCODER, TINY),
-        ("range-encoder", None, END_TO_END),
-        ("oracle", None, TINY),
-        ("ranges", None, TINY),
+        ("latent", ENCODER, TINY, "fast"),
+        ("latent", ENCODER, TINY, "sb3"),
+        ("range-encoder", None, END_TO_END, "sb3"),
+        ("oracle", None, TINY, "fast"),
+        ("ranges", None, TINY, "fast"),
     ],
 )
-def test_each_setup_trains_and_evaluates_at_epoch_ends(observation, encoder, budget, tmp_path):
-    config = AgentConfig(observation=observation, encoder=encoder, **budget)
+def test_each_setup_trains_and_evaluates_at_epoch_ends(
+    observation, encoder, budget, engine, tmp_path
+):
+    config = AgentConfig(observation=observation, encoder=encoder, engine=engine, **budget)
     result = train_agent(config, tmp_path / "run", progress=False)
+    saved = {"fast": "checkpoint.safetensors", "sb3": "model.zip"}[engine]
+    assert (tmp_path / "run" / saved).exists()
+    assert json.loads((tmp_path / "run" / "config.json").read_text())["engine"] == engine
     logged = rows(tmp_path / "run")
     epoch, total = budget["epoch_steps"], budget["total_steps"]
     assert [int(r["steps"]) for r in logged] == list(range(epoch, total + 1, epoch))
@@ -68,8 +75,11 @@ def test_image_setup_trains(tmp_path):
     assert len(rows(tmp_path / "run")) == 2
 
 
-def test_resume_continues_the_curve(tmp_path, monkeypatch):
-    config = AgentConfig(observation="oracle", encoder=None, **{**TINY, "total_steps": 400})
+@pytest.mark.parametrize("engine", ["fast", "sb3"])
+def test_resume_continues_the_curve(engine, tmp_path, monkeypatch):
+    config = AgentConfig(
+        observation="oracle", encoder=None, engine=engine, **{**TINY, "total_steps": 400}
+    )
     calls = {"n": 0}
     original = rl.plot_learning_curve
 
@@ -111,7 +121,7 @@ def test_bad_arguments_fail_before_training(tmp_path):
     config = AgentConfig(observation="latent", encoder=f"{__name__}:ClutteredEncoder", **TINY)
     with pytest.raises(TrainingRunError, match="ClutteredRoom-v0"):
         train_agent(config, tmp_path / "run", progress=False)
-    assert not (tmp_path / "run" / "model.zip").exists()
+    assert not (tmp_path / "run" / "evaluations.csv").exists()
     with pytest.raises(TrainingRunError, match="latent_dim=5"):
         train_agent(
             AgentConfig(observation="latent", encoder=ENCODER, latent_dim=5, **TINY),
@@ -156,7 +166,9 @@ def test_experiment_with_two_setups_and_two_seeds(tmp_path):
 
 
 def test_goal_beside_the_latent(tmp_path):
-    config = AgentConfig(observation="latent", encoder=ENCODER, goal_in_observation=True, **TINY)
+    config = AgentConfig(
+        observation="latent", encoder=ENCODER, goal_in_observation=True, engine="sb3", **TINY
+    )
     train_agent(config, tmp_path / "run", progress=False)
     from stable_baselines3 import TD3
 
@@ -223,8 +235,74 @@ def test_old_setup_names_warn_and_old_experiment_folders_keep_their_runs(tmp_pat
     (tmp_path / "raw-vae" / "seed-0").mkdir(parents=True)  # an experiment made before the rename
     setups = {name: experiment.PAPER_SETUPS[name] for name in ("range-vae", "image-vae")}
     tasks = experiment.plan(setups, [0], AgentConfig(), tmp_path)
-    folders = {task.setup: task.run_dir for task in tasks}
+    folders = {task.setup: task.seed_dirs for task in tasks}
     assert folders == {
-        "range-vae": str(tmp_path / "raw-vae" / "seed-0"),
-        "image-vae": str(tmp_path / "image-vae" / "seed-0"),
+        "range-vae": (str(tmp_path / "raw-vae" / "seed-0"),),
+        "image-vae": (str(tmp_path / "image-vae" / "seed-0"),),
     }
+
+
+def test_the_engine_is_resolved_and_recorded():
+    assert AgentConfig(observation="oracle", encoder=None).engine == "fast"
+    assert AgentConfig(observation="range-encoder", encoder=None).engine == "sb3"
+    assert AgentConfig(observation="oracle", encoder=None, engine="sb3").engine == "sb3"
+    with pytest.raises(ValueError, match="end to end: use engine='sb3'"):
+        AgentConfig(observation="range-encoder", encoder=None, engine="fast")
+    with pytest.raises(ValueError, match="engine must be one of"):
+        AgentConfig(engine="jax")
+    assert AgentConfig(num_envs=8, gradient_steps=4).utd_ratio == 0.5
+
+
+def test_a_run_recorded_before_the_engines_is_a_stable_baselines3_run(tmp_path):
+    config = AgentConfig(
+        observation="oracle", encoder=None, engine="sb3", num_envs=4, gradient_steps=4
+    )
+    old = rl.recorded_config(config)
+    del old["engine"], old["gradient_steps"]  # what config.json held before the engines
+    (tmp_path / "config.json").write_text(json.dumps(old))
+    assert rl.holds_this_run(config, tmp_path)
+    assert not rl.holds_this_run(replace(config, engine="fast"), tmp_path)
+    assert not rl.holds_this_run(replace(config, gradient_steps=2), tmp_path)
+
+
+def test_experiment_stacks_a_setups_seeds_and_stacks_seeds_added_later(tmp_path):
+    from lidar_nav_envs import experiment
+
+    setups = {
+        "oracle": {"observation": "oracle", "encoder": None},
+        "e2e": {"observation": "range-encoder", "encoder": None},
+    }
+    tasks = experiment.plan(setups, [0, 1], AgentConfig(), tmp_path)
+    assert [(t.setup, t.seeds) for t in tasks] == [("oracle", (0, 1)), ("e2e", (0,)), ("e2e", (1,))]
+    assert tasks[0].run_dir == str(tmp_path / "oracle" / "engine-seeds-0-1")
+    assert tasks[1].run_dir == tasks[1].seed_dirs[0] == str(tmp_path / "e2e" / "seed-0")
+    stack = tmp_path / "oracle" / "engine-seeds-0-1"
+    stack.mkdir(parents=True)
+    (stack / "engine.json").write_text(json.dumps({"seeds": [0, 1]}))
+    again = experiment.plan({"oracle": setups["oracle"]}, [0, 1, 2], AgentConfig(), tmp_path)
+    assert [t.seeds for t in again] == [(0, 1), (2,)]
+    assert again[1].run_dir == str(tmp_path / "oracle" / "engine-seeds-2")
+
+
+def test_a_seed_trains_the_same_alone_and_in_a_stack(tmp_path):
+    config = AgentConfig(observation="oracle", encoder=None, **TINY)
+    alone = train_agent(replace(config, seed=1), tmp_path / "alone", progress=False)
+    stacked = rl.train_agents(config, [0, 1], tmp_path / "stack", progress=False)
+    timing = ("wall_seconds", "steps_per_second")
+
+    def curve(folder):
+        return [{k: v for k, v in row.items() if k not in timing} for row in rows(folder)]
+
+    assert curve(tmp_path / "alone") == curve(tmp_path / "stack" / "seed-1")
+    assert alone.final_success_rate == stacked[1].final_success_rate
+    from safetensors.torch import load_file
+
+    single = load_file(tmp_path / "alone" / "checkpoint.safetensors")
+    stack = load_file(tmp_path / "stack" / "checkpoint.safetensors")
+    for name in ("actor.0", "actor.5", "replay.rewards"):
+        np.testing.assert_allclose(single[name][0].numpy(), stack[name][1].numpy(), atol=1e-5)
+    assert not np.allclose(stack["actor.0"][0].numpy(), stack["actor.0"][1].numpy())
+    for k in (0, 1):
+        recorded = json.loads((tmp_path / "stack" / f"seed-{k}" / "config.json").read_text())
+        assert recorded["seed"] == k
+        assert (tmp_path / "stack" / f"seed-{k}" / "learning_curve.png").exists()

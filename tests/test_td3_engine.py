@@ -38,7 +38,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from td3_bandit import BEST_ACTION, Bandit  # noqa: E402
 
 ORACLE = functools.partial(gym.make, "SimpleRoom-v0", observation="oracle", backend="analytic")
-TINY = TD3Config(batch_size=16, learning_starts=20, gradient_steps=1, buffer_size=1_000)
+TINY = TD3Config(num_envs=4, batch_size=16, learning_starts=20, gradient_steps=1, buffer_size=1_000)
 SHORT = Schedule(total_steps=120, epoch_steps=40, eval_episodes=2)
 
 
@@ -273,7 +273,7 @@ def test_resume_after_a_kill_continues_the_curve(tmp_path):
     before = _curve(tmp_path, 0)
     killed = _checkpoint_tensors(tmp_path)
     assert [row[1] for row in before] == ["40"]
-    with pytest.raises(EngineRunError, match="not empty"):
+    with pytest.raises(EngineRunError, match="holds a run already"):
         train_seeds(ORACLE, tmp_path, seeds=[0, 1], td3=TINY, schedule=SHORT)
     with pytest.raises(EngineRunError, match="another configuration"):
         train_seeds(

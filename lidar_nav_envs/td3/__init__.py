@@ -9,11 +9,11 @@ batched matmul for all of them. Importing this package imports torch.
 
 - :func:`train_seeds`: train (or resume) the seeds of one setup in a run folder.
 - :class:`TD3Config`, :class:`Schedule`: hyper-parameters and schedule; :data:`FAST_TD3`: the
-  settings that reach a solved task soonest in wall-clock time.
+  default settings; :data:`SB3_SETTINGS`: those of ``lidar-nav train`` before this engine.
 - :class:`ObservationBatcher`: env observations -> network inputs (latents encoded in batch).
 """
 
-from lidar_nav_envs.td3.config import FAST_TD3, Schedule, TD3Config
+from lidar_nav_envs.td3.config import FAST_TD3, SB3_SETTINGS, Schedule, TD3Config
 from lidar_nav_envs.td3.observations import ObservationBatcher
 from lidar_nav_envs.td3.training import (
     EngineResult,
@@ -25,6 +25,7 @@ from lidar_nav_envs.td3.training import (
 
 __all__ = [
     "FAST_TD3",
+    "SB3_SETTINGS",
     "EngineResult",
     "EngineRunError",
     "ObservationBatcher",

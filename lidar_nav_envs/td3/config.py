@@ -9,7 +9,9 @@ from lidar_nav_envs._validation import check_integer, check_number
 
 @dataclass(frozen=True)
 class TD3Config:
-    """TD3 as in the paper, with stable-baselines3's defaults where the paper is silent.
+    """TD3 as in the paper, with stable-baselines3's defaults where the paper is silent, except
+    for the vector envs, batch and update-to-data ratio (the engine's wall-clock settings, also
+    :class:`~lidar_nav_envs.rl.AgentConfig`'s: 8 envs, batch 128, ratio 0.5).
 
     Actions live in TD3's scaled space ``[-1, 1]^2`` (tanh output); the env gets them times the
     action box's half-width (2 m for the lidar-nav envs). Noise figures are in scaled units, as
@@ -30,12 +32,13 @@ class TD3Config:
         train_every: vector steps between two training calls.
         gradient_steps: gradient updates per seed in each training call. The update-to-data
             ratio is ``gradient_steps / (train_every * num_envs)`` (:attr:`utd_ratio`);
-            stable-baselines3 as ``lidar-nav train`` sets it has ratio 1.
+            ``lidar-nav train --engine sb3`` with ``--envs 4 --batch-size 256`` (its settings
+            before this engine) has ratio 1.
     """
 
     net_arch: tuple[int, ...] = (128, 128)
     learning_rate: float = 1e-3
-    batch_size: int = 256
+    batch_size: int = 128
     buffer_size: int = 200_000
     learning_starts: int = 1_000
     gamma: float = 0.99
@@ -44,7 +47,7 @@ class TD3Config:
     target_policy_noise: float = 0.2
     target_noise_clip: float = 0.5
     action_noise: float = 0.6
-    num_envs: int = 4
+    num_envs: int = 8
     train_every: int = 1
     gradient_steps: int = 4
 
@@ -79,10 +82,13 @@ class TD3Config:
         return self.gradient_steps / (self.train_every * self.num_envs)
 
 
-FAST_TD3 = TD3Config(num_envs=8, batch_size=128, gradient_steps=4)
-"""The engine's wall-clock settings: 8 envs per seed, batch 128, update-to-data ratio 0.5 (the
-paper fixes neither); measured against the defaults (stable-baselines3's) in
-``benchmarks/rl_engine.py``."""
+FAST_TD3 = TD3Config()
+"""The engine's wall-clock settings (the defaults): 8 envs per seed, batch 128, update-to-data
+ratio 0.5 (the paper fixes neither), also :class:`~lidar_nav_envs.rl.AgentConfig`'s (so of
+``lidar-nav train``); measured against stable-baselines3's settings in ``speed/rl_engine.py``."""
+
+SB3_SETTINGS = TD3Config(num_envs=4, batch_size=256, gradient_steps=4)
+"""``lidar-nav train``'s settings before this engine (4 envs, batch 256, ratio 1)."""
 
 
 @dataclass(frozen=True)

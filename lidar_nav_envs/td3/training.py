@@ -8,10 +8,11 @@ play the evaluation episodes (``seeds x eval_episodes`` envs in lockstep, episod
 with ``eval_seed + i``, the same episodes as :func:`lidar_nav_envs.agents.evaluate`), then a
 checkpoint is written.
 
-A run folder ``run_dir`` holds ``engine.json`` (what was run), ``checkpoint.safetensors``
+A run folder ``run_dir`` holds ``engine.json`` (what was run) and ``checkpoint.safetensors``
 (networks, Adam moments, replay buffers, counters and generator states of all seeds, written
-atomically; no pickle) and per seed ``seed-<k>/evaluations.csv`` (the columns of
-``lidar-nav train``), so the readers of ``lidar-nav experiment`` work unchanged.
+atomically; no pickle); each seed's ``evaluations.csv`` (the columns of ``lidar-nav train``)
+goes to its seed folder: ``run_dir/seed-<k>`` by default, or where ``seed_folders`` says (one
+seed may share ``run_dir`` itself, as ``lidar-nav train`` does).
 """
 
 from __future__ import annotations
@@ -97,6 +98,8 @@ def train_seeds(
     device: str = "cpu",
     progress: bool = False,
     description: dict[str, Any] | None = None,
+    seed_folders: Sequence[str | os.PathLike] | None = None,
+    on_evaluation: Callable[[int, list[dict[str, Any]]], None] | None = None,
 ) -> EngineResult:
     """Train TD3 agents for ``seeds`` together (or resume them); returns the figures.
 
@@ -114,6 +117,10 @@ def train_seeds(
         progress: show a progress bar.
         description: recorded in ``engine.json`` beside the configuration (e.g. the setup),
             and compared on resume.
+        seed_folders: where each seed's ``evaluations.csv`` goes (default:
+            ``run_dir/seed-<k>``), one folder per seed in the order of ``seeds``.
+        on_evaluation: called after every evaluation as ``on_evaluation(seed, rows)`` with the
+            seed's rows of ``evaluations.csv`` so far (e.g. to redraw its learning curve).
     """
     import torch
 
@@ -122,14 +129,20 @@ def train_seeds(
     if not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0:
         raise EngineRunError(f"seeds must be distinct non-negative integers, got {seeds}")
     run_dir = Path(run_dir)
-    _open_run(run_dir, seeds, td3, schedule, description, resume)
+    folders = (
+        [seed_dir(run_dir, s) for s in seeds]
+        if seed_folders is None
+        else [Path(f) for f in seed_folders]
+    )
+    if len(folders) != len(seeds):
+        raise EngineRunError(f"{len(seeds)} seeds need as many seed folders, got {len(folders)}")
+    _open_run(run_dir, seeds, td3, schedule, description, resume, folders)
     trainer = _Trainer(make_env, seeds, td3, schedule, encoder, encoder_precision, device)
+    trainer.folders, trainer.on_evaluation = folders, on_evaluation
     try:
         if resume and (run_dir / CHECKPOINT).exists():
             trainer.load(run_dir)
-        trainer.rows = [
-            read_csv_rows(seed_dir(run_dir, s) / "evaluations.csv")[: trainer.epochs] for s in seeds
-        ]
+        trainer.rows = [read_csv_rows(f / "evaluations.csv")[: trainer.epochs] for f in folders]
         with torch.random.fork_rng(devices=[]):
             return trainer.run(run_dir, progress)
     finally:
@@ -143,6 +156,7 @@ def _open_run(
     schedule: Schedule,
     description: dict[str, Any] | None,
     resume: bool,
+    folders: list[Path],
 ) -> None:
     record = json.loads(
         json.dumps(
@@ -160,10 +174,15 @@ def _open_run(
             raise EngineRunError(f"nothing to resume in {run_dir}: no engine.json")
         if json.loads(path.read_text()) != record:
             raise EngineRunError(f"{run_dir} holds a run with another configuration or seeds")
-    elif run_dir.exists() and any(run_dir.iterdir()):
-        raise EngineRunError(
-            f"{run_dir} is not empty: resume that run (resume=True) or choose a new folder"
-        )
+    else:
+        used = [p for p in (path, run_dir / CHECKPOINT) if p.exists()]
+        used += [f / "evaluations.csv" for f in folders if (f / "evaluations.csv").exists()]
+        if used:
+            raise EngineRunError(
+                f"{run_dir} holds a run already ({used[0].name}): resume that run "
+                "(resume=True) or choose a new folder"
+            )
+    run_dir.mkdir(parents=True, exist_ok=True)
     write_json(path, record)
 
 
@@ -221,6 +240,8 @@ class _Trainer:
         self.vector_steps = 0
         self.epochs = 0  # evaluations done (the checkpoint's)
         self.rows: list[list[dict[str, Any]]] = []
+        self.folders: list[Path] = []
+        self.on_evaluation: Callable[[int, list[dict[str, Any]]], None] | None = None
         self.clock = {"env": 0.0, "encoding": 0.0, "update": 0.0, "evaluation": 0.0}
 
     # -- one vector step ---------------------------------------------------------------------
@@ -372,7 +393,7 @@ class _Trainer:
         elapsed = now - self._started[0]
         rate = (self.steps - self._started[1]) / max(elapsed, 1e-9)
         self.epochs += 1
-        for k, (seed, ev) in enumerate(zip(self.seeds, evaluations, strict=True)):
+        for k, ev in enumerate(evaluations):
             self.rows[k].append(
                 {
                     "epoch": len(self.rows[k]) + 1,
@@ -384,10 +405,11 @@ class _Trainer:
                     "steps_per_second": f"{rate:.1f}",
                 }
             )
-            write_csv_rows(
-                seed_dir(run_dir, seed) / "evaluations.csv", self.rows[k], EVALUATION_COLUMNS
-            )
+            write_csv_rows(self.folders[k] / "evaluations.csv", self.rows[k], EVALUATION_COLUMNS)
         self.save(run_dir)
+        if self.on_evaluation is not None:
+            for seed, rows in zip(self.seeds, self.rows, strict=True):
+                self.on_evaluation(seed, rows)
         if bar is not None:
             success = np.mean([ev["success_rate"] for ev in evaluations])
             bar.set_postfix(success=f"{success:.2f}")
