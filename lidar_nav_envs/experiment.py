@@ -41,6 +41,10 @@ from lidar_nav_envs.rl import AgentConfig
 SOLVED_SUCCESS = 0.9
 """An epoch counts as solved when the evaluation success rate reaches this."""
 
+LATE_EPOCHS = 5
+"""The summary's *late success*: a seed's mean success over its last this many epochs (less
+noisy than the last evaluation alone, whose standard error is about 0.1 on 20 episodes)."""
+
 PAPER_SETUPS: dict[str, dict[str, Any]] = {
     # the fast engine has no end-to-end encoder: stable-baselines3 trains this one
     "no-pretraining": {"observation": "range-encoder", "encoder": None, "engine": "sb3"},
@@ -68,6 +72,9 @@ achieves)."""
 
 SETUPS: dict[str, dict[str, Any]] = {**PAPER_SETUPS, **EXTRA_SETUPS}
 """Every named setup (``lidar-nav experiment --setups``)."""
+
+LEARNED_CONTROL = "learned-pole-blind"
+"""The setup every other one is compared with, where an experiment has it."""
 
 DEPRECATED_SETUPS: dict[str, str] = {"raw-vae": "range-vae"}
 """Old setup names -> their current names."""
@@ -266,7 +273,8 @@ def summarize_setup(
     rewards_by_seed: list[list[float]],
     threshold: float = SOLVED_SUCCESS,
 ) -> dict[str, Any]:
-    """Per-seed epochs until solved, final reward and forgetting drops, with their means.
+    """Per-seed epochs until solved, final reward and success, late success (the mean of the
+    last :data:`LATE_EPOCHS` epochs) and forgetting drops, with their means.
 
     A seed is *solved* at its first epoch with success >= ``threshold``; a *forgetting drop*
     is an epoch after that whose success falls below ``threshold`` following an epoch at or
@@ -283,6 +291,8 @@ def summarize_setup(
         drops.append(count)
         final.append(rewards[-1] if rewards else math.nan)
     solved = [s for s in solved_at if s is not None]
+    final_success = [success[-1] for success in success_by_seed if success]
+    late_success = [float(np.mean(s[-LATE_EPOCHS:])) for s in success_by_seed if s]
     return {
         "seeds": len(success_by_seed),
         "seeds_solved": len(solved),
@@ -291,7 +301,51 @@ def summarize_setup(
         "final_reward_mean": float(np.mean(final)) if final else math.nan,
         "final_reward_min": float(np.min(final)) if final else math.nan,
         "final_reward_max": float(np.max(final)) if final else math.nan,
+        "final_success": final_success,
+        "final_success_mean": float(np.mean(final_success)) if final_success else math.nan,
+        "late_success": late_success,
+        "late_success_mean": float(np.mean(late_success)) if late_success else math.nan,
         "forgetting_drops": drops,
+    }
+
+
+def against_control(
+    rows: list[dict[str, Any]], setup: str, control: str = LEARNED_CONTROL
+) -> dict[str, Any]:
+    """A setup's late success against the learned control's at the same env steps.
+
+    Per seed of either setup: the mean success over the env-step counts of the setup's last
+    :data:`LATE_EPOCHS` epochs (the control's evaluations at those counts, so a shorter budget
+    is compared with the control at that budget); then Welch's t-test across seeds (NaN with
+    fewer than two seeds or without scipy's answer).
+    """
+    from lidar_nav_envs.encoder_eval.stats import welch_t_test
+
+    def by_seed(name: str) -> dict[int, dict[int, float]]:
+        table: dict[int, dict[int, float]] = {}
+        for r in rows:
+            if r["setup"] == name:
+                table.setdefault(r["seed"], {})[r["steps"]] = r["success_rate"]
+        return table
+
+    mine, theirs = by_seed(setup), by_seed(control)
+    steps = sorted({n for curve in mine.values() for n in curve})[-LATE_EPOCHS:]
+
+    def late(table: dict[int, dict[int, float]]) -> list[float]:
+        return [
+            float(np.mean([curve[n] for n in steps]))
+            for curve in table.values()
+            if all(n in curve for n in steps)
+        ]
+
+    a, b = late(mine), late(theirs)
+    test = welch_t_test(a, b)
+    return {
+        "steps": steps,
+        "setup_late_success": a,
+        "control_late_success": b,
+        "difference": test.mean_a - test.mean_b,
+        "welch_p": test.p,
     }
 
 
@@ -313,6 +367,10 @@ def report(tasks: Sequence[Task], out: Path, *, title: str = "") -> dict[str, An
             [[r["success_rate"] for r in p] for p in per_seed],
             [[r["mean_reward"] for r in p] for p in per_seed],
         )
+    if LEARNED_CONTROL in summary:
+        for setup in setups:
+            if setup != LEARNED_CONTROL and setup in summary:
+                summary[setup]["against_learned_control"] = against_control(rows, setup)
     references = {}
     for _, _, folder in _seed_folders(tasks):
         path = folder / "references.json"
@@ -339,17 +397,39 @@ def _summary_markdown(
     engines = {task.setup: task.config.engine for task in tasks}
     lines = [
         "| setup | engine | steps per seed | seeds solved | epochs until solved (per seed) | "
-        "final reward mean [min, max] | forgetting drops (per seed) |",
-        "|---|---|---:|---:|---|---|---|",
+        "final success (per seed) | late success mean (per seed) | final reward mean [min, max] "
+        "| forgetting drops (per seed) |",
+        "|---|---|---:|---:|---|---|---|---|---|",
     ]
     for setup, s in summary.items():
         epochs = ", ".join("-" if e is None else str(e) for e in s["epochs_until_solved"])
         lines.append(
             f"| {setup} | {engines.get(setup, '')} | {steps.get(setup, 0):,} | "
-            f"{s['seeds_solved']}/{s['seeds']} | "
-            f"{epochs} | {s['final_reward_mean']:+.2f} [{s['final_reward_min']:+.2f}, "
+            f"{s['seeds_solved']}/{s['seeds']} | {epochs} | "
+            f"{', '.join(f'{x:.2f}' for x in s['final_success'])} | "
+            f"{s['late_success_mean']:.2f} ({', '.join(f'{x:.2f}' for x in s['late_success'])}) | "
+            f"{s['final_reward_mean']:+.2f} [{s['final_reward_min']:+.2f}, "
             f"{s['final_reward_max']:+.2f}] | {', '.join(str(d) for d in s['forgetting_drops'])} |"
         )
+    compared = {
+        k: s["against_learned_control"]
+        for k, s in summary.items()
+        if "against_learned_control" in s
+    }
+    if compared:
+        lines += [
+            "",
+            f"Late success against the learned pole-blind control ({LEARNED_CONTROL}: the same "
+            "agent on scans without the target pole) at the same env steps, Welch's t-test "
+            "across seeds: "
+            + "; ".join(
+                f"{name} {c['difference']:+.2f} (p = {c['welch_p']:.3g}, at "
+                f"{c['steps'][0]:,}-{c['steps'][-1]:,} steps)"
+                for name, c in compared.items()
+                if c["steps"]
+            )
+            + ".",
+        ]
     if references:
         lines += [
             "",
@@ -364,7 +444,8 @@ def _summary_markdown(
         lines += [
             "",
             f"Solved: evaluation success >= {SOLVED_SUCCESS} ({base.eval_episodes} "
-            f"seeded episodes); an epoch is {base.epoch_steps} environment steps. "
+            f"seeded episodes); an epoch is {base.epoch_steps} environment steps; late success: "
+            f"the mean success of a seed's last {LATE_EPOCHS} epochs. "
             + (
                 "Every setup also observed the pole position (goal_in_observation)."
                 if base.goal_in_observation

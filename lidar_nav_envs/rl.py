@@ -76,6 +76,8 @@ DEPRECATED_OBSERVATIONS: dict[str, Observation] = {
 """Old ``observation`` values -> their current names."""
 END_TO_END_ENCODERS: dict[str, str] = {"range-encoder": "ranges", "image-encoder": "image"}
 """Observations whose untrained encoder TD3 trains end to end -> the input that encoder reads."""
+BUDGET_FIELDS = ("total_steps",)
+"""What a resumed run may change: it trains on to a new budget (or stops at a smaller one)."""
 EVALUATION_COLUMNS = (
     "epoch",
     "steps",
@@ -247,7 +249,9 @@ def recorded_config(config: AgentConfig) -> dict[str, Any]:
 
 def holds_this_run(config: AgentConfig, run_dir: str | os.PathLike) -> bool:
     """Whether ``run_dir`` holds a run of exactly ``config`` (so it can be resumed)."""
-    return holds_run(run_dir, recorded_config(config), identity=run_identity)
+    return holds_run(
+        run_dir, recorded_config(config), identity=run_identity, may_change=BUDGET_FIELDS
+    )
 
 
 # -- environments -----------------------------------------------------------------------------
@@ -509,7 +513,12 @@ def _train_with_engine(
     config = configs[0]
     for c, folder in zip(configs, folders, strict=True):
         open_run_folder(
-            folder, recorded_config(c), resume=resume, identity=run_identity, error=TrainingRunError
+            folder,
+            recorded_config(c),
+            resume=resume,
+            identity=run_identity,
+            may_change=BUDGET_FIELDS,
+            error=TrainingRunError,
         )
     references = _reference_levels(config, folders[0])
     for folder in folders[1:]:
@@ -580,6 +589,7 @@ def _train_with_sb3(
         recorded_config(config),
         resume=resume,
         identity=run_identity,
+        may_change=BUDGET_FIELDS,
         error=TrainingRunError,
     )
     encoder = _frozen_encoder(config)

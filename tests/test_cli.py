@@ -178,17 +178,6 @@ def test_top_level_help_says_what_the_tool_is_for_and_version_comes_from_metadat
     assert capsys.readouterr().out.strip() == f"lidar-nav {version('lidar-nav-envs')}"
 
 
-@pytest.mark.parametrize(
-    ("argv", "field", "value"),
-    [
-        (["train", "--obs", "raw"], "obs", "range-encoder"),
-        (["train", "--obs", "image"], "obs", "image-encoder"),
-        (["train", "--encoder", "raw-vae-simple-k16"], "encoder", "range-vae-simple-k16"),
-        (["train-vae", "--model", "raw", "--data", ".", "--run-dir", "r"], "model", "range"),
-        (["experiment", "--setups", "raw-vae,image-vae"], "setups", ["range-vae", "image-vae"]),
-        (["experiment", "--setup-steps", "raw-vae=100"], "setup_steps", [("range-vae", 100)]),
-    ],
-)
 def test_the_engine_flags_make_the_agent_config():
     from lidar_nav_envs.rl import AgentConfig
 
@@ -206,6 +195,17 @@ def test_the_engine_flags_make_the_agent_config():
     assert default.engine == "fast"
 
 
+@pytest.mark.parametrize(
+    ("argv", "field", "value"),
+    [
+        (["train", "--obs", "raw"], "obs", "range-encoder"),
+        (["train", "--obs", "image"], "obs", "image-encoder"),
+        (["train", "--encoder", "raw-vae-simple-k16"], "encoder", "range-vae-simple-k16"),
+        (["train-vae", "--model", "raw", "--data", ".", "--run-dir", "r"], "model", "range"),
+        (["experiment", "--setups", "raw-vae,image-vae"], "setups", ["range-vae", "image-vae"]),
+        (["experiment", "--setup-steps", "raw-vae=100"], "setup_steps", [("range-vae", 100)]),
+    ],
+)
 def test_deprecated_names_still_work_with_a_one_line_notice(argv, field, value, capsys):
     args = build_parser().parse_args(argv)
     assert getattr(args, field) == value

@@ -100,6 +100,20 @@ def test_resume_continues_the_curve(engine, tmp_path, monkeypatch):
     assert [int(r["epoch"]) for r in logged] == [1, 2, 3, 4]
 
 
+@pytest.mark.parametrize("engine", ["fast", "sb3"])
+def test_a_resumed_run_trains_on_to_a_new_budget_and_nothing_else_may_change(engine, tmp_path):
+    config = AgentConfig(
+        observation="oracle", encoder=None, engine=engine, **{**TINY, "total_steps": 200}
+    )
+    train_agent(config, tmp_path / "run", progress=False)
+    longer = replace(config, total_steps=300)
+    assert rl.holds_this_run(longer, tmp_path / "run")
+    train_agent(longer, tmp_path / "run", resume=True, progress=False)
+    assert [int(r["steps"]) for r in rows(tmp_path / "run")] == [100, 200, 300]
+    with pytest.raises(TrainingRunError, match="another configuration"):
+        train_agent(replace(longer, batch_size=16), tmp_path / "run", resume=True, progress=False)
+
+
 def test_bad_arguments_fail_before_training(tmp_path):
     with pytest.raises(ValueError, match="not registered"):
         AgentConfig(env_id="SimpleRom-v0")
@@ -146,6 +160,31 @@ def test_summary_counts_solving_and_forgetting():
     assert summary["forgetting_drops"] == [2, 0]
     assert summary["seeds_solved"] == 1
     assert summary["final_reward_mean"] == pytest.approx(0.5)
+    assert summary["final_success"] == [0.9, 0.3]
+    # the last five epochs of the first seed, all three of the second
+    assert summary["late_success"] == pytest.approx([(0.95 + 0.5 + 1.0 + 0.3 + 0.9) / 5, 0.2])
+
+
+def test_a_setup_is_compared_with_the_learned_control_at_its_own_steps():
+    from lidar_nav_envs.experiment import LATE_EPOCHS, against_control
+
+    def curve(setup, seed, successes):
+        return [
+            {"setup": setup, "seed": seed, "steps": 100 * (i + 1), "success_rate": x}
+            for i, x in enumerate(successes)
+        ]
+
+    rows = []
+    for seed in range(3):  # the control: 0.2 for 10 epochs, then 0.6 (it learns to explore)
+        rows += curve("learned-pole-blind", seed, [0.2 + 0.01 * seed] * 10 + [0.6] * 10)
+        rows += curve("short", seed, [0.8 + 0.01 * seed] * 10)  # half the control's budget
+        rows += curve("blind-too", seed, [0.2 + 0.01 * (2 - seed)] * 10)
+    short = against_control(rows, "short")
+    assert short["steps"] == [100 * n for n in range(10 - LATE_EPOCHS + 1, 11)]
+    assert short["difference"] == pytest.approx(0.6)  # against 0.2, not the control's 0.6
+    assert short["welch_p"] < 0.001
+    same = against_control(rows, "blind-too")
+    assert same["difference"] == pytest.approx(0.0, abs=1e-12) and same["welch_p"] > 0.5
 
 
 def test_experiment_with_two_setups_and_two_seeds(tmp_path):

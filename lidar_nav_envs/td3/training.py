@@ -172,8 +172,11 @@ def _open_run(
     if resume:
         if not path.exists():
             raise EngineRunError(f"nothing to resume in {run_dir}: no engine.json")
-        if json.loads(path.read_text()) != record:
-            raise EngineRunError(f"{run_dir} holds a run with another configuration or seeds")
+        if _without_budget(json.loads(path.read_text())) != _without_budget(record):
+            raise EngineRunError(
+                f"{run_dir} holds a run with another configuration or seeds (only the budget, "
+                "total_steps, may change on resume)"
+            )
     else:
         used = [p for p in (path, run_dir / CHECKPOINT) if p.exists()]
         used += [f / "evaluations.csv" for f in folders if (f / "evaluations.csv").exists()]
@@ -184,6 +187,14 @@ def _open_run(
             )
     run_dir.mkdir(parents=True, exist_ok=True)
     write_json(path, record)
+
+
+def _without_budget(record: dict[str, Any]) -> dict[str, Any]:
+    """An ``engine.json`` record without its budget (``total_steps``, wherever it appears):
+    a resumed run may train on to a new budget."""
+    if isinstance(record, dict):
+        return {k: _without_budget(v) for k, v in record.items() if k != "total_steps"}
+    return record
 
 
 class _Trainer:
