@@ -592,6 +592,15 @@ def _train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _print_task_result(summary: dict) -> None:
+    """One line per finished experiment task: its setup, seeds and final success rates."""
+    finals = ", ".join(
+        f"seed {seed} {rate:.2f}"
+        for seed, rate in zip(summary["seeds"], summary["final_success_rates"], strict=True)
+    )
+    print(f"finished {summary['setup']}: final success {finals}", flush=True)
+
+
 def _experiment(args: argparse.Namespace) -> int:
     from lidar_nav_envs.experiment import PAPER_SETUPS, SETUPS, run_experiment
 
@@ -618,7 +627,9 @@ def _experiment(args: argparse.Namespace) -> int:
         base=base,
         workers=args.workers,
         ray_address=args.ray_address,
+        storage=args.storage,
         device=_usable_device(args.device),
+        on_result=_print_task_result,
     )
     print((Path(args.out) / "summary.md").read_text())
     print(f"figure: {Path(args.out) / 'curves.png'}; {len(summary)} setups")
@@ -1079,9 +1090,13 @@ def _add_experiment(commands) -> None:
     experiment.add_argument(
         "--workers", type=POSITIVE, default=2, help="runs trained at the same time"
     )
+    _add_ray_address(
+        experiment, "run each task (a setup's stack of seeds, or one seed) on this Ray cluster"
+    )
     experiment.add_argument(
-        "--ray-address",
-        help="run the seeds as tasks on this Ray cluster (default: local worker processes)",
+        "--storage",
+        help="where the runs train (models, replay buffers, checkpoints): a folder every node "
+        "sees or an fsspec URL such as s3://bucket/experiment (default: --out itself)",
     )
     experiment.add_argument(
         "--setup-steps",

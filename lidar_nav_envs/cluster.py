@@ -414,13 +414,14 @@ class Storage:
         return str(shared / key) if shared is not None else f"{self.uri.rstrip('/')}/{key}"
 
     @contextlib.contextmanager
-    def workspace(self, key: str) -> Iterator[Workspace]:
+    def workspace(self, key: str, *, parts: Sequence[str] = ()) -> Iterator[Workspace]:
         """The folder a task works in for ``key``, with what an earlier attempt left there.
 
         On a shared file system: the storage folder itself (whatever the task writes atomically
         is safe at once). On an object store: a local scratch copy, downloaded here, uploaded by
         :meth:`Workspace.save` (call it at the task's checkpoints) and when the block ends,
-        also after an error, then removed.
+        also after an error, then removed. ``parts``: only these sub-folders of ``key`` are
+        the task's (downloaded; default: all of it), where tasks share a folder.
         """
         shared = self.shared_path
         if shared is not None:
@@ -432,7 +433,7 @@ class Storage:
         scratch = Path(tempfile.mkdtemp(prefix="lidar-nav-workspace-"))
         try:
             workspace = Workspace(scratch, filesystem, remote)
-            workspace.download()
+            workspace.download([_relative_path("Storage part", part).as_posix() for part in parts])
             try:
                 yield workspace
             finally:
@@ -475,12 +476,15 @@ class Workspace:
         status = path.stat()
         return status.st_size, status.st_mtime_ns
 
-    def download(self) -> None:
-        """Copy what the storage holds for this task into ``folder``."""
+    def download(self, parts: Sequence[str] = ()) -> None:
+        """Copy what the storage holds for this task (in ``parts``, where given) into
+        ``folder``."""
         if self.filesystem is None or not self.filesystem.exists(self.remote):
             return
         for remote_file in sorted(self.filesystem.find(self.remote)):
             relative = remote_file[len(self.remote) :].lstrip("/")
+            if parts and relative.split("/", 1)[0] not in parts:
+                continue
             local = self.folder / relative
             local.parent.mkdir(parents=True, exist_ok=True)
             self.filesystem.get_file(remote_file, str(local))

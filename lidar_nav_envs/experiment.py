@@ -5,8 +5,16 @@ has its own run folder (``<out>/<setup>/seed-<k>``: config, evaluations, referen
 curve). On the fast engine the seeds of a setup train together as one task (a *stack*, whose
 engine state lives in ``<out>/<setup>/engine-seeds-<k1>-<k2>...``); on stable-baselines3 each
 seed is a task. An interrupted experiment resumes every task from its checkpoint; seeds added
-later form a new stack. Tasks run in parallel worker processes on one machine, or as Ray tasks
-when a Ray address is given (the optional ``ray`` package; the same task function either way).
+later form a new stack. Tasks run in this process, in parallel worker processes on one machine,
+or as Ray tasks when a Ray address is given (:func:`lidar_nav_envs.cluster.run_tasks`; the same
+task function either way).
+
+Where the runs train: in a storage (``storage``, a :class:`~lidar_nav_envs.cluster.Storage`:
+a folder every node sees, or an object store URL), at the same places under it as in ``<out>``;
+by default the storage is ``<out>`` itself. Each task sends every seed's small files
+(:data:`SEED_FILES`, and a stack's ``engine.json``) back to the driver, which writes them into
+``<out>`` as tasks finish; the report reads ``<out>`` alone. Models, replay buffers and engine
+checkpoints stay in the storage. A re-run skips the tasks whose seeds ``<out>`` shows finished.
 
 Outputs in ``<out>``: ``curves.csv`` (setup, seed, epoch, steps, reward, success), ``curves.png``
 (mean reward per epoch with the min-max band across seeds, as the paper's figure, and the
@@ -25,7 +33,6 @@ import json
 import math
 import os
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -34,12 +41,19 @@ import numpy as np
 
 from lidar_nav_envs import plotting
 from lidar_nav_envs._validation import renamed
-from lidar_nav_envs.io import write_csv_rows, write_json, write_text
+from lidar_nav_envs.cluster import DEFAULT_RETRIES, Storage, TaskOutput, folder_files, run_tasks
+from lidar_nav_envs.io import read_csv_rows, write_csv_rows, write_json, write_text
 from lidar_nav_envs.progress import progress_bar
 from lidar_nav_envs.rl import AgentConfig
 
 SOLVED_SUCCESS = 0.9
 """An epoch counts as solved when the evaluation success rate reaches this."""
+
+SEED_FILES = ("config.json", "evaluations.csv", "references.json", "learning_curve.png")
+"""What a task sends back of each seed's run folder (into ``<out>/<setup>/seed-<k>/``)."""
+
+ENGINE_RECORD = "engine.json"
+"""What a task sends back of a stack's engine folder (where the driver finds its stacks)."""
 
 LATE_EPOCHS = 5
 """The summary's *late success*: a seed's mean success over its last this many epochs (less
@@ -101,7 +115,9 @@ class Task:
     """One training task: the seeds of a setup trained together (fast engine) or one seed.
 
     ``run_dir``: the engine's folder of a stack, or the seed's own folder; ``seed_dirs``: each
-    seed's run folder, in the order of ``seeds``; ``device``: the networks' torch device
+    seed's run folder, in the order of ``seeds`` (both in the driver's folder ``out``, where
+    the task's small files land); ``storage``: where the task trains, at the same places
+    relative to ``out`` (``""``: in ``out`` itself); ``device``: the networks' torch device
     (``"auto"``: a GPU where the worker's torch sees one).
     """
 
@@ -111,36 +127,76 @@ class Task:
     run_dir: str
     seed_dirs: tuple[str, ...]
     device: str = "auto"
+    out: str = ""
+    storage: str = ""
+
+    @property
+    def driver_folder(self) -> Path:
+        """The experiment folder (``out``; by default the folder above the setup's)."""
+        return Path(self.out) if self.out else Path(self.run_dir).parent.parent
+
+    @property
+    def key(self) -> str:
+        """The task's run folder relative to ``out``, e.g. ``oracle/engine-seeds-0-1``."""
+        return self.relative(self.run_dir)
+
+    def relative(self, folder: str) -> str:
+        """``folder`` (one of the task's) relative to the driver's folder."""
+        return Path(folder).relative_to(self.driver_folder).as_posix()
 
 
-def _run_task(task: Task) -> list[dict[str, Any]]:
-    """Train one task (resuming its folders); runs in a worker. One result per seed."""
+def _run_task(task: Task) -> TaskOutput:
+    """Train one task (resuming its folders in the storage); runs in a worker. Returns each
+    seed's small files and final figures."""
     import torch
 
     from lidar_nav_envs.rl import train_agents
 
     torch.set_num_threads(1)
-    marker = "engine.json" if task.config.engine == "fast" else "config.json"
-    resume = (Path(task.run_dir) / marker).exists()
-    results = train_agents(
-        task.config,
-        task.seeds,
-        task.run_dir,
-        seed_folders=task.seed_dirs,
-        resume=resume,
-        progress=False,
-        device=task.device,
-    )
-    return [
-        {
+    setup_key = task.relative(str(Path(task.run_dir).parent))
+    names = list(dict.fromkeys(Path(f).name for f in (task.run_dir, *task.seed_dirs)))
+    storage = Storage(task.storage or str(task.driver_folder))
+    with storage.workspace(setup_key, parts=names) as workspace:
+        run_dir = workspace.folder / Path(task.run_dir).name
+        seed_dirs = [workspace.folder / Path(f).name for f in task.seed_dirs]
+        marker = ENGINE_RECORD if task.config.engine == "fast" else "config.json"
+        results = train_agents(
+            task.config,
+            task.seeds,
+            run_dir,
+            seed_folders=seed_dirs,
+            resume=(run_dir / marker).exists(),
+            progress=False,
+            device=task.device,
+        )
+        files = folder_files(run_dir, [ENGINE_RECORD], under=task.key)
+        for driver_folder, folder in zip(task.seed_dirs, seed_dirs, strict=True):
+            files.update(folder_files(folder, SEED_FILES, under=task.relative(driver_folder)))
+    return TaskOutput(
+        key=task.key,
+        summary={
             "setup": task.setup,
-            "seed": seed,
-            "steps": result.steps,
-            "final_success_rate": result.final_success_rate,
-            "steps_per_second": result.steps_per_second,
-        }
-        for seed, result in zip(task.seeds, results, strict=True)
-    ]
+            "seeds": list(task.seeds),
+            "steps": [result.steps for result in results],
+            "final_success_rates": [result.final_success_rate for result in results],
+            "steps_per_second": [result.steps_per_second for result in results],
+        },
+        files=files,
+    )
+
+
+def finished(task: Task) -> bool:
+    """Whether the driver's folder shows every seed of ``task`` trained to its budget (the same
+    run, its last evaluation at ``total_steps`` or beyond)."""
+    from lidar_nav_envs.rl import holds_this_run
+
+    for seed, folder in zip(task.seeds, task.seed_dirs, strict=True):
+        rows = read_csv_rows(Path(folder) / "evaluations.csv")
+        if not holds_this_run(replace(task.config, seed=seed), folder) or not rows:
+            return False
+        if int(rows[-1]["steps"]) < task.config.total_steps:
+            return False
+    return True
 
 
 def setup_config(base: AgentConfig, overrides: dict[str, Any]) -> AgentConfig:
@@ -178,12 +234,16 @@ def plan(
     out: Path,
     *,
     device: str = "auto",
+    storage: str | None = None,
 ) -> list[Task]:
     """The tasks of the experiment; a setup's fields override ``base``.
 
     A fast-engine setup is one task per stack of seeds (see :func:`_stacks`), a
-    stable-baselines3 setup one task per seed.
+    stable-baselines3 setup one task per seed. ``storage``: where they train (default:
+    ``out``).
     """
+    out = Path(out).absolute()
+    where = Storage(storage).uri if storage else ""
     tasks = []
     for name, overrides in setups.items():
         config = setup_config(base, overrides)
@@ -192,50 +252,41 @@ def plan(
         for group in groups:
             seed_dirs = tuple(str(folder / f"seed-{s}") for s in group)
             run_dir = str(stack_folder(folder, group)) if config.engine == "fast" else seed_dirs[0]
-            tasks.append(Task(name, group, replace(config, seed=group[0]), run_dir, seed_dirs))
+            tasks.append(
+                Task(
+                    name,
+                    group,
+                    replace(config, seed=group[0]),
+                    run_dir,
+                    seed_dirs,
+                    device=device,
+                    out=str(out),
+                    storage=where,
+                )
+            )
     return tasks
 
 
 def run(
     tasks: Sequence[Task],
+    out: str | os.PathLike,
     *,
     workers: int = 1,
     ray_address: str | None = None,
-    on_done: Callable[[list[dict[str, Any]]], None] | None = None,
-) -> list[dict[str, Any]]:
-    """Run the tasks in ``workers`` processes, or on the Ray cluster at ``ray_address``.
-
-    Returns one result per seed; ``on_done(results)`` gets each task's results as it ends.
-    """
-    results = []
-    if ray_address:
-        try:
-            import ray
-        except ImportError as error:
-            raise ImportError("--ray-address needs ray: pip install 'ray[default]'") from error
-        ray.init(address=ray_address, ignore_reinit_error=True)
-        remote = ray.remote(num_cpus=1)(_run_task)
-        pending = [remote.remote(task) for task in tasks]
-        while pending:
-            finished, pending = ray.wait(pending, num_returns=1)
-            result = ray.get(finished[0])
-            results.extend(result)
-            if on_done:
-                on_done(result)
-        return results
-    if workers <= 1:
-        for task in tasks:
-            result = _run_task(task)
-            results.extend(result)
-            if on_done:
-                on_done(result)
-        return results
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        for result in pool.map(_run_task, tasks):
-            results.extend(result)
-            if on_done:
-                on_done(result)
-    return results
+    retries: int = DEFAULT_RETRIES,
+    on_done: Callable[[TaskOutput], None] | None = None,
+) -> list[TaskOutput]:
+    """Run the tasks in this process, ``workers`` processes or on the Ray cluster at
+    ``ray_address``; each task's files are written into ``out`` as it ends, then
+    ``on_done(output)`` is called (in the order the tasks end). Returns the outputs."""
+    outputs = []
+    for output in run_tasks(
+        _run_task, tasks, workers=workers, ray_address=ray_address, retries=retries, out=out
+    ):
+        outputs.append(output)
+        if on_done:
+            on_done(output)
+    return outputs
 
 
 def _seed_folders(tasks: Sequence[Task]) -> list[tuple[str, int, Path]]:
@@ -504,17 +555,23 @@ def run_experiment(
     base: AgentConfig | None = None,
     workers: int = 1,
     ray_address: str | None = None,
+    storage: str | None = None,
     progress: bool = True,
     device: str = "auto",
+    on_result: Callable[[dict[str, Any]], None] | None = None,
 ) -> dict[str, Any]:
-    """Plan, run (resuming finished seeds' folders) and report the experiment.
+    """Plan, run (skipping finished tasks, resuming the others) and report the experiment.
 
-    ``device``: the networks' torch device in every task (``"auto"``: a GPU where one is seen).
+    ``storage``: where the runs train (default: ``out``; see the module docstring);
+    ``device``: the networks' torch device in every task (``"auto"``: a GPU where one is seen);
+    ``on_result(summary)``: called with each task's summary (setup, seeds, final success
+    rates) as the task ends, in the order they end.
     """
     out = Path(out)
     setups = setups or PAPER_SETUPS
     base = base or AgentConfig()
-    tasks = plan(setups, seeds, base, out, device=device)
+    tasks = plan(setups, seeds, base, out, device=device, storage=storage)
+    todo = [task for task in tasks if not finished(task)]
     write_json(
         out / "experiment.json",
         {
@@ -523,22 +580,35 @@ def run_experiment(
             "base": json.loads(json.dumps(asdict(base))),
             "workers": workers,
             "ray_address": ray_address,
+            "storage": tasks[0].storage if tasks and tasks[0].storage else None,
         },
     )
     bar = (
-        progress_bar(len(tasks), description="experiment tasks", unit="task") if progress else None
+        progress_bar(
+            len(tasks),
+            initial=len(tasks) - len(todo),
+            description="experiment tasks",
+            unit="task",
+        )
+        if progress
+        else None
     )
 
-    def on_done(results: list[dict[str, Any]]) -> None:
+    def on_done(output: TaskOutput) -> None:
         report(tasks, out)
+        summary = output.summary
         if bar is not None:
             bar.update(1)
-            setup = results[0]["setup"]
-            finals = ", ".join(f"s{r['seed']} {r['final_success_rate']:.2f}" for r in results)
-            bar.set_postfix(last=f"{setup}: {finals}")
+            finals = ", ".join(
+                f"s{seed} {rate:.2f}"
+                for seed, rate in zip(summary["seeds"], summary["final_success_rates"], strict=True)
+            )
+            bar.set_postfix(last=f"{summary['setup']}: {finals}")
+        if on_result is not None:
+            on_result(dict(summary))
 
     try:
-        run(tasks, workers=workers, ray_address=ray_address, on_done=on_done)
+        run(todo, out, workers=workers, ray_address=ray_address, on_done=on_done)
     finally:
         if bar is not None:
             bar.close()

@@ -6,9 +6,10 @@ from __future__ import annotations
 import os
 import signal
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
+from lidar_nav_envs import experiment
 from lidar_nav_envs.cluster import Storage, TaskOutput
 from lidar_nav_envs.run_folder import CONFIG_FILE
 from lidar_nav_envs.vae_sweep import SweepPoint, sweep_point
@@ -78,3 +79,20 @@ def sweep_point_killed_once(point: SweepPoint) -> TaskOutput:
             on_checkpoint=die,
         )  # fmt: skip
     return sweep_point(point)
+
+
+def experiment_task_killed_once(task: experiment.Task) -> TaskOutput:
+    """The experiment's task, but the first attempt trains to half the budget (checkpointed in
+    the storage), keeps its seeds' logs as they stood (``<seed folder>/`` :data:`KILL_MARKER`
+    in the storage) and kills its own process (SIGKILL); the retry trains on to the budget."""
+    storage = Path(Storage(task.storage).location(task.key))
+    marker = storage / KILL_MARKER
+    if not marker.exists():
+        half = replace(task.config, total_steps=task.config.total_steps // 2)
+        experiment._run_task(replace(task, config=half))
+        for folder in task.seed_dirs:
+            seed_folder = storage.parent / Path(folder).name
+            (seed_folder / KILL_MARKER).write_bytes((seed_folder / "evaluations.csv").read_bytes())
+        marker.write_text("killed")
+        os.kill(os.getpid(), signal.SIGKILL)
+    return experiment._run_task(task)

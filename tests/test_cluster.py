@@ -11,11 +11,20 @@ import shutil
 import socket
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
-from tasks_for_tests import KILL_MARKER, Step, step, sweep_point_killed_once
+from budgets_for_tests import TINY_TD3
+from tasks_for_tests import (
+    KILL_MARKER,
+    Step,
+    experiment_task_killed_once,
+    step,
+    sweep_point_killed_once,
+)
 
+from lidar_nav_envs import experiment
 from lidar_nav_envs.cluster import (
     RAY_INSTALL_HINT,
     ClusterError,
@@ -28,6 +37,7 @@ from lidar_nav_envs.cluster import (
 )
 from lidar_nav_envs.datasets import collect, preset, read_manifest
 from lidar_nav_envs.io import read_csv_rows
+from lidar_nav_envs.rl import AgentConfig
 from lidar_nav_envs.vae_sweep import plan_sweep, run_sweep
 from lidar_nav_envs.vae_training import TrainingConfig
 
@@ -244,6 +254,46 @@ def test_sweep_command_trains_exports_and_benchmarks_and_a_rerun_skips_finished_
     assert "finished" not in capsys.readouterr().out  # nothing ran again
 
 
+ORACLE = {"observation": "oracle", "encoder": None}
+SETUPS = {"oracle": ORACLE, "oracle-blind": {**ORACLE, "target_in_scan": False}}
+AGENT = AgentConfig(**{**TINY_TD3, "total_steps": 200})
+"""Two fast-engine setups (two tasks), two seeds each, two epochs."""
+
+
+def curves(folder: Path) -> list[dict[str, str]]:
+    return read_csv_rows(folder / "curves.csv")
+
+
+def test_experiment_trains_in_storage_and_its_folder_holds_every_result(tmp_path):
+    pytest.importorskip("torch")
+    finished = []
+    storage = tmp_path / "storage"
+    run = dict(setups=SETUPS, seeds=(0, 1), base=AGENT, progress=False)
+    summary = experiment.run_experiment(
+        tmp_path / "out", workers=2, storage=str(storage), on_result=finished.append, **run
+    )
+    assert sorted(r["setup"] for r in finished) == ["oracle", "oracle-blind"]
+    assert all(r["seeds"] == [0, 1] and len(r["final_success_rates"]) == 2 for r in finished)
+    out = tmp_path / "out"
+    for setup in SETUPS:
+        for seed in (0, 1):
+            for name in ("config.json", "evaluations.csv", "references.json"):
+                assert (out / setup / f"seed-{seed}" / name).is_file(), (setup, seed, name)
+        assert (out / setup / "engine-seeds-0-1/engine.json").is_file()
+        assert (storage / setup / "engine-seeds-0-1/checkpoint.safetensors").is_file()
+    assert not list(out.rglob("checkpoint.*"))  # large artefacts stay in the storage
+    assert len(curves(out)) == 2 * 2 * 2  # setups x seeds x epochs
+
+    shutil.rmtree(storage)  # a re-run finds every task finished in the driver's folder
+    again = experiment.run_experiment(out, storage=str(storage), **run)
+    assert not storage.exists() and again == summary
+
+    # In this process, training in the experiment folder itself: the same curves.
+    experiment.run_experiment(tmp_path / "here", workers=1, **run)
+    assert curves(tmp_path / "here") == curves(out)
+    assert list((tmp_path / "here").rglob("checkpoint.safetensors"))
+
+
 # -- a local Ray cluster: a head and one worker node, one CPU each --------------------------------
 
 
@@ -312,3 +362,39 @@ def test_sweep_on_ray_with_a_killed_worker_equals_the_local_pool(ray_cluster, da
             row["validation_loss"] for row in pool_log
         ]
     assert (tmp_path / "ray/sweep.md").read_text().count("| range-vae-k4-beta") == 2
+
+
+@pytest.mark.slow
+def test_experiment_on_ray_equals_the_local_pool_and_a_killed_task_continues_its_curve(
+    ray_cluster, tmp_path
+):
+    pytest.importorskip("torch")
+    run = dict(setups=SETUPS, seeds=(0, 1), base=replace(AGENT, total_steps=400), progress=False)
+    experiment.run_experiment(tmp_path / "pool", workers=2, **run)
+    experiment.run_experiment(
+        tmp_path / "ray", ray_address=ray_cluster.address, storage=str(tmp_path / "s"), **run
+    )
+    assert curves(tmp_path / "ray") == curves(tmp_path / "pool")
+
+    storage = tmp_path / "killed-storage"  # the driver never reads it
+    out = tmp_path / "killed"
+    tasks = experiment.plan(SETUPS, (0, 1), run["base"], out, storage=str(storage))
+    finished = list(
+        run_tasks(experiment_task_killed_once, tasks, ray_address=ray_cluster.address, out=out)
+    )
+    assert sorted(output.key for output in finished) == sorted(task.key for task in tasks)
+    killed = {
+        (setup, seed): read_csv_rows(storage / setup / f"seed-{seed}" / KILL_MARKER)
+        for setup in SETUPS
+        for seed in (0, 1)
+    }
+    shutil.rmtree(storage)
+    experiment.run_experiment(out, ray_address=ray_cluster.address, storage=str(storage), **run)
+    assert not storage.exists()  # every task was finished: nothing ran again
+    for (setup, seed), rows in killed.items():
+        log = read_csv_rows(out / setup / f"seed-{seed}" / "evaluations.csv")
+        # The curve continues where the killed attempt's checkpoint was: its first half is the
+        # rows written before the kill, timings included (a resumed engine restarts its
+        # episodes, so the second half is not the uninterrupted run's).
+        assert len(rows) == 2 and log[:2] == rows
+        assert [int(row["steps"]) for row in log] == [100, 200, 300, 400]

@@ -9,6 +9,7 @@ from typing import ClassVar
 
 import numpy as np
 import pytest
+from budgets_for_tests import TINY_TD3
 
 pytest.importorskip("stable_baselines3")
 
@@ -16,15 +17,7 @@ from lidar_nav_envs import rl
 from lidar_nav_envs.experiment import run_experiment, summarize_setup
 from lidar_nav_envs.rl import AgentConfig, TrainingRunError, train_agent
 
-TINY = dict(
-    total_steps=300,
-    epoch_steps=100,
-    learning_starts=100,
-    batch_size=32,
-    eval_episodes=2,
-    num_envs=2,
-    buffer_size=2000,
-)
+TINY = TINY_TD3
 ENCODER = "encoders_for_tests:ChunkMeanEncoder"
 
 
