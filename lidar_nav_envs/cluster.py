@@ -35,7 +35,7 @@ import re
 import shutil
 import socket
 import tempfile
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Generator, Iterator, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
@@ -150,8 +150,11 @@ def run_tasks(
     ray_address: str | None = None,
     retries: int = DEFAULT_RETRIES,
     out: str | os.PathLike | None = None,
-) -> Iterator[TaskOutput]:
+) -> Generator[TaskOutput, None, None]:
     """Run ``function`` on every task; yield the outputs in the order the tasks finish.
+
+    Closing the generator early (``close()``, or leaving a loop over it by an exception) stops
+    the executor: queued tasks are cancelled.
 
     Args:
         function: a top-level (picklable) function of one task returning a :class:`TaskOutput`.
@@ -190,7 +193,7 @@ def _delivered(
     function: Callable[..., TaskOutput],
     outputs: Iterator[TaskOutput],
     out: str | os.PathLike | None,
-) -> Iterator[TaskOutput]:
+) -> Generator[TaskOutput, None, None]:
     """``outputs``, checked, with their files written into ``out`` before each is handed on."""
     for output in outputs:
         if not isinstance(output, TaskOutput):

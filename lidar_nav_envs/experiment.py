@@ -267,28 +267,6 @@ def plan(
     return tasks
 
 
-def run(
-    tasks: Sequence[Task],
-    out: str | os.PathLike,
-    *,
-    workers: int = 1,
-    ray_address: str | None = None,
-    retries: int = DEFAULT_RETRIES,
-    on_done: Callable[[TaskOutput], None] | None = None,
-) -> list[TaskOutput]:
-    """Run the tasks in this process, ``workers`` processes or on the Ray cluster at
-    ``ray_address``; each task's files are written into ``out`` as it ends, then
-    ``on_done(output)`` is called (in the order the tasks end). Returns the outputs."""
-    outputs = []
-    for output in run_tasks(
-        _run_task, tasks, workers=workers, ray_address=ray_address, retries=retries, out=out
-    ):
-        outputs.append(output)
-        if on_done:
-            on_done(output)
-    return outputs
-
-
 def _seed_folders(tasks: Sequence[Task]) -> list[tuple[str, int, Path]]:
     """``(setup, seed, run folder)`` of every seed of the tasks."""
     return [
@@ -556,13 +534,16 @@ def run_experiment(
     workers: int = 1,
     ray_address: str | None = None,
     storage: str | None = None,
+    retries: int = DEFAULT_RETRIES,
     progress: bool = True,
     device: str = "auto",
     on_result: Callable[[dict[str, Any]], None] | None = None,
 ) -> dict[str, Any]:
     """Plan, run (skipping finished tasks, resuming the others) and report the experiment.
 
-    ``storage``: where the runs train (default: ``out``; see the module docstring);
+    Tasks run in this process, ``workers`` processes or on the Ray cluster at ``ray_address``
+    (:func:`lidar_nav_envs.cluster.run_tasks`, ``retries`` for dead workers); ``storage``:
+    where the runs train (default: ``out``; see the module docstring);
     ``device``: the networks' torch device in every task (``"auto"``: a GPU where one is seen);
     ``on_result(summary)``: called with each task's summary (setup, seeds, final success
     rates) as the task ends, in the order they end.
@@ -572,6 +553,9 @@ def run_experiment(
     base = base or AgentConfig()
     tasks = plan(setups, seeds, base, out, device=device, storage=storage)
     todo = [task for task in tasks if not finished(task)]
+    outputs = run_tasks(  # checks a Ray address at once, before anything is written
+        _run_task, todo, workers=workers, ray_address=ray_address, retries=retries, out=out
+    )
     write_json(
         out / "experiment.json",
         {
@@ -608,8 +592,10 @@ def run_experiment(
             on_result(dict(summary))
 
     try:
-        run(todo, out, workers=workers, ray_address=ray_address, on_done=on_done)
+        for output in outputs:
+            on_done(output)
     finally:
+        outputs.close()
         if bar is not None:
             bar.close()
     return report(tasks, out)

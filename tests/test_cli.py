@@ -97,6 +97,10 @@ CASES = {
         "unknown name": ["--setups", "no-such-setup"],
         "missing path": ["--out", "{file}/experiment", "--setups", "oracle-observation"],
         "bad value": ["--setup-steps", "image-vae=lots"],
+        "unreachable cluster": [
+            "--setups", "oracle-observation", "--out", "{tmp}/e", "--ray-address",
+            "127.0.0.1:{closed_port}",
+        ],
     },
     "bench-encoders": {
         "unknown name": ["--dataset", "{data}", "--encoders", "no-such-model", "--out", "{tmp}/o"],
