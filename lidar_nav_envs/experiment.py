@@ -9,7 +9,7 @@ later form a new stack. Tasks run in this process, in parallel worker processes 
 or as Ray tasks when a Ray address is given (:func:`lidar_nav_envs.cluster.run_tasks`; the same
 task function either way).
 
-Where the runs train: in a storage (``storage``, a :class:`~lidar_nav_envs.cluster.Storage`:
+Where the runs train: in a storage (``storage``, a :class:`~lidar_nav_envs.storage.Storage`:
 a folder every node sees, or an object store URL), at the same places under it as in ``<out>``;
 by default the storage is ``<out>`` itself. Each task sends every seed's small files
 (:data:`SEED_FILES`, and a stack's ``engine.json``) back to the driver, which writes them into
@@ -41,10 +41,11 @@ import numpy as np
 
 from lidar_nav_envs import plotting
 from lidar_nav_envs._validation import renamed
-from lidar_nav_envs.cluster import DEFAULT_RETRIES, Storage, TaskOutput, folder_files, run_tasks
+from lidar_nav_envs.cluster import DEFAULT_RETRIES, TaskOutput, folder_files, run_tasks
 from lidar_nav_envs.io import read_csv_rows, write_csv_rows, write_json, write_text
 from lidar_nav_envs.progress import progress_bar
 from lidar_nav_envs.rl import AgentConfig
+from lidar_nav_envs.storage import Storage
 
 SOLVED_SUCCESS = 0.9
 """An epoch counts as solved when the evaluation success rate reaches this."""

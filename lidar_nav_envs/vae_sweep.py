@@ -34,12 +34,12 @@ from typing import Any
 
 from lidar_nav_envs.cluster import (
     DEFAULT_RETRIES,
-    Storage,
     TaskOutput,
     folder_files,
     run_tasks,
 )
 from lidar_nav_envs.io import write_json, write_text
+from lidar_nav_envs.storage import Storage
 from lidar_nav_envs.vae_training import TrainingConfig
 
 POINT_FILE = "point.json"
@@ -63,7 +63,7 @@ class SweepPoint:
         training: the training run (its budget included).
         dataset: a dataset folder (``lidar-nav collect``) readable on every node.
         storage: where the run, the exported weights and the benchmark stay (a
-            :class:`~lidar_nav_envs.cluster.Storage` URI).
+            :class:`~lidar_nav_envs.storage.Storage` URI).
         bench_max_scans: at most this many scans per split in the benchmark (``None``: all).
         threads: torch threads of the task (``None``: torch's choice).
     """

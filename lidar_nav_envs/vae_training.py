@@ -429,7 +429,7 @@ def train_vae(
             ``update(n)``, ``set_postfix(**values)`` and ``close()`` (e.g.
             :func:`lidar_nav_envs.progress.bar_factory`).
         on_checkpoint: called after every checkpoint, when the run folder is a consistent
-            state to resume from (e.g. to upload it: :meth:`lidar_nav_envs.cluster.Workspace.save`).
+            state to resume from (e.g. to upload it: :meth:`lidar_nav_envs.storage.Workspace.save`).
     """
     import torch
 

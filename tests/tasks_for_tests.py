@@ -10,8 +10,9 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from lidar_nav_envs import experiment
-from lidar_nav_envs.cluster import Storage, TaskOutput
+from lidar_nav_envs.cluster import TaskOutput
 from lidar_nav_envs.run_folder import CONFIG_FILE
+from lidar_nav_envs.storage import Storage
 from lidar_nav_envs.vae_sweep import SweepPoint, sweep_point
 
 WAIT_LIMIT_S = 120.0

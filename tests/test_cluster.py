@@ -28,7 +28,6 @@ from lidar_nav_envs import experiment
 from lidar_nav_envs.cluster import (
     RAY_INSTALL_HINT,
     ClusterError,
-    Storage,
     TaskFailure,
     TaskOutput,
     folder_files,
@@ -38,6 +37,7 @@ from lidar_nav_envs.cluster import (
 from lidar_nav_envs.datasets import collect, preset, read_manifest
 from lidar_nav_envs.io import read_csv_rows
 from lidar_nav_envs.rl import AgentConfig
+from lidar_nav_envs.storage import Storage
 from lidar_nav_envs.vae_sweep import plan_sweep, run_sweep
 from lidar_nav_envs.vae_training import TrainingConfig
 
@@ -165,7 +165,7 @@ def test_an_unreachable_ray_address_is_one_clear_error():
 
 def test_importing_the_executor_and_the_sweep_imports_neither_ray_nor_torch():
     code = (
-        "import sys, lidar_nav_envs.cluster, lidar_nav_envs.vae_sweep; "
+        "import sys, lidar_nav_envs.cluster, lidar_nav_envs.storage, lidar_nav_envs.vae_sweep; "
         "print(sorted({'ray', 'torch', 'fsspec'} & set(sys.modules)))"
     )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
