@@ -316,7 +316,9 @@ def test_experiment_stacks_a_setups_seeds_and_stacks_seeds_added_later(tmp_path)
     assert again[1].run_dir == str(tmp_path / "oracle" / "engine-seeds-2")
 
 
-def test_a_seed_trains_the_same_alone_and_in_a_stack(tmp_path):
+def test_a_seed_starts_the_same_alone_and_in_a_stack(tmp_path):
+    """Over a short run a seed trains identically alone and stacked with another (a batched
+    matmul over another number of seeds may round differently, so long runs drift apart)."""
     config = AgentConfig(observation="oracle", encoder=None, **TINY)
     alone = train_agent(replace(config, seed=1), tmp_path / "alone", progress=False)
     stacked = rl.train_agents(config, [0, 1], tmp_path / "stack", progress=False)
