@@ -64,7 +64,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     ),
     "train-vae": (
         "Train an occupancy-image VAE or a range VAE on a collected dataset (seeded and "
-        "resumable; bf16 on the CPU by default). Export the run with 'lidar-nav export-vae'.",
+        "resumable; bf16 where the CPU computes it natively, else fp32). Export the run with "
+        "'lidar-nav export-vae'.",
         "lidar-nav train-vae --model range --data data/simple --run-dir runs/range-vae --latent 16",
     ),
     "export-vae": (
