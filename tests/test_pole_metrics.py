@@ -137,7 +137,7 @@ def test_sidecars_with_and_without_pole_figures_load(tmp_path):
 
     from lidar_nav_envs import pretrained
 
-    name = "range-vae-cluttered-k32"
+    name = "range-vae-real-k16"  # real recordings have no target pole: never pole figures
     assert "pole_metrics" not in pretrained.metadata(name)  # an older sidecar: still loads
     shutil.copy(pretrained._folder() / f"{name}.json", tmp_path / f"{name}.json")
     pretrained.record_metrics(name, "pole_metrics", {"information": {"mlp": {"gain": 0.3}}},
