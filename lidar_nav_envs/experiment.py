@@ -339,6 +339,43 @@ def summarize_setup(
     }
 
 
+SuccessCurves = dict[int, dict[int, float]]
+"""``{seed: {env steps: success rate}}`` of one setup."""
+
+
+def success_by_seed(rows: Sequence[dict[str, Any]], setup: str) -> SuccessCurves:
+    """One setup's success curves from ``curves.csv``-like rows (numbers, not strings)."""
+    curves: SuccessCurves = {}
+    for r in rows:
+        if r["setup"] == setup:
+            curves.setdefault(int(r["seed"]), {})[int(r["steps"])] = float(r["success_rate"])
+    return curves
+
+
+def late_success_test(a: SuccessCurves, b: SuccessCurves, steps: Sequence[int]) -> dict[str, Any]:
+    """Per seed of ``a`` and of ``b`` the mean success at the env-step counts ``steps`` (seeds
+    without all of them left out), and Welch's t-test of ``a``'s against ``b``'s across seeds
+    (NaN with fewer than two seeds)."""
+    from lidar_nav_envs.encoder_eval.stats import welch_t_test
+
+    def late(curves: SuccessCurves) -> list[float]:
+        return [
+            float(np.mean([curve[n] for n in steps]))
+            for curve in curves.values()
+            if all(n in curve for n in steps)
+        ]
+
+    first, second = late(a), late(b)
+    test = welch_t_test(first, second)
+    return {
+        "steps": list(steps),
+        "a_late_success": first,
+        "b_late_success": second,
+        "difference": test.mean_a - test.mean_b,
+        "welch_p": test.p,
+    }
+
+
 def against_control(
     rows: list[dict[str, Any]], setup: str, control: str = LEARNED_CONTROL
 ) -> dict[str, Any]:
@@ -346,36 +383,18 @@ def against_control(
 
     Per seed of either setup: the mean success over the env-step counts of the setup's last
     :data:`LATE_EPOCHS` epochs (the control's evaluations at those counts, so a shorter budget
-    is compared with the control at that budget); then Welch's t-test across seeds (NaN with
-    fewer than two seeds or without scipy's answer).
+    is compared with the control at that budget); then Welch's t-test across seeds
+    (:func:`late_success_test`).
     """
-    from lidar_nav_envs.encoder_eval.stats import welch_t_test
-
-    def by_seed(name: str) -> dict[int, dict[int, float]]:
-        table: dict[int, dict[int, float]] = {}
-        for r in rows:
-            if r["setup"] == name:
-                table.setdefault(r["seed"], {})[r["steps"]] = r["success_rate"]
-        return table
-
-    mine, theirs = by_seed(setup), by_seed(control)
+    mine = success_by_seed(rows, setup)
     steps = sorted({n for curve in mine.values() for n in curve})[-LATE_EPOCHS:]
-
-    def late(table: dict[int, dict[int, float]]) -> list[float]:
-        return [
-            float(np.mean([curve[n] for n in steps]))
-            for curve in table.values()
-            if all(n in curve for n in steps)
-        ]
-
-    a, b = late(mine), late(theirs)
-    test = welch_t_test(a, b)
+    test = late_success_test(mine, success_by_seed(rows, control), steps)
     return {
         "steps": steps,
-        "setup_late_success": a,
-        "control_late_success": b,
-        "difference": test.mean_a - test.mean_b,
-        "welch_p": test.p,
+        "setup_late_success": test["a_late_success"],
+        "control_late_success": test["b_late_success"],
+        "difference": test["difference"],
+        "welch_p": test["welch_p"],
     }
 
 

@@ -22,55 +22,52 @@ from pathlib import Path
 import numpy as np
 
 from lidar_nav_envs import plotting
-from lidar_nav_envs.encoder_eval.stats import welch_t_test
-from lidar_nav_envs.experiment import LATE_EPOCHS, SOLVED_SUCCESS
+from lidar_nav_envs.experiment import (
+    LATE_EPOCHS,
+    SOLVED_SUCCESS,
+    SuccessCurves,
+    late_success_test,
+    success_by_seed,
+)
 
 from _record import command_line, write_results
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def read_curves(folder: Path, setup: str) -> dict[int, dict[int, float]]:
+def read_curves(folder: Path, setup: str) -> SuccessCurves:
     """``{seed: {env steps: success}}`` of one setup in an experiment folder."""
     path = folder / "curves.csv"
     if not path.exists():
         raise SystemExit(f"{path} not found: is {folder} a lidar-nav experiment folder?")
-    curves: dict[int, dict[int, float]] = {}
     with path.open() as handle:
-        for row in csv.DictReader(handle):
-            if row["setup"] == setup:
-                curves.setdefault(int(row["seed"]), {})[int(row["steps"])] = float(
-                    row["success_rate"]
-                )
+        curves = success_by_seed(list(csv.DictReader(handle)), setup)
     if not curves:
         raise SystemExit(f"{path} holds no setup {setup!r}")
     return curves
 
 
-def compare(fast: dict, sb3: dict) -> dict:
+def compare(fast: SuccessCurves, sb3: SuccessCurves) -> dict:
     """The figures of one setup over the env steps that every seed of both engines reached."""
     steps = sorted(set.intersection(*(set(c) for c in [*fast.values(), *sb3.values()])))
-    late = steps[-LATE_EPOCHS:]
+    test = late_success_test(fast, sb3, steps[-LATE_EPOCHS:])
 
-    def figures(curves: dict) -> dict:
-        solved = []
-        for curve in curves.values():
-            first = next((n for n in steps if curve[n] >= SOLVED_SUCCESS), None)
-            solved.append(first)
+    def figures(curves: SuccessCurves, late: list[float]) -> dict:
         return {
             "seeds": sorted(curves),
-            "steps_until_solved": solved,
-            "late_success": [float(np.mean([c[n] for n in late])) for c in curves.values()],
+            "steps_until_solved": [
+                next((n for n in steps if curve[n] >= SOLVED_SUCCESS), None)
+                for curve in curves.values()
+            ],
+            "late_success": late,
         }
 
-    a, b = figures(fast), figures(sb3)
-    test = welch_t_test(a["late_success"], b["late_success"])
     return {
         "steps": steps,
-        "fast": a,
-        "sb3": b,
-        "difference": test.mean_a - test.mean_b,
-        "welch_p": test.p,
+        "fast": figures(fast, test["a_late_success"]),
+        "sb3": figures(sb3, test["b_late_success"]),
+        "difference": test["difference"],
+        "welch_p": test["welch_p"],
     }
 
 
