@@ -65,10 +65,10 @@ class StackedTD3:
         self.actor_target = self.actor.copy()
         self.critic_target = self.critic.copy()
         self.actor_optimizer = torch.optim.Adam(
-            self.actor.parameters, lr=config.learning_rate, foreach=True
+            self.actor.parameters, lr=config.learning_rate, fused=True
         )
         self.critic_optimizer = torch.optim.Adam(
-            self.critic.parameters, lr=config.learning_rate, foreach=True
+            self.critic.parameters, lr=config.learning_rate, fused=True
         )
         self.updates = 0
 
@@ -117,8 +117,8 @@ class StackedTD3:
     def _polyak(self) -> None:
         tau = self.config.tau
         for online, target in ((self.critic, self.critic_target), (self.actor, self.actor_target)):
-            torch._foreach_mul_(target.parameters, 1 - tau)
-            torch._foreach_add_(target.parameters, online.parameters, alpha=tau)
+            # target <- (1 - tau) * target + tau * online, one kernel per parameter list
+            torch._foreach_lerp_(target.parameters, online.parameters, tau)
 
     # -- checkpoints ------------------------------------------------------------------------
 
@@ -148,7 +148,10 @@ class StackedTD3:
             for i, p in enumerate(optimizer.param_groups[0]["params"]):
                 if f"{name}.{i}.step" in tensors:
                     optimizer.state[p] = {
-                        "step": tensors[f"{name}.{i}.step"].reshape(()).clone(),
+                        # fused Adam keeps its step count as a float32 tensor beside the weights
+                        "step": tensors[f"{name}.{i}.step"]
+                        .reshape(())
+                        .to(device=p.device, dtype=torch.float32),
                         "exp_avg": tensors[f"{name}.{i}.exp_avg"].clone().to(p.device),
                         "exp_avg_sq": tensors[f"{name}.{i}.exp_avg_sq"].clone().to(p.device),
                     }
