@@ -629,7 +629,9 @@ def _experiment(args: argparse.Namespace) -> int:
         workers=args.workers,
         ray_address=args.ray_address,
         storage=args.storage,
-        device=_usable_device(args.device),
+        # On Ray the tasks' nodes, not this one, must have the GPU.
+        device=args.device if args.ray_address else _usable_device(args.device),
+        gpus_per_task=args.gpus_per_task,
         on_result=_print_task_result,
     )
     print((Path(args.out) / "summary.md").read_text())
@@ -1093,6 +1095,13 @@ def _add_experiment(commands) -> None:
     )
     _add_ray_address(
         experiment, "run each task (a setup's stack of seeds, or one seed) on this Ray cluster"
+    )
+    experiment.add_argument(
+        "--gpus-per-task",
+        type=NON_NEGATIVE_NUMBER,
+        metavar="GPUS",
+        help="with --ray-address: GPUs each task asks Ray for (fractions share a GPU; "
+        "default: 1 with --device cuda, else 0, and Ray hides GPUs from tasks that ask for none)",
     )
     experiment.add_argument(
         "--storage",

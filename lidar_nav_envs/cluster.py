@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol, TypeVar
 
-from lidar_nav_envs._validation import check_integer
+from lidar_nav_envs._validation import check_integer, check_number
 from lidar_nav_envs.io import atomic_write
 from lidar_nav_envs.storage import relative_path
 
@@ -130,6 +130,7 @@ def run_tasks(
     ray_address: str | None = None,
     retries: int = DEFAULT_RETRIES,
     out: str | os.PathLike | None = None,
+    gpus_per_task: float = 0.0,
 ) -> Generator[TaskOutput, None, None]:
     """Run ``function`` on every task; yield the outputs in the order the tasks finish.
 
@@ -146,6 +147,9 @@ def run_tasks(
             worker died is restarted; a task that raises is not retried.
         out: the driver's folder: each output's ``files`` are written into it (atomically)
             before the output is yielded.
+        gpus_per_task: GPUs each Ray task asks for (fractions share one GPU); Ray hides the
+            GPUs from a task that asks for none. Ignored on this machine, where every task
+            sees the machine's GPUs.
 
     Raises:
         at the call: ValueError for bad arguments, ImportError for ``ray_address`` without Ray
@@ -155,13 +159,14 @@ def run_tasks(
     """
     check_integer("run_tasks", "workers", workers, low=1)
     check_integer("run_tasks", "retries", retries, low=0)
+    check_number("run_tasks", "gpus_per_task", gpus_per_task, low=0)
     keys = [task.key for task in tasks]
     repeated = sorted({key for key in keys if keys.count(key) > 1})
     if repeated:
         raise ValueError(f"run_tasks: task keys must be unique, repeated: {repeated}")
     if ray_address:
         _check_cluster(ray_address)  # before the caller starts anything (a progress bar)
-        outputs = _ray_outputs(function, tasks, ray_address, retries)
+        outputs = _ray_outputs(function, tasks, ray_address, retries, gpus_per_task)
     elif workers > 1 and len(tasks) > 1:
         outputs = _pool_outputs(function, tasks, min(workers, len(tasks)), retries)
     else:
@@ -306,12 +311,17 @@ def _check_reachable(address: str) -> None:
 
 
 def _ray_outputs(
-    function: Callable[[T], TaskOutput], tasks: Sequence[T], address: str, retries: int
+    function: Callable[[T], TaskOutput],
+    tasks: Sequence[T],
+    address: str,
+    retries: int,
+    gpus_per_task: float,
 ) -> Iterator[TaskOutput]:
-    """Outputs of Ray tasks (one CPU each) as they finish; dead workers' tasks are retried."""
+    """Outputs of Ray tasks (one CPU, ``gpus_per_task`` GPUs each) as they finish; dead
+    workers' tasks are retried."""
     with ray_connection(address) as ray:
         remote = ray.remote(function).options(
-            num_cpus=1, max_retries=retries, retry_exceptions=False
+            num_cpus=1, num_gpus=gpus_per_task, max_retries=retries, retry_exceptions=False
         )
         pending = {remote.remote(task): task.key for task in tasks}
         failure: BaseException | None = None

@@ -557,6 +557,7 @@ def run_experiment(
     retries: int = DEFAULT_RETRIES,
     progress: bool = True,
     device: str = "auto",
+    gpus_per_task: float | None = None,
     on_result: Callable[[dict[str, Any]], None] | None = None,
 ) -> dict[str, Any]:
     """Plan, run (skipping finished tasks, resuming the others) and report the experiment.
@@ -565,6 +566,9 @@ def run_experiment(
     (:func:`lidar_nav_envs.cluster.run_tasks`, ``retries`` for dead workers); ``storage``:
     where the runs train (default: ``out``; see the module docstring);
     ``device``: the networks' torch device in every task (``"auto"``: a GPU where one is seen);
+    ``gpus_per_task``: GPUs each Ray task asks for (default: 1 where ``device`` names a CUDA
+    GPU, else 0; Ray hides the GPUs from tasks that ask for none, so ``"auto"`` trains on
+    their CPUs unless this is set);
     ``on_result(summary)``: called with each task's summary (setup, seeds, final success
     rates) as the task ends, in the order they end.
     """
@@ -573,8 +577,16 @@ def run_experiment(
     base = base or AgentConfig()
     tasks = plan(setups, seeds, base, out, device=device, storage=storage)
     todo = [task for task in tasks if not finished(task)]
+    if gpus_per_task is None:
+        gpus_per_task = 1.0 if device.startswith("cuda") else 0.0
     outputs = run_tasks(  # checks a Ray address at once, before anything is written
-        _run_task, todo, workers=workers, ray_address=ray_address, retries=retries, out=out
+        _run_task,
+        todo,
+        workers=workers,
+        ray_address=ray_address,
+        retries=retries,
+        out=out,
+        gpus_per_task=gpus_per_task,
     )
     write_json(
         out / "experiment.json",

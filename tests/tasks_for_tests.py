@@ -51,6 +51,11 @@ def step(task: Step) -> TaskOutput:
     )
 
 
+def visible_gpus(task: Step) -> TaskOutput:
+    """The GPUs that Ray gave the task (its ``CUDA_VISIBLE_DEVICES``)."""
+    return TaskOutput(key=task.key, summary={"gpus": os.environ.get("CUDA_VISIBLE_DEVICES")})
+
+
 KILL_MARKER = "killed-after-first-checkpoint.csv"
 """In a point's storage folder: the log as it stood when the first attempt killed itself."""
 

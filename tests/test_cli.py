@@ -97,6 +97,7 @@ CASES = {
         "unknown name": ["--setups", "no-such-setup"],
         "missing path": ["--out", "{file}/experiment", "--setups", "oracle-observation"],
         "bad value": ["--setup-steps", "image-vae=lots"],
+        "negative gpus": ["--gpus-per-task", "-1", "--setups", "oracle-observation"],
         "unreachable cluster": [
             "--setups", "oracle-observation", "--out", "{tmp}/e", "--ray-address",
             "127.0.0.1:{closed_port}",

@@ -22,6 +22,7 @@ from tasks_for_tests import (
     experiment_task_killed_once,
     step,
     sweep_point_killed_once,
+    visible_gpus,
 )
 
 from lidar_nav_envs import experiment
@@ -306,11 +307,24 @@ def ray_cluster():
 
     ray.cloudpickle.register_pickle_by_value(tasks_for_tests)  # test tasks travel with the call
     cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 1})
-    cluster.add_node(num_cpus=1)
+    cluster.add_node(num_cpus=1, num_gpus=1)  # a GPU only declared: Ray schedules by count
     try:
         yield cluster
     finally:
         cluster.shutdown()
+
+
+@pytest.mark.slow
+def test_ray_tasks_see_a_gpu_only_when_they_ask_for_one(ray_cluster):
+    def gpus(**options):
+        (output,) = run_tasks(visible_gpus, [Step("a")], ray_address=ray_cluster.address, **options)
+        return output.summary["gpus"]
+
+    assert gpus(gpus_per_task=1) == "0"
+    # A task that asks for none sees none: Ray empties the variable on a node with GPUs.
+    assert gpus() in (None, "")
+    with pytest.raises(ValueError, match="gpus_per_task"):
+        gpus(gpus_per_task=-1)
 
 
 @pytest.mark.slow
