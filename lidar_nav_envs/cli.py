@@ -614,6 +614,11 @@ def _experiment(args: argparse.Namespace) -> int:
                 f"({', '.join(setups)}); add it to --setups"
             )
         setups[setup]["total_steps"] = steps
+    if args.gpus_per_task is not None and not args.ray_address:
+        raise CliError(
+            "--gpus-per-task is what each Ray task asks for: give it with --ray-address "
+            "(on this machine every task sees its GPUs; choose one with --device)"
+        )
     base = _agent_config(args)
     seeds = list(range(args.seeds))
     print(

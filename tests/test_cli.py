@@ -98,6 +98,9 @@ CASES = {
         "missing path": ["--out", "{file}/experiment", "--setups", "oracle-observation"],
         "bad value": ["--setup-steps", "image-vae=lots"],
         "negative gpus": ["--gpus-per-task", "-1", "--setups", "oracle-observation"],
+        "gpus without a cluster": [
+            "--gpus-per-task", "1", "--setups", "oracle-observation", "--out", "{tmp}/e"
+        ],
         "unreachable cluster": [
             "--setups", "oracle-observation", "--out", "{tmp}/e", "--ray-address",
             "127.0.0.1:{closed_port}",
