@@ -69,22 +69,11 @@ def time_eager(td3, data, calls: int) -> float:
 
 
 def critic_step(td3, compile: bool):
-    """The critic half of the engine's update (its loss, backward, Adam step), the loss
-    eager or under torch.compile."""
+    """The critic half of the engine's update (``StackedTD3.critic_loss``, backward, Adam
+    step), the loss eager or under torch.compile."""
     import torch
 
-    c = td3.config
-
-    def loss(obs, actions, rewards, next_obs, dones, noise):
-        with torch.no_grad():
-            smoothed = noise.clamp(-c.target_noise_clip, c.target_noise_clip)
-            next_actions = (torch.tanh(td3.actor_target.forward(next_obs)) + smoothed).clamp(-1, 1)
-            next_q = td3._twin_q(td3.critic_target, next_obs, next_actions).amin(dim=0)
-            target = rewards + (1 - dones) * c.gamma * next_q
-        q = td3._twin_q(td3.critic, obs, actions)
-        return (q - target).square().mean(dim=(2, 3)).sum()
-
-    loss = torch.compile(loss) if compile else loss
+    loss = torch.compile(td3.critic_loss) if compile else td3.critic_loss
 
     def step(data, u):
         td3.critic_optimizer.zero_grad(set_to_none=True)

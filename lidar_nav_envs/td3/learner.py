@@ -82,23 +82,42 @@ class StackedTD3:
         x = torch.cat([observations, actions], dim=-1).repeat(2, 1, 1)
         return critic.forward(x).view(2, self.seeds, -1, 1)
 
+    def critic_loss(
+        self,
+        observations: torch.Tensor,
+        actions: torch.Tensor,
+        rewards: torch.Tensor,
+        next_observations: torch.Tensor,
+        dones: torch.Tensor,
+        noise: torch.Tensor,
+    ) -> torch.Tensor:
+        """The twin critics' loss on one minibatch per seed (``(seeds, batch, ...)`` tensors as
+        in :class:`Batches`), summed over seeds: per seed, SB3's sum over both critics of the
+        batch-mean squared error to the smoothed, clipped double-Q target."""
+        c = self.config
+        with torch.no_grad():
+            smoothing = noise.clamp(-c.target_noise_clip, c.target_noise_clip)
+            next_actions = torch.tanh(self.actor_target.forward(next_observations)) + smoothing
+            next_actions = next_actions.clamp(-1, 1)
+            next_q = self._twin_q(self.critic_target, next_observations, next_actions).amin(dim=0)
+            target = rewards + (1 - dones) * c.gamma * next_q
+        q = self._twin_q(self.critic, observations, actions)
+        return (q - target).square().mean(dim=(2, 3)).sum()
+
     def train(self, batches: Batches) -> None:
         """One gradient update per leading index of ``batches`` (for every seed)."""
         c = self.config
         for u in range(batches.observations.shape[0]):
             self.updates += 1
-            obs, actions = batches.observations[u], batches.actions[u]
-            with torch.no_grad():
-                noise = batches.noise[u].clamp(-c.target_noise_clip, c.target_noise_clip)
-                next_obs = batches.next_observations[u]
-                next_actions = (torch.tanh(self.actor_target.forward(next_obs)) + noise).clamp(
-                    -1, 1
-                )
-                next_q = self._twin_q(self.critic_target, next_obs, next_actions).amin(dim=0)
-                target = batches.rewards[u] + (1 - batches.dones[u]) * c.gamma * next_q
-            q = self._twin_q(self.critic, obs, actions)
-            # Per seed, SB3's sum over critics of the batch-mean squared error.
-            critic_loss = (q - target).square().mean(dim=(2, 3)).sum()
+            obs = batches.observations[u]
+            critic_loss = self.critic_loss(
+                obs,
+                batches.actions[u],
+                batches.rewards[u],
+                batches.next_observations[u],
+                batches.dones[u],
+                batches.noise[u],
+            )
             self.critic_optimizer.zero_grad(set_to_none=True)
             critic_loss.backward()
             self.critic_optimizer.step()
