@@ -508,6 +508,7 @@ def _train_vae(args: argparse.Namespace) -> int:
         **_vae_budget(args),
         init_from=args.init_from,
         small_object_weight=args.small_object_weight,
+        base_rate_bias=args.base_rate_bias,
         snapshot_every_images=args.snapshot_every,
     )
     result = train_vae(
@@ -1022,6 +1023,12 @@ def _add_train_vae(commands) -> None:
         type=float,
         default=1.0,
         help="weight of small obstacles' beams/pixels in the likelihood (1: the paper's ELBO)",
+    )
+    train_vae.add_argument(
+        "--base-rate-bias",
+        action="store_true",
+        help="image VAE: start the output bias at the training images' mean occupancy "
+        "(default: torch's initialisation, p = 0.5 per pixel)",
     )
     train_vae.add_argument(
         "--snapshot-every",

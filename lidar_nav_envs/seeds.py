@@ -21,6 +21,10 @@ SPLIT_ROOMS = 0xD5
 VALIDATION_SUBSET = 7
 """``[seed, VALIDATION_SUBSET]``: the validation scans a VAE training run scores each epoch."""
 
+BASE_RATE_SAMPLE = 0xBA5E
+"""``[seed, BASE_RATE_SAMPLE]``: the training scans whose images give a VAE run's output base
+rate (``TrainingConfig.base_rate_bias``)."""
+
 BENCHMARK_SAMPLES = 0xBE7C
 """``[seed, BENCHMARK_SAMPLES]``: the generative model's samples in the reconstruction metrics."""
 
@@ -62,6 +66,7 @@ def stream(seed: int, name: int, *parts: int) -> np.random.Generator:
 
 
 __all__ = [
+    "BASE_RATE_SAMPLE",
     "BENCHMARK_FIGURES",
     "BENCHMARK_POLE_CONTROLS",
     "BENCHMARK_POLE_PROBES",

@@ -29,7 +29,7 @@ import math
 import os
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import MISSING, asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any, Literal
 
@@ -63,6 +63,9 @@ LOG_COLUMNS = (
 
 BUDGET_FIELDS = ("epochs", "max_images", "snapshot_every_images")
 """Fields a resumed run may change: it then trains on to the new budget."""
+
+BASE_RATE_SCANS = 1000
+"""Training scans whose images give the output base rate of ``TrainingConfig.base_rate_bias``."""
 
 SNAPSHOT_FOLDER = "snapshots"
 """Sub-folder of a run holding the weights kept every ``snapshot_every_images`` images."""
@@ -98,6 +101,11 @@ class TrainingConfig:
             few beams or pixels of a pole count against the hundreds of a wall (a deviation
             from the paper, named in the bundled model). Validation losses are always the
             paper's unweighted ELBO, so runs stay comparable.
+        base_rate_bias: start the image decoder's output bias at the logit of the training
+            images' mean occupancy (:meth:`~lidar_nav_envs.models.ImageVAE.set_output_base_rate`)
+            instead of torch's default near 0 (p = 0.5 for every pixel of an image that is
+            about 99 % free); the architecture and the loss are the paper's. Image VAE only,
+            for a fresh initialisation (not with ``init_from``).
         snapshot_every_images: also keep the weights every this many training images, as
             ``snapshots/images-<n>.safetensors`` in the run folder (``None``: no snapshots), so
             that metrics can be traced over training (``lidar-nav bench-encoders`` takes a
@@ -118,6 +126,7 @@ class TrainingConfig:
     checkpoint_every: int = 200
     init_from: str | None = None
     small_object_weight: float = 1.0
+    base_rate_bias: bool = False
     snapshot_every_images: int | None = None
 
     def __post_init__(self) -> None:
@@ -153,6 +162,18 @@ class TrainingConfig:
                 f"{self.init_from!r}"
             )
         check_number(name, "small_object_weight", self.small_object_weight, low=0.0, high=1e6)
+        if not isinstance(self.base_rate_bias, bool):
+            raise ValueError(f"{name}.base_rate_bias must be a bool, got {self.base_rate_bias!r}")
+        if self.base_rate_bias and self.model != "image":
+            raise ValueError(
+                f"{name}.base_rate_bias initialises the image VAE's Bernoulli output; the "
+                f"{self.model!r} model has none"
+            )
+        if self.base_rate_bias and self.init_from is not None:
+            raise ValueError(
+                f"{name}.base_rate_bias initialises a fresh decoder; init_from={self.init_from!r} "
+                "brings trained weights (drop one of the two)"
+            )
         if self.snapshot_every_images is not None:
             check_integer(
                 name, "snapshot_every_images", self.snapshot_every_images, low=1, high=10**12
@@ -176,9 +197,11 @@ class RunError(RunFolderError):
 
 
 def _upgraded_training(training: dict[str, Any]) -> dict[str, Any]:
-    """A recorded :class:`TrainingConfig` with old names read as the current ones (silently)."""
+    """A recorded :class:`TrainingConfig` with old names read as the current ones (silently),
+    and the defaults of fields added since it was recorded (the run trained with them)."""
     model = training.get("model")
-    return {**training, "model": DEPRECATED_MODEL_KINDS.get(model, model)}
+    defaults = {f.name: f.default for f in fields(TrainingConfig) if f.default is not MISSING}
+    return {**defaults, **training, "model": DEPRECATED_MODEL_KINDS.get(model, model)}
 
 
 def _run_identity(record: dict[str, Any]) -> dict[str, Any]:
@@ -247,6 +270,14 @@ class _Inputs:
         if self.channels_last:
             batch = batch.contiguous(memory_format=torch.channels_last)
         return batch
+
+    def base_rate(self, ranges: np.ndarray) -> float:
+        """Mean occupancy of the images of ``ranges`` (image inputs): the fraction of occupied
+        pixels, clipped to [1e-6, 1 - 1e-6]."""
+        chunks = range(0, len(ranges), 100)  # ~4 MB of float32 per image: a chunk at a time
+        occupied = sum(self(ranges[start : start + 100]).sum().item() for start in chunks)
+        size = self.image_config.size
+        return float(np.clip(occupied / (len(ranges) * size * size), 1e-6, 1.0 - 1e-6))
 
     def __call__(self, ranges: np.ndarray):
         import torch
@@ -535,6 +566,9 @@ class _TrainingSession:
             optimizer.load_state_dict(state["optimizer"])
             position = _Position.from_checkpoint(state)
             rows = [r for r in rows if int(r["epoch"]) < position.epoch]
+        elif config.base_rate_bias:
+            sample = seeds.stream(config.seed, seeds.BASE_RATE_SAMPLE).permutation(len(train))
+            model.set_output_base_rate(inputs.base_rate(train.ranges[sample[:BASE_RATE_SCANS]]))
         return cls(
             config=config,
             run_dir=run_dir,
@@ -769,6 +803,7 @@ def export_pretrained(
             "seed": training["seed"],
             "init_from": training.get("init_from"),
             "small_object_weight": training.get("small_object_weight", 1.0),
+            "base_rate_bias": training.get("base_rate_bias", False),
             "machine": f"{platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}",
         },
         "losses": {

@@ -285,3 +285,48 @@ def test_run_recorded_with_the_old_model_name_loads_and_resumes(dataset, tmp_pat
     model, _, _ = trained_model(tmp_path / "run")
     assert model.architecture == "range-vae"
     assert train_vae(RANGE, dataset, tmp_path / "run", resume=True).epochs_done == 2
+
+
+def test_base_rate_bias_starts_every_pixel_near_the_images_occupancy(dataset, tmp_path):
+    from lidar_nav_envs.datasets import load_split
+    from lidar_nav_envs.models import ImageVAE
+    from lidar_nav_envs.vae_training import _Inputs
+
+    train = load_split(dataset, "train")
+    inputs = _Inputs(TrainingConfig(model="image"), train)
+    rate = inputs.base_rate(train.ranges[:8])
+    assert rate == pytest.approx(float(inputs(train.ranges[:8]).mean()), rel=1e-6)
+    assert 1e-4 < rate < 0.05  # a room image is mostly free space
+    torch.manual_seed(0)
+    model = ImageVAE(latent_dim=4)
+    with torch.no_grad():
+        before = model.reconstruction_probabilities(torch.zeros(2, 4)).mean().item()
+        model.set_output_base_rate(rate)
+        after = model.reconstruction_probabilities(torch.randn(2, 4)).mean().item()
+    assert before == pytest.approx(0.5, abs=0.05)  # torch's initialisation
+    assert after == pytest.approx(rate, rel=0.5)
+    with pytest.raises(ValueError, match=r"in \(0, 1\)"):
+        model.set_output_base_rate(0.0)
+
+
+def test_base_rate_bias_is_refused_where_it_has_no_meaning():
+    with pytest.raises(ValueError, match="'range' model has none"):
+        TrainingConfig(model="range", base_rate_bias=True)
+    with pytest.raises(ValueError, match="fresh decoder"):
+        TrainingConfig(model="image", base_rate_bias=True, init_from="image-vae-simple-k16")
+    with pytest.raises(ValueError, match="must be a bool"):
+        TrainingConfig(model="image", base_rate_bias="yes")
+
+
+def test_run_recorded_before_a_field_existed_resumes_with_its_default(dataset, tmp_path):
+    import json
+    from dataclasses import replace
+
+    train_vae(TrainingConfig(**{**RANGE.__dict__, "epochs": 1}), dataset, tmp_path / "run")
+    path = tmp_path / "run" / "config.json"
+    record = json.loads(path.read_text())
+    del record["training"]["base_rate_bias"]  # as runs recorded it before the field existed
+    path.write_text(json.dumps(record))
+    assert train_vae(RANGE, dataset, tmp_path / "run", resume=True).epochs_done == 2
+    with pytest.raises(RunError):  # a field that differs from its default still must match
+        train_vae(replace(RANGE, beta=0.5), dataset, tmp_path / "run", resume=True)

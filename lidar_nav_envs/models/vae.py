@@ -439,6 +439,17 @@ class ImageVAE(VAE):
             nn.Conv2d(32, 1, 3, stride=1, padding=1),
         )
 
+    def set_output_base_rate(self, probability: float) -> None:
+        """Set the last layer's bias to ``logit(probability)``: before training, every pixel's
+        occupancy probability is then about ``probability`` (e.g. the training images' mean
+        occupancy, ~0.005) instead of about 0.5, so the first steps do not spend themselves on
+        emptying the image. Weights are left as they are."""
+        if not 0.0 < probability < 1.0:
+            raise ValueError(f"probability must be in (0, 1), got {probability!r}")
+        output = self.decoder[-1]
+        with torch.no_grad():
+            output.bias.fill_(math.log(probability / (1.0 - probability)))
+
     def prepare(self, x: Tensor) -> Tensor:
         """``x``: ``(N, 1, size, size)`` images, 1 = occupied (bool or float), any memory format.
 
