@@ -692,6 +692,7 @@ def _record_pole_metrics(results: dict, folder: str, command: str) -> None:
         figures = {
             "reconstruction": entry["pole_reconstruction"],
             "information": entry["pole_information"],
+            "latent_activity": entry.get("latent_activity"),
             "dataset": results["dataset"],
             "command": command,
         }

@@ -421,7 +421,7 @@ def test_cli_benchmarks_models_and_user_encoders_end_to_end(tiny, tmp_path, caps
     assert code == 0
     assert matplotlib.get_backend() == backend  # the figures switch no backend
     printed = capsys.readouterr().out
-    assert "| encoder | input | k | FP (mean ± std) |" in printed
+    assert "| encoder | input | k | active dims | FP (mean ± std) |" in printed
     assert "Welch" in printed
     for name in ("results.md", "results.csv", "results.json", "reconstructions.png", "errors.png"):
         assert (out / name).stat().st_size > 0, name
@@ -440,6 +440,9 @@ def test_cli_benchmarks_models_and_user_encoders_end_to_end(tiny, tmp_path, caps
     assert perfect["mse"]["mean"] == 0.0 and perfect["fn"]["mean"] == 0.0
     assert nearest["fp"] is None and nearest["reconstruction"] is None
     assert nearest["probe_obstacle"]["r2"] > 0.95
+    activity = rvae["latent_activity"]
+    assert activity["latent_dim"] == 4 and len(activity["variances"]) == 4
+    assert activity["active"] == sum(v > activity["threshold"] for v in activity["variances"])
     assert nearest["probe_obstacle"]["lambda_source"] == "validation"
     assert rvae["mse"]["mean"] > 0 and len(results["per_scan"][names[0]]["mse"]) == 8
     # Welch: every pair of the three encoders with reconstructions, for each metric.
@@ -461,6 +464,26 @@ def test_cli_benchmarks_models_and_user_encoders_end_to_end(tiny, tmp_path, caps
     assert [row["encoder"] for row in rows] == names
     assert rows[3]["fp_mean"] == "" and rows[2]["fp_mean"] == "0.0"
     assert float(rows[0]["rl_success"]) == pytest.approx(0.7)
+    assert int(rows[0]["active_dims"]) == rvae["latent_activity"]["active"]
+
+
+def test_latent_activity_counts_the_dimensions_that_vary_across_scans():
+    from lidar_nav_envs.encoder_eval.latents import latent_activity
+
+    rng = np.random.default_rng(0)
+    n = 2000
+    latents = np.stack(
+        [rng.normal(0, 1, n), rng.normal(3, 0.3, n), np.full(n, 0.7), rng.normal(0, 0.05, n)],
+        axis=1,
+    )  # variances 1, 0.09, 0 (collapsed), 0.0025 (below the threshold)
+    activity = latent_activity(latents)
+    assert activity["active"] == 2 and activity["latent_dim"] == 4
+    assert activity["variances"][2] == pytest.approx(0.0, abs=1e-20)
+    assert activity["variances"][0] == pytest.approx(1.0, rel=0.1)
+    assert latent_activity(latents, threshold=0.001)["active"] == 3
+    assert latent_activity(latents[:1])["active"] is None  # no spread from one scan
+    with pytest.raises(ValueError, match=r"\(N, k\)"):
+        latent_activity(latents[:, 0])
 
 
 def test_bench_takes_objects_a_success_mapping_and_max_scans(tiny, tmp_path):

@@ -67,4 +67,40 @@ def encode_dataset(
     return np.concatenate(parts) if parts else np.zeros((0, k), np.float32)
 
 
-__all__ = ["DEFAULT_BATCH_SIZE", "batches", "encode_dataset", "latent_pipeline", "tracked_batches"]
+ACTIVITY_THRESHOLD = 0.01
+"""A latent dimension is *active* when its posterior mean varies across scans with a variance
+above this (Burda et al. 2016's criterion for a VAE with a N(0, 1) prior): below it, the
+dimension says about the same for every scan, i.e. its posterior collapsed onto the prior."""
+
+
+def latent_activity(latents: np.ndarray, threshold: float = ACTIVITY_THRESHOLD) -> dict[str, Any]:
+    """How many of the latent's dimensions are in use, from posterior means ``(N, k)``.
+
+    Returns ``{"active": count, "latent_dim": k, "threshold": threshold, "variances": per
+    dimension}``: the variance across scans (ddof 0) of each dimension's posterior mean; the
+    count and the variances are ``None`` with fewer than two scans.
+    """
+    latents = np.asarray(latents, dtype=np.float64)
+    if latents.ndim != 2:
+        raise ValueError(f"latents must be (N, k) posterior means, got shape {latents.shape}")
+    k = latents.shape[1]
+    if len(latents) < 2:
+        return {"active": None, "latent_dim": k, "threshold": threshold, "variances": [None] * k}
+    variances = latents.var(axis=0)
+    return {
+        "active": int((variances > threshold).sum()),
+        "latent_dim": k,
+        "threshold": threshold,
+        "variances": [float(v) for v in variances],
+    }
+
+
+__all__ = [
+    "ACTIVITY_THRESHOLD",
+    "DEFAULT_BATCH_SIZE",
+    "batches",
+    "encode_dataset",
+    "latent_activity",
+    "latent_pipeline",
+    "tracked_batches",
+]

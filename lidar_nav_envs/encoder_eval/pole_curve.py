@@ -17,6 +17,7 @@ from typing import Any
 
 from lidar_nav_envs.encoder_eval.errors import BenchmarkError
 from lidar_nav_envs.encoder_eval.probes import probe_targets
+from lidar_nav_envs.encoder_eval.report import active_dims
 from lidar_nav_envs.encoder_eval.rl_results import rl_lookup
 from lidar_nav_envs.encoder_eval.run import RunSettings, pole_truth, score_encoder
 from lidar_nav_envs.encoder_eval.splits import load_splits, resolve_dataset
@@ -40,6 +41,7 @@ CURVE_COLUMNS = (
     "mlp_gain",
     "ridge_gain",
     "knn_gain",
+    "active_dims",
 )
 
 
@@ -57,6 +59,7 @@ def _row(run: str, images: int, entry: dict[str, Any]) -> dict[str, Any]:
         "mlp_gain": mlp.get("gain", math.nan),
         "ridge_gain": (info.get("ridge") or {}).get("gain", math.nan),
         "knn_gain": (info.get("knn") or {}).get("gain", math.nan),
+        "active_dims": active_dims(entry),
     }
 
 

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from lidar_nav_envs.encoder_eval.latents import ACTIVITY_THRESHOLD
 from lidar_nav_envs.encoder_eval.probes import FALLBACK_LAMBDA, PROBE_TARGETS, RIDGE_LAMBDAS
 from lidar_nav_envs.encoder_eval.reconstruction import RECONSTRUCTION_METRICS
 from lidar_nav_envs.io import write_json, write_text
@@ -39,6 +40,11 @@ METRIC_DEFINITIONS = {
         "(the paper's 160-620 values), not a per-pixel mean"
     ),
     "std": "sample standard deviation over the test scans (ddof=1)",
+    "latent_activity": (
+        f"active dims: latent dimensions whose posterior mean has a variance above "
+        f"{ACTIVITY_THRESHOLD} across the test scans (Burda et al. 2016; the others collapsed "
+        "onto the prior and say the same for every scan)"
+    ),
     "welch": (
         "Welch's unequal-variance t-test between two encoders' per-scan values: t, "
         "Welch-Satterthwaite df, two-sided p"
@@ -61,6 +67,7 @@ CSV_COLUMNS = (
     "encoder",
     "input_kind",
     "latent_dim",
+    "active_dims",
     "image_size",
     "test_scans",
     "reconstruction",
@@ -72,6 +79,15 @@ CSV_COLUMNS = (
     "rl_relative",
 )
 """Columns of ``results.csv`` (one row per encoder; empty cells where not available)."""
+
+_OLD_CSV_COLUMNS = tuple(c for c in CSV_COLUMNS if c != "active_dims")
+"""The columns of results written before the benchmark counted active latent dimensions."""
+
+
+def counts_active_dims(results: Mapping[str, Any]) -> bool:
+    """Whether ``results`` hold the active-dimension counts (results written before the
+    benchmark counted them are rendered as they were written)."""
+    return any("latent_activity" in entry for entry in results["encoders"])
 
 
 def jsonable(value: Any) -> Any:
@@ -139,14 +155,21 @@ def _heading_lines(results: Mapping[str, Any]) -> list[str]:
 
 def _table_lines(results: Mapping[str, Any]) -> list[str]:
     num_beams = results["dataset"]["num_beams"]
+    counted = counts_active_dims(results)
     probe_headings = "".join(
         f"probe {t.heading} R² | probe {t.heading} RMSE (m) | " for t in PROBE_TARGETS
     )
     lines = [
-        "| encoder | input | k | FP (mean ± std) | FN | MSE (sum over pixels) | "
+        "| encoder | input | k | "
+        + ("active dims | " if counted else "")
+        + "FP (mean ± std) | FN | MSE (sum over pixels) | "
         + probe_headings
         + "RL success | RL (s − blind)/(oracle − blind) |",
-        "|---|---|---:|---:|---:|---:|" + "---:|---:|" * len(PROBE_TARGETS) + "---:|---:|",
+        "|---|---|---:|"
+        + ("---:|" if counted else "")
+        + "---:|---:|---:|"
+        + "---:|---:|" * len(PROBE_TARGETS)
+        + "---:|---:|",
     ]
     for entry in results["encoders"]:
         rl = entry.get("rl") or {}
@@ -156,17 +179,29 @@ def _table_lines(results: Mapping[str, Any]) -> list[str]:
         )
         lines.append(
             f"| {entry['name']} | {_input(entry, num_beams)} | {entry['latent_dim']} | "
-            f"{_mean_std(entry['fp'])} | {_mean_std(entry['fn'])} | {_mean_std(entry['mse'])} | "
+            + (f"{_number(active_dims(entry), 'd')} | " if counted else "")
+            + f"{_mean_std(entry['fp'])} | {_mean_std(entry['fn'])} | {_mean_std(entry['mse'])} | "
             + probes
             + f"{_number(rl.get('success'), '.2f')} | {_number(rl.get('relative'), '.2f')} |"
         )
     return lines
 
 
+def active_dims(entry: Mapping[str, Any]) -> int | None:
+    """An encoder entry's count of active latent dimensions (``None`` in results written before
+    the benchmark counted them, or with fewer than two test scans)."""
+    return (entry.get("latent_activity") or {}).get("active")
+
+
 def _note_lines(results: Mapping[str, Any], definitions: Mapping[str, str]) -> list[str]:
     probe_notes = " ".join(f"{t.caption}: {definitions[t.key]}." for t in PROBE_TARGETS)
     lines = [
         "",
+        *(
+            (f"Active dims: {definitions['latent_activity']}.", "")
+            if counts_active_dims(results)
+            else ()
+        ),
         f"FP, FN, MSE on the test split, decoded from {definitions['latent']}. "
         f"FP: {definitions['fp']}; FN: {definitions['fn']}; both from a sample of the "
         f"generative model ({definitions['sample']}). MSE: {definitions['mse']}, of the "
@@ -302,6 +337,7 @@ def _csv_row(entry: Mapping[str, Any], test_scans: int) -> dict[str, Any]:
         "encoder": entry["name"],
         "input_kind": entry["input_kind"],
         "latent_dim": entry["latent_dim"],
+        "active_dims": active_dims(entry),
         "image_size": entry["image_size"],
         "test_scans": test_scans,
         "reconstruction": entry["reconstruction"],
@@ -321,9 +357,11 @@ def _csv_row(entry: Mapping[str, Any], test_scans: int) -> dict[str, Any]:
 
 
 def results_csv(results: Mapping[str, Any]) -> str:
-    """The ``results.csv`` text: :data:`CSV_COLUMNS`, one row per encoder."""
+    """The ``results.csv`` text: :data:`CSV_COLUMNS`, one row per encoder (without
+    ``active_dims`` for results written before the benchmark counted them)."""
+    columns = CSV_COLUMNS if counts_active_dims(results) else _OLD_CSV_COLUMNS
     buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=CSV_COLUMNS, lineterminator="\n")
+    writer = csv.DictWriter(buffer, fieldnames=columns, lineterminator="\n", extrasaction="ignore")
     writer.writeheader()
     test_scans = results["dataset"]["scans"]["test"]
     for entry in results["encoders"]:

@@ -31,6 +31,7 @@ from lidar_nav_envs.encoder_eval.figures import FIGURE_SCANS, FigureInputs, writ
 from lidar_nav_envs.encoder_eval.latents import (
     DEFAULT_BATCH_SIZE,
     encode_dataset,
+    latent_activity,
     latent_pipeline,
 )
 from lidar_nav_envs.encoder_eval.pole import (
@@ -252,6 +253,7 @@ def score_encoder(
         "name": label,
         "input_kind": encoder.input_kind,
         "latent_dim": int(encoder.latent_dim),
+        "latent_activity": latent_activity(result.latents),
         "num_beams": getattr(encoder, "num_beams", None),
         "image_size": result.image_config.size,
         "image_extent_m": result.image_config.extent,
