@@ -416,7 +416,7 @@ def snapshot_model(run_dir: str | os.PathLike, images_seen: int):
     """The run's model with the weights of its snapshot after ``images_seen`` images (eval)."""
     from safetensors.torch import load_file
 
-    model, _, _ = trained_model(run_dir)
+    model, _ = _untrained_model(run_dir)
     path = snapshot_path(run_dir, images_seen)
     if not path.exists():
         known = [n for n, _ in list_snapshots(run_dir)]
@@ -429,6 +429,11 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
     """A checkpoint's contents, loaded without unpickling code (``weights_only=True``)."""
     import torch
 
+    if not path.is_file():
+        raise RunError(
+            f"{path.parent} has no {path.name}: not a training run folder, or its run has not "
+            "saved a checkpoint yet"
+        )
     try:
         return torch.load(path, map_location="cpu", weights_only=True)
     except Exception as error:  # truncated, corrupted or foreign files
@@ -720,10 +725,13 @@ class _TrainingSession:
         )
 
 
-def trained_model(run_dir: str | os.PathLike):
-    """The model of a run folder, in eval mode, float32, contiguous memory format."""
+def _untrained_model(run_dir: str | os.PathLike):
+    """A run folder's architecture, freshly initialised, and its ``config.json`` record."""
     run_dir = Path(run_dir)
-    record = json.loads((run_dir / "config.json").read_text())
+    record_path = run_dir / "config.json"
+    if not record_path.is_file():
+        raise RunError(f"{run_dir} has no config.json: not a training run folder of train-vae")
+    record = json.loads(record_path.read_text())
     known = {f.name for f in fields(TrainingConfig)}
     config = TrainingConfig(
         **{
@@ -732,8 +740,13 @@ def trained_model(run_dir: str | os.PathLike):
             if k in known
         }
     )
-    model = build_for(config, record["dataset"]["lidar"])
-    state = load_checkpoint(run_dir / "checkpoint.pt")
+    return build_for(config, record["dataset"]["lidar"]), record
+
+
+def trained_model(run_dir: str | os.PathLike):
+    """The model of a run folder, in eval mode, float32, contiguous memory format."""
+    model, record = _untrained_model(run_dir)
+    state = load_checkpoint(Path(run_dir) / "checkpoint.pt")
     model.load_state_dict(state["model"])
     return model.float().eval(), record, state["position"]
 

@@ -111,7 +111,9 @@ def test_a_latent_of_the_room_centre_scores_no_better_than_the_baseline(splits):
     assert abs(info.gain("ridge")) < 0.05 and info.gain("mlp") < 0.05
 
 
-def test_pole_curve_scores_every_snapshot_and_draws_the_figure(folder, tmp_path):
+def test_pole_curve_scores_every_snapshot_and_draws_the_figure(folder, tmp_path, monkeypatch):
+    import json
+
     pytest.importorskip("torch")
     from lidar_nav_envs.encoder_eval.pole_curve import pole_curve
     from lidar_nav_envs.vae_training import TrainingConfig, train_vae
@@ -129,6 +131,26 @@ def test_pole_curve_scores_every_snapshot_and_draws_the_figure(folder, tmp_path)
     assert all(np.isfinite(r["mlp_gain"]) and np.isfinite(r["ridge_gain"]) for r in rows)
     assert (tmp_path / "curve" / "pole_curve.csv").exists()
     assert (tmp_path / "curve" / "pole_curve.png").stat().st_size > 1000
+    assert all(r["active_dims"] in range(5) for r in rows)
+
+    # Resumes: a second call scores only the snapshots the CSV lacks, with the same settings.
+    import lidar_nav_envs.encoder_eval.pole_curve as module
+
+    calls = []
+    score = module.score_encoder
+    monkeypatch.setattr(module, "score_encoder", lambda *a, **k: calls.append(1) or score(*a, **k))
+    out = tmp_path / "curve"
+    lines = (out / "pole_curve.csv").read_text().splitlines()
+    (out / "pole_curve.csv").write_text("\n".join(lines[:-1]) + "\n")  # stopped before the last
+    again = pole_curve([run], folder, out, max_scans=200, progress=False)
+    assert len(calls) == 1
+    assert [r["images_seen"] for r in again] == [r["images_seen"] for r in rows]
+    for old, new in zip(rows, again, strict=True):
+        assert old["active_dims"] == new["active_dims"]
+        assert new["mlp_gain"] == pytest.approx(old["mlp_gain"], rel=1e-9)
+    settings = json.loads((out / "pole_curve.json").read_text())
+    assert len(module._scored_rows(out, settings)) == len(rows)
+    assert module._scored_rows(out, {**settings, "max_scans": 100}) == {}  # other settings
 
 
 def test_sidecars_with_and_without_pole_figures_load(tmp_path):

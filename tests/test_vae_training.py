@@ -330,3 +330,21 @@ def test_run_recorded_before_a_field_existed_resumes_with_its_default(dataset, t
     assert train_vae(RANGE, dataset, tmp_path / "run", resume=True).epochs_done == 2
     with pytest.raises(RunError):  # a field that differs from its default still must match
         train_vae(replace(RANGE, beta=0.5), dataset, tmp_path / "run", resume=True)
+
+
+def test_snapshots_load_without_the_checkpoint_and_missing_files_are_named(dataset, tmp_path):
+    from dataclasses import replace
+
+    from lidar_nav_envs.vae_training import snapshot_model
+
+    run = tmp_path / "run"
+    train_vae(replace(RANGE, epochs=1, max_images=16, snapshot_every_images=8), dataset, run)
+    final, _, _ = trained_model(run)
+    (run / "checkpoint.pt").unlink()  # e.g. a copy of a run's snapshots alone
+    at_16 = snapshot_model(run, 16).state_dict()
+    for key, value in final.state_dict().items():
+        assert torch.equal(at_16[key], value), key
+    with pytest.raises(RunError, match=r"has no checkpoint\.pt"):
+        trained_model(run)
+    with pytest.raises(RunError, match=r"has no config\.json"):
+        trained_model(tmp_path)

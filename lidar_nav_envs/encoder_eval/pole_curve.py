@@ -5,10 +5,16 @@
 (:mod:`~lidar_nav_envs.encoder_eval.pole`), writes ``pole_curve.csv`` (one row per snapshot) and
 ``pole_curve.png`` (the figures against the training images seen). Several runs can share one
 figure, so the paper's ELBO and a variant are seen side by side.
+
+It resumes: the CSV is written after every snapshot, and a later call with the same dataset,
+``max_scans`` and ``seed`` (recorded in ``pole_curve.json``) scores only the snapshots the CSV
+does not hold yet, e.g. those a training run kept since (an image VAE's snapshot takes about a
+minute on one core).
 """
 
 from __future__ import annotations
 
+import json
 import math
 import os
 from collections.abc import Sequence
@@ -21,7 +27,7 @@ from lidar_nav_envs.encoder_eval.report import active_dims
 from lidar_nav_envs.encoder_eval.rl_results import rl_lookup
 from lidar_nav_envs.encoder_eval.run import RunSettings, pole_truth, score_encoder
 from lidar_nav_envs.encoder_eval.splits import load_splits, resolve_dataset
-from lidar_nav_envs.io import write_csv_rows
+from lidar_nav_envs.io import read_csv_rows, write_csv_rows, write_json
 from lidar_nav_envs.plotting import MISSING_MATPLOTLIB, new_figure, plotting_available, save_figure
 from lidar_nav_envs.preprocessing import DEFAULT_IMAGE_CONFIG
 from lidar_nav_envs.progress import track
@@ -88,7 +94,8 @@ def pole_curve(
     """
     from lidar_nav_envs.vae_training import list_snapshots, snapshot_model
 
-    splits = load_splits(resolve_dataset(dataset_folder), max_scans, seed)
+    folder = resolve_dataset(dataset_folder)
+    splits = load_splits(folder, max_scans, seed)
     pole = pole_truth(splits, seed)
     if pole is None:
         raise BenchmarkError(
@@ -97,6 +104,8 @@ def pole_curve(
         )
     settings = RunSettings(seed, 64, DEFAULT_IMAGE_CONFIG, False, ())
     targets = probe_targets(dict(splits.named()))
+    out = Path(out_dir)
+    scored = _scored_rows(out, _settings_record(folder, max_scans, seed))
     rows = []
     for run_dir in run_dirs:
         snapshots = list_snapshots(run_dir)
@@ -106,12 +115,52 @@ def pole_curve(
             )
         label = Path(run_dir).name
         for images, _ in track(snapshots, enabled=progress, description=f"pole curve {label}"):
-            model = snapshot_model(run_dir, images)
-            score = score_encoder(model, label, splits, targets, rl_lookup(None), settings, pole)
-            rows.append(_row(label, images, score.entry))
-    out = Path(out_dir)
-    write_csv_rows(out / "pole_curve.csv", rows, CURVE_COLUMNS)
+            if (label, images) not in scored:
+                model = snapshot_model(run_dir, images)
+                score = score_encoder(
+                    model, label, splits, targets, rl_lookup(None), settings, pole
+                )
+                scored[label, images] = _row(label, images, score.entry)
+            rows.append(scored[label, images])
+            write_csv_rows(out / CURVE_CSV, rows, CURVE_COLUMNS)  # each snapshot kept at once
     plot_pole_curve(out / "pole_curve.png", rows)
+    return rows
+
+
+CURVE_CSV = "pole_curve.csv"
+CURVE_SETTINGS = "pole_curve.json"
+"""Beside the CSV: the dataset, ``max_scans`` and ``seed`` its rows were scored with."""
+
+
+def _settings_record(dataset_folder, max_scans: int | None, seed: int) -> dict[str, Any]:
+    return {
+        "dataset": str(Path(dataset_folder).resolve()),
+        "max_scans": max_scans,
+        "seed": int(seed),
+    }
+
+
+def _scored_rows(out: Path, settings: dict[str, Any]) -> dict[tuple[str, int], dict[str, Any]]:
+    """The rows of an earlier call with the same settings, by (run, images seen); none (and
+    ``settings`` recorded for this call) otherwise."""
+    path = out / CURVE_SETTINGS
+    earlier = json.loads(path.read_text()) if path.is_file() else None
+    if earlier != settings:
+        write_json(path, settings)
+        return {}
+    rows = {}
+    for raw in read_csv_rows(out / CURVE_CSV):
+        if set(raw) != set(CURVE_COLUMNS):
+            return {}  # written by another version of the curve: score again
+        row: dict[str, Any] = {
+            key: float(value) if value else math.nan
+            for key, value in raw.items()
+            if key not in ("run", "images_seen", "active_dims")
+        }
+        row["run"] = raw["run"]
+        row["images_seen"] = int(raw["images_seen"])
+        row["active_dims"] = int(raw["active_dims"]) if raw["active_dims"] else None
+        rows[row["run"], row["images_seen"]] = {key: row[key] for key in CURVE_COLUMNS}
     return rows
 
 
@@ -143,4 +192,4 @@ def plot_pole_curve(path: Path, rows: Sequence[dict[str, Any]]) -> str:
     return str(path)
 
 
-__all__ = ["CURVE_COLUMNS", "plot_pole_curve", "pole_curve"]
+__all__ = ["CURVE_COLUMNS", "CURVE_CSV", "CURVE_SETTINGS", "plot_pole_curve", "pole_curve"]
