@@ -94,8 +94,7 @@ def pole_curve(
     """
     from lidar_nav_envs.vae_training import list_snapshots, snapshot_model
 
-    folder = resolve_dataset(dataset_folder)
-    splits = load_splits(folder, max_scans, seed)
+    splits = load_splits(resolve_dataset(dataset_folder), max_scans, seed)
     pole = pole_truth(splits, seed)
     if pole is None:
         raise BenchmarkError(
@@ -105,7 +104,7 @@ def pole_curve(
     settings = RunSettings(seed, 64, DEFAULT_IMAGE_CONFIG, False, ())
     targets = probe_targets(dict(splits.named()))
     out = Path(out_dir)
-    scored = _scored_rows(out, _settings_record(folder, max_scans, seed))
+    scored = _scored_rows(out, _settings_record(splits.test.collection, max_scans, seed))
     rows = []
     for run_dir in run_dirs:
         snapshots = list_snapshots(run_dir)
@@ -129,15 +128,14 @@ def pole_curve(
 
 CURVE_CSV = "pole_curve.csv"
 CURVE_SETTINGS = "pole_curve.json"
-"""Beside the CSV: the dataset, ``max_scans`` and ``seed`` its rows were scored with."""
+"""Beside the CSV: the dataset's collection, ``max_scans`` and ``seed`` its rows were scored
+with."""
 
 
-def _settings_record(dataset_folder, max_scans: int | None, seed: int) -> dict[str, Any]:
-    return {
-        "dataset": str(Path(dataset_folder).resolve()),
-        "max_scans": max_scans,
-        "seed": int(seed),
-    }
+def _settings_record(collection: dict[str, Any], max_scans: int | None, seed: int) -> dict:
+    """What the rows depend on besides the snapshot: the dataset (its collection settings, not
+    its path), the subset size and the seed."""
+    return {"collection": collection, "max_scans": max_scans, "seed": int(seed)}
 
 
 def _scored_rows(out: Path, settings: dict[str, Any]) -> dict[tuple[str, int], dict[str, Any]]:

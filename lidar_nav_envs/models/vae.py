@@ -442,8 +442,8 @@ class ImageVAE(VAE):
     def set_output_base_rate(self, probability: float) -> None:
         """Set the last layer's bias to ``logit(probability)``: before training, every pixel's
         occupancy probability is then about ``probability`` (e.g. the training images' mean
-        occupancy, ~0.005) instead of about 0.5, so the first steps do not spend themselves on
-        emptying the image. Weights are left as they are."""
+        occupancy, ~0.004 in the simple room) instead of about 0.5, so the first steps are not
+        spent on emptying the image. Weights are left as they are."""
         if not 0.0 < probability < 1.0:
             raise ValueError(f"probability must be in (0, 1), got {probability!r}")
         output = self.decoder[-1]
