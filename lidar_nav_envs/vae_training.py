@@ -274,7 +274,7 @@ class _Inputs:
     def base_rate(self, ranges: np.ndarray) -> float:
         """Mean occupancy of the images of ``ranges`` (image inputs): the fraction of occupied
         pixels, clipped to [1e-6, 1 - 1e-6]."""
-        chunks = range(0, len(ranges), 100)  # ~4 MB of float32 per image: a chunk at a time
+        chunks = range(0, len(ranges), 100)  # 0.4 MB of float32 per image: 100 at a time
         occupied = sum(self(ranges[start : start + 100]).sum().item() for start in chunks)
         size = self.image_config.size
         return float(np.clip(occupied / (len(ranges) * size * size), 1e-6, 1.0 - 1e-6))

@@ -151,6 +151,7 @@ def test_pole_curve_scores_every_snapshot_and_draws_the_figure(folder, tmp_path,
     settings = json.loads((out / "pole_curve.json").read_text())
     assert len(module._scored_rows(out, settings)) == len(rows)
     assert module._scored_rows(out, {**settings, "max_scans": 100}) == {}  # other settings
+    assert not (out / "pole_curve.csv").exists()  # no rows left beside settings they lack
 
 
 def test_sidecars_with_and_without_pole_figures_load(tmp_path):

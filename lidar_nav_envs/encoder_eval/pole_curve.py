@@ -120,8 +120,10 @@ def pole_curve(
                     model, label, splits, targets, rl_lookup(None), settings, pole
                 )
                 scored[label, images] = _row(label, images, score.entry)
+                # kept at once, with every row scored before (an interrupted call loses none)
+                write_csv_rows(out / CURVE_CSV, list(scored.values()), CURVE_COLUMNS)
             rows.append(scored[label, images])
-            write_csv_rows(out / CURVE_CSV, rows, CURVE_COLUMNS)  # each snapshot kept at once
+    write_csv_rows(out / CURVE_CSV, rows, CURVE_COLUMNS)  # this call's snapshots, in order
     plot_pole_curve(out / "pole_curve.png", rows)
     return rows
 
@@ -139,11 +141,13 @@ def _settings_record(collection: dict[str, Any], max_scans: int | None, seed: in
 
 
 def _scored_rows(out: Path, settings: dict[str, Any]) -> dict[tuple[str, int], dict[str, Any]]:
-    """The rows of an earlier call with the same settings, by (run, images seen); none (and
-    ``settings`` recorded for this call) otherwise."""
+    """The rows of an earlier call with the same settings, by (run, images seen); none
+    otherwise, and then ``settings`` are recorded for this call's rows (after the earlier
+    rows are removed, so that a CSV beside the settings was always scored with them)."""
     path = out / CURVE_SETTINGS
     earlier = json.loads(path.read_text()) if path.is_file() else None
     if earlier != settings:
+        (out / CURVE_CSV).unlink(missing_ok=True)
         write_json(path, settings)
         return {}
     rows = {}
