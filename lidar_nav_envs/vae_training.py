@@ -42,6 +42,7 @@ from lidar_nav_envs.datasets import ScanDataset, load_split, read_manifest
 from lidar_nav_envs.io import atomic_write, read_csv_rows, write_csv_rows, write_json
 from lidar_nav_envs.progress import Bar, BarFactory
 from lidar_nav_envs.run_folder import RunFolderError, open_run_folder
+from lidar_nav_envs.stopping import Stopped, StopRequest
 
 ModelKind = Literal["image", "range"]
 MODEL_KINDS: tuple[ModelKind, ...] = ("image", "range")
@@ -451,6 +452,7 @@ def train_vae(
     resume: bool = False,
     progress: BarFactory | None = None,
     on_checkpoint: Callable[[], None] | None = None,
+    stop: StopRequest | None = None,
 ) -> TrainingResult:
     """Train (or, with ``resume``, continue training) a VAE; returns the run's figures.
 
@@ -466,6 +468,9 @@ def train_vae(
             :func:`lidar_nav_envs.progress.bar_factory`).
         on_checkpoint: called after every checkpoint, when the run folder is a consistent
             state to resume from (e.g. to upload it: :meth:`lidar_nav_envs.storage.Workspace.save`).
+        stop: checked after every batch; once its ``signal`` is set (by
+            :func:`lidar_nav_envs.stopping.stop_on_signals`), the run checkpoints and raises
+            :class:`~lidar_nav_envs.stopping.Stopped`; ``resume`` continues it from there.
     """
     import torch
 
@@ -484,6 +489,7 @@ def train_vae(
     )
     session = _TrainingSession.start(config, dataset, run_dir, model, resume=resume)
     session.on_checkpoint = on_checkpoint
+    session.stop = stop
     session.run(progress)
     return session.result()
 
@@ -541,6 +547,7 @@ class _TrainingSession:
     rows: list[dict[str, Any]]
     bar: Bar | None = None
     on_checkpoint: Callable[[], None] | None = None
+    stop: StopRequest | None = None
     images_this_session: int = 0
     started_at: float = field(default_factory=time.perf_counter)
 
@@ -630,6 +637,14 @@ class _TrainingSession:
                 break
             index = np.sort(order[b * config.batch_size : (b + 1) * config.batch_size])
             self.train_batch(b, index)
+            if self.stop is not None and self.stop.signal is not None:
+                self.checkpoint()
+                raise Stopped(
+                    f"stopped by {self.stop.name} after {position.images_seen:,} images (epoch "
+                    f"{position.epoch}, batch {position.batch}); checkpoint written: the same "
+                    "command with --resume continues the run",
+                    self.stop.signal,
+                )
         return position.batch >= self.batches_per_epoch
 
     def train_batch(self, b: int, index: np.ndarray) -> None:

@@ -348,3 +348,47 @@ def test_snapshots_load_without_the_checkpoint_and_missing_files_are_named(datas
         trained_model(run)
     with pytest.raises(RunError, match=r"has no config\.json"):
         trained_model(tmp_path)
+
+
+def test_a_stop_request_checkpoints_after_the_batch_and_the_resumed_run_is_the_same(
+    dataset, tmp_path
+):
+    """SIGTERM / Ctrl-C (``stop_on_signals``) between periodic checkpoints loses nothing."""
+    import signal
+    from dataclasses import replace
+
+    from lidar_nav_envs.stopping import Stopped, StopRequest
+
+    config = replace(RANGE, checkpoint_every=1000)  # no periodic checkpoint before the stop
+    train_vae(config, dataset, tmp_path / "whole")
+    stop = StopRequest()
+
+    class AskToStopAfterThreeBatches:
+        def __init__(self, total, done):
+            self.count = 0
+
+        def update(self, n):
+            self.count += n
+            if self.count == 3:
+                stop.signal = signal.SIGTERM
+
+        def set_postfix(self, **values):
+            pass
+
+        def close(self):
+            pass
+
+    with pytest.raises(Stopped, match=r"SIGTERM after 24 images .*--resume") as stopped:
+        train_vae(
+            config, dataset, tmp_path / "parts", progress=AskToStopAfterThreeBatches, stop=stop
+        )
+    assert stopped.value.signal == signal.SIGTERM
+    _, _, position = trained_model(tmp_path / "parts")
+    assert (position["epoch"], position["batch"], position["images_seen"]) == (0, 3, 24)
+    train_vae(config, dataset, tmp_path / "parts", resume=True)
+    whole, _, _ = trained_model(tmp_path / "whole")
+    parts, _, _ = trained_model(tmp_path / "parts")
+    for (name, a), (_, b) in zip(
+        whole.state_dict().items(), parts.state_dict().items(), strict=True
+    ):
+        assert torch.equal(a, b), name
