@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from lidar_nav_envs.io import write_gif
+from lidar_nav_envs.stopping import Stopped
 
 PROGRAM = "lidar-nav"
 DESCRIPTION = (
@@ -491,12 +492,8 @@ def _import_scans(args: argparse.Namespace) -> int:
 
 
 def _train_vae(args: argparse.Namespace) -> int:
-    from lidar_nav_envs._runtime import enable_huge_pages, reexec_with_fast_allocator
-
-    if not args.no_fast_cpu:
-        reexec_with_fast_allocator("lidar_nav_envs.cli", args.argv)
-        enable_huge_pages()
     from lidar_nav_envs.progress import bar_factory
+    from lidar_nav_envs.stopping import stop_on_signals
     from lidar_nav_envs.vae_training import TrainingConfig, train_vae
 
     _set_torch_threads(args.threads)
@@ -511,13 +508,15 @@ def _train_vae(args: argparse.Namespace) -> int:
         base_rate_bias=args.base_rate_bias,
         snapshot_every_images=args.snapshot_every,
     )
-    result = train_vae(
-        config,
-        args.data,
-        args.run_dir,
-        resume=args.resume,
-        progress=bar_factory(f"train {args.model} VAE", unit="batch"),
-    )
+    with stop_on_signals() as stop:
+        result = train_vae(
+            config,
+            args.data,
+            args.run_dir,
+            resume=args.resume,
+            progress=bar_factory(f"train {args.model} VAE", unit="batch"),
+            stop=stop,
+        )
     print(
         f"{result.images_seen} images seen, {result.epochs_done} epochs; final train loss "
         f"{result.final_train_loss:.1f}, validation loss {result.final_validation_loss:.1f} "
@@ -980,6 +979,18 @@ def _vae_budget(args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
+def _add_fast_cpu_option(parser: argparse.ArgumentParser) -> None:
+    """``--no-fast-cpu`` for a command that runs torch: by default the ``lidar-nav`` process
+    restarts itself once with jemalloc and asks torch for huge pages (2-3x faster on the CPU,
+    ``_runtime``); a call of :func:`main` with its own ``argv`` never restarts its process."""
+    parser.add_argument(
+        "--no-fast-cpu",
+        action="store_true",
+        help="no jemalloc restart and no huge pages (default: both where available)",
+    )
+    parser.set_defaults(fast_cpu=True)
+
+
 def _add_train_vae(commands) -> None:
     from lidar_nav_envs.vae_training import DEPRECATED_MODEL_KINDS, MODEL_KINDS
 
@@ -1036,11 +1047,7 @@ def _add_train_vae(commands) -> None:
         type=POSITIVE,
         help="keep the weights every this many images in <run-dir>/snapshots/ (default: none)",
     )
-    train_vae.add_argument(
-        "--no-fast-cpu",
-        action="store_true",
-        help="no jemalloc restart and no huge pages (default: both where available)",
-    )
+    _add_fast_cpu_option(train_vae)
     train_vae.set_defaults(run=_train_vae)
 
 
@@ -1083,6 +1090,7 @@ def _add_train(commands) -> None:
         action="store_true",
         help="continue the run in --run-dir (default: only when it holds this very run)",
     )
+    _add_fast_cpu_option(train)
     train.set_defaults(run=_train)
 
 
@@ -1129,6 +1137,7 @@ def _add_experiment(commands) -> None:
         metavar="SETUP=STEPS",
         help="another budget for one setup (repeatable; default: --steps for every setup)",
     )
+    _add_fast_cpu_option(experiment)
     experiment.set_defaults(run=_experiment)
 
 
@@ -1167,6 +1176,7 @@ def _add_bench_encoders(commands) -> None:
         help="also write each bundled encoder's pole figures into its sidecar in FOLDER "
         "(e.g. pretrained) under 'pole_metrics' (default: don't)",
     )
+    _add_fast_cpu_option(bench)
     bench.set_defaults(run=_bench_encoders)
 
 
@@ -1227,6 +1237,7 @@ def _add_sweep_vae(commands) -> None:
         type=POSITIVE,
         help="torch threads per point (default: 1 with workers or Ray, else torch's choice)",
     )
+    _add_fast_cpu_option(sweep)
     sweep.set_defaults(run=_sweep_vae)
 
 
@@ -1246,6 +1257,7 @@ def _add_pole_curve(commands) -> None:
     )
     curve.add_argument("--seed", type=NON_NEGATIVE, default=0, help="seed of subsets and probes")
     curve.add_argument("--threads", type=POSITIVE, help="torch threads (default: torch's choice)")
+    _add_fast_cpu_option(curve)
     curve.set_defaults(run=_pole_curve)
 
 
@@ -1310,16 +1322,29 @@ def _describe(commands) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run ``lidar-nav`` with ``argv`` (default: the process's arguments); the exit code."""
+    """Run ``lidar-nav`` with ``argv`` (default: the process's arguments); the exit code.
+
+    Commands that run torch first restart the process with a faster allocator (see
+    ``--no-fast-cpu``), but only when ``argv`` is the process's own: a call with an explicit
+    ``argv`` (a test, a script) keeps its process."""
+    own_process = argv is None
     argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(argv)
-    args.argv = argv  # a command that restarts itself restarts with these
+    if getattr(args, "fast_cpu", False) and not args.no_fast_cpu:
+        from lidar_nav_envs._runtime import enable_huge_pages, reexec_with_fast_allocator
+
+        if own_process:
+            reexec_with_fast_allocator("lidar_nav_envs.cli", argv)
+        enable_huge_pages()
     args.command_line = f"{PROGRAM} " + shlex.join(_portable(argv))  # recorded by some commands
     try:
         return int(args.run(args))
     except USER_ERRORS as error:
         print(f"{PROGRAM} {args.command}: error: {_one_line(error)}", file=sys.stderr)
         return 2
+    except Stopped as stopped:
+        print(f"{PROGRAM} {args.command}: {stopped}", file=sys.stderr)
+        return 128 + stopped.signal
     except KeyboardInterrupt:
         print(f"{PROGRAM} {args.command}: interrupted", file=sys.stderr)
         return 130

@@ -16,15 +16,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import subprocess
 import sys
 import time
 from pathlib import Path
 
-from lidar_nav_envs._runtime import fast_environment
-
-from _record import command_line, machine, write_results
+from _record import command_line, machine, publish, run_variant
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -115,26 +111,6 @@ def worker(options: dict, steps: int, batch: int, threads: int) -> dict:
     }
 
 
-def run_variant(name: str, options: dict, args: argparse.Namespace, steps: int) -> dict | None:
-    """One variant in a fresh process (allocator settings only take effect at start-up)."""
-    env = {
-        k: v
-        for k, v in os.environ.items()
-        if k not in ("LD_PRELOAD", "MALLOC_CONF", "THP_MEM_ALLOC_ENABLE")
-    }
-    env["LIDAR_NAV_FAST_CPU"] = "0"  # the variant's settings, nothing added
-    env.update(fast_environment(huge_pages=options["thp"], jemalloc=options["jemalloc"]))
-    if options["jemalloc"] and "LD_PRELOAD" not in env:
-        print(f"{name}: skipped (libjemalloc.so.2 not installed)")
-        return None
-    command = [sys.executable, __file__, "--worker", json.dumps(options), "--steps", str(steps)]
-    command += ["--batch", str(args.batch), "--threads", str(args.threads)]
-    out = subprocess.run(command, env=env, capture_output=True, text=True)
-    if out.returncode != 0:
-        sys.exit(f"{name}: the worker failed:\n{out.stderr[-2000:]}")
-    return json.loads(out.stdout.strip().splitlines()[-1])
-
-
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer steps, one round, no files")
@@ -154,7 +130,14 @@ def main() -> int:
     for round_index in range(rounds):
         per_round.append({})
         for name, options in VARIANTS.items():
-            result = run_variant(name, options, args, steps)
+            result = run_variant(
+                __file__,
+                name,
+                options,
+                ["--steps", str(steps), "--batch", str(args.batch), "--threads", str(args.threads)],
+                huge_pages=options["thp"],
+                jemalloc=options["jemalloc"],
+            )
             if result is None:
                 continue
             per_round[-1][name] = result["images_per_s"]
@@ -192,20 +175,17 @@ def main() -> int:
             f"| {name} | {r['images_per_s']:.1f} | {r['images_per_s'] / base:.2f} | {each} | "
             f"{r['final_loss']:.1f} |"
         )
-    table = "\n".join(lines) + "\n"
-    print("\n" + table)
-    if not args.quick:
-        write_results(
-            ROOT / "results" / "vae_training_speed",
-            table,
-            command,
-            steps=steps,
-            rounds=rounds,
-            batch=args.batch,
-            threads=args.threads,
-            results=results,
-            images_per_s_per_round=per_round,
-        )
+    publish(
+        "\n".join(lines) + "\n",
+        None if args.quick else ROOT / "results" / "vae_training_speed",
+        command,
+        steps=steps,
+        rounds=rounds,
+        batch=args.batch,
+        threads=args.threads,
+        results=results,
+        images_per_s_per_round=per_round,
+    )
     return 0
 
 

@@ -241,12 +241,14 @@ def test_deprecated_names_still_work_with_a_one_line_notice(argv, field, value, 
     assert "deprecated" in err or "now called" in err
 
 
-def test_train_vae_restarts_itself_with_the_arguments_given_to_main(tmp_path, monkeypatch):
-    """``main(argv)`` restarts ``python -m lidar_nav_envs.cli argv``, not the host's argv."""
-    from lidar_nav_envs import _runtime
+class Restarted(BaseException):
+    pass
 
-    class Restarted(BaseException):
-        pass
+
+@pytest.fixture
+def execve_calls(monkeypatch):
+    """``os.execve`` recorded instead of run, as if jemalloc were installed and not loaded."""
+    from lidar_nav_envs import _runtime
 
     calls = []
 
@@ -258,14 +260,40 @@ def test_train_vae_restarts_itself_with_the_arguments_given_to_main(tmp_path, mo
     monkeypatch.delenv("LD_PRELOAD", raising=False)
     monkeypatch.delenv(_runtime.OPT_OUT_VARIABLE, raising=False)
     monkeypatch.setattr(os, "execve", execve)
-    monkeypatch.setattr(sys, "argv", ["host-program", "--host-flag"])
+    return calls
+
+
+TORCH_COMMANDS = ("train-vae", "train", "experiment", "bench-encoders", "sweep-vae", "pole-curve")
+
+
+def test_torch_commands_restart_the_process_with_its_own_arguments(
+    tmp_path, monkeypatch, execve_calls
+):
     argv = ["train-vae", "--data", str(tmp_path), "--run-dir", str(tmp_path / "run")]
+    monkeypatch.setattr(sys, "argv", ["lidar-nav", *argv])
     with pytest.raises(Restarted):
-        main(argv)
-    ((path, restarted, env),) = calls
+        main()
+    ((path, restarted, env),) = execve_calls
     assert path == sys.executable
     assert restarted == [sys.executable, "-m", "lidar_nav_envs.cli", *argv]
     assert "jemalloc" in env["LD_PRELOAD"]
+
+
+@pytest.mark.parametrize("command", TORCH_COMMANDS)
+def test_main_with_its_own_argv_never_replaces_the_calling_process(
+    command, tmp_path, a_file, monkeypatch, execve_calls, capsys, request
+):
+    """A test or a script calling ``main(argv)`` keeps its process; ``--no-fast-cpu`` is for
+    the process's own command line."""
+    assert "--no-fast-cpu" in subcommands()[command].format_help()
+    monkeypatch.setattr(sys, "argv", ["host-program", "--host-flag"])
+    values = {"tmp": tmp_path, "file": a_file}
+    words = CASES[command]["missing path"]
+    if any("{data}" in word for word in words):
+        values["data"] = request.getfixturevalue("dataset")
+    code, err = run(capsys, command, *[word.format(**values) for word in words])
+    assert code == 2, err
+    assert execve_calls == []
 
 
 def test_recorded_command_lines_hold_no_absolute_paths(tmp_path):

@@ -658,3 +658,18 @@ def test_build_model_errors_name_the_problem():
         build_model("image-vae", latent_dim=0)
     with pytest.raises(TypeError, match="full_circle"):
         build_model("range-vae", full_circle=1)
+
+
+def test_torch_encoder_runs_image_encoders_channels_last_with_the_same_latents():
+    torch.manual_seed(0)
+    model = ImageVAE(latent_dim=K, image_config=SMALL_IMAGE).eval()
+    x = model_inputs(model, 4)
+    with torch.no_grad():
+        mean, std = model.encode(x)
+    encoder = TorchEncoder(model, precision="fp32")
+    assert encoder.precision == "fp32"
+    conv = next(m for m in model.encoder if isinstance(m, torch.nn.Conv2d) and m.in_channels > 1)
+    assert conv.weight.is_contiguous(memory_format=torch.channels_last)
+    mean_cl, std_cl = encoder.encode(x.numpy())
+    np.testing.assert_allclose(mean_cl, mean.numpy(), rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(std_cl, std.numpy(), rtol=1e-4, atol=1e-5)

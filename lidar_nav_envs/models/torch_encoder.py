@@ -17,11 +17,15 @@ class TorchEncoder:
     Args:
         module: the torch module (put in eval mode; its parameters are not changed).
         device: where to run it (default: the device of its first parameter, else CPU).
-        precision: ``"fp32"`` (default: exact latents) or ``"bf16"``: autocast to bfloat16 and,
-            for image encoders, the channels-last memory format: about 3x faster on CPUs with
-            AMX; latents then differ from fp32 by about 1e-3. ``"auto"``: bf16 where the CPU
-            computes it natively (AMX or AVX512-BF16), else fp32 (emulated bf16 is 3-30x
-            slower than fp32). ``self.precision`` holds the resolved choice.
+        precision: ``"fp32"`` (default: float32 latents) or ``"bf16"``: autocast to bfloat16,
+            about 3x faster on CPUs with AMX; latents then differ from fp32 by about 1e-3.
+            ``"auto"``: bf16 where the CPU computes it natively (AMX or AVX512-BF16), else fp32
+            (emulated bf16 is 3-30x slower than fp32). ``self.precision`` holds the resolved
+            choice.
+
+    Image encoders run in the channels-last memory format (``module`` is converted in place):
+    in fp32 on one CPU core 1.5-2.6x faster than the default format (``speed/image_encoding.py``),
+    with latents within about 4e-6 of it (the bundled image VAEs on 64 test scans).
     """
 
     def __init__(
@@ -42,7 +46,7 @@ class TorchEncoder:
         for optional in ("image_config", "num_beams", "metadata"):
             if hasattr(module, optional):
                 setattr(self, optional, getattr(module, optional))
-        self._channels_last = precision == "bf16" and self.input_kind == "image"
+        self._channels_last = self.input_kind == "image"
         if self._channels_last:
             self.module = self.module.to(memory_format=torch.channels_last)
 
