@@ -981,8 +981,9 @@ def _vae_budget(args: argparse.Namespace) -> dict[str, Any]:
 
 def _add_fast_cpu_option(parser: argparse.ArgumentParser) -> None:
     """``--no-fast-cpu`` for a command that runs torch: by default the ``lidar-nav`` process
-    restarts itself once with jemalloc and asks torch for huge pages (2-3x faster on the CPU,
-    ``_runtime``); a call of :func:`main` with its own ``argv`` never restarts its process."""
+    restarts itself once with jemalloc and asks torch for huge pages (``_runtime``; measured in
+    ``speed/image_encoding.py`` and ``speed/vae_training_speed.py``); a call of :func:`main`
+    with its own ``argv`` never restarts its process."""
     parser.add_argument(
         "--no-fast-cpu",
         action="store_true",
