@@ -1325,17 +1325,17 @@ def _describe(commands) -> None:
 def main(argv: list[str] | None = None) -> int:
     """Run ``lidar-nav`` with ``argv`` (default: the process's arguments); the exit code.
 
-    Commands that run torch first restart the process with a faster allocator (see
-    ``--no-fast-cpu``), but only when ``argv`` is the process's own: a call with an explicit
-    ``argv`` (a test, a script) keeps its process."""
+    Commands that run torch first restart the process with a faster allocator and ask torch
+    for huge pages (see ``--no-fast-cpu``), but only when ``argv`` is the process's own: a call
+    with an explicit ``argv`` (a test, a script) leaves its process and environment as they
+    are."""
     own_process = argv is None
     argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(argv)
-    if getattr(args, "fast_cpu", False) and not args.no_fast_cpu:
+    if own_process and getattr(args, "fast_cpu", False) and not args.no_fast_cpu:
         from lidar_nav_envs._runtime import enable_huge_pages, reexec_with_fast_allocator
 
-        if own_process:
-            reexec_with_fast_allocator("lidar_nav_envs.cli", argv)
+        reexec_with_fast_allocator("lidar_nav_envs.cli", argv)
         enable_huge_pages()
     args.command_line = f"{PROGRAM} " + shlex.join(_portable(argv))  # recorded by some commands
     try:

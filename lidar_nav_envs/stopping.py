@@ -60,17 +60,14 @@ def stop_on_signals() -> Iterator[StopRequest]:
             signal.signal(number, handler)
 
     def ask_to_stop(number: int, frame) -> None:
-        if request.signal is not None:  # asked twice: stop now
+        if request.signal is not None:  # asked twice: what the signal did before, now
             restore()
-            if number == signal.SIGINT:
-                raise KeyboardInterrupt
-            signal.raise_signal(number)
+            signal.raise_signal(number)  # Ctrl-C: KeyboardInterrupt; SIGTERM: the process ends
             return
         request.signal = number
-        name = signal.Signals(number).name
         print(
-            f"\n{name}: stopping after the current step and writing a checkpoint "
-            f"(send {name} again to stop at once)",
+            f"\n{request.name}: stopping after the current step and writing a checkpoint "
+            f"(send {request.name} again to stop at once)",
             file=sys.stderr,
             flush=True,
         )
