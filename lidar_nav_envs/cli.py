@@ -593,6 +593,10 @@ def _train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _plural(count: int, noun: str) -> str:
+    return f"{count} {noun}" + ("" if count == 1 else "s")
+
+
 def _print_task_result(summary: dict) -> None:
     """One line per finished experiment task: its setup, seeds and final success rates."""
     finals = ", ".join(
@@ -621,9 +625,16 @@ def _experiment(args: argparse.Namespace) -> int:
         )
     base = _agent_config(args)
     seeds = list(range(args.seeds))
+    budgets = {name: setups[name].get("total_steps", args.steps) for name in names}
+    steps = (
+        f"{args.steps} steps each"
+        if len(set(budgets.values())) == 1
+        else "steps " + ", ".join(f"{name} {budget}" for name, budget in budgets.items())
+    )
+    where = "on Ray" if args.ray_address else _plural(args.workers, "worker")
     print(
-        f"{len(names)} setups x {len(seeds)} seeds, {args.steps} steps each, "
-        f"{args.workers} workers; results in {args.out}",
+        f"{_plural(len(names), 'setup')} x {_plural(len(seeds), 'seed')}, {steps}, {where}; "
+        f"results in {args.out}",
         flush=True,
     )
     summary = run_experiment(
@@ -1155,7 +1166,9 @@ def _add_bench_encoders(commands) -> None:
     bench.add_argument(
         "--encoders",
         required=True,
-        help="comma-separated bundled model names and/or package.module:attribute",
+        help="comma-separated bundled model names, package.module:attribute, and/or the run "
+        "folders of agents that trained their own encoder (--obs range-encoder/image-encoder: "
+        "their actor's encoder, no decoder)",
     )
     bench.add_argument("--out", required=True, help="folder for results.md/csv/json and figures")
     bench.add_argument(

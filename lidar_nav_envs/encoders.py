@@ -23,12 +23,14 @@ image encoders trained at another resolution) and ``num_beams`` (for range encod
 
 A ``torch.nn.Module`` with the same three members, whose ``encode`` takes and returns tensors,
 is adapted automatically (:class:`lidar_nav_envs.models.TorchEncoder`); a string names a bundled
-model (:func:`lidar_nav_envs.pretrained.load`).
+model (:func:`lidar_nav_envs.pretrained.load`), ``package.module:attribute``, or the run folder of
+an agent that trained its own encoder (:func:`lidar_nav_envs.rl.load_agent_encoder`).
 """
 
 from __future__ import annotations
 
 import importlib
+from pathlib import Path
 from typing import Any, Literal, Protocol, runtime_checkable
 
 import numpy as np
@@ -57,6 +59,9 @@ def _is_torch_module(obj: Any) -> bool:
 def resolve_encoder(encoder: Any, *, precision: str = "fp32") -> Encoder:
     """An :class:`Encoder` from a bundled model name, a torch module, or a protocol object.
 
+    A string that names a folder (and no bundled model) is the run folder of an agent trained
+    end to end: its actor's encoder (:func:`lidar_nav_envs.rl.load_agent_encoder`).
+
     ``"package.module:attribute"`` imports ``package.module`` (running its code) and uses the
     attribute: an encoder object, or a class or factory called without arguments. Torch modules
     run in ``precision`` (``"fp32"`` or ``"bf16"``, see
@@ -74,9 +79,17 @@ def resolve_encoder(encoder: Any, *, precision: str = "fp32") -> Encoder:
                 target if hasattr(target, "encode") and not isinstance(target, type) else (target())
             )
         else:
-            from lidar_nav_envs.pretrained import load
+            from lidar_nav_envs.pretrained import list_models, load
 
-            encoder = load(encoder)
+            if Path(encoder).is_dir() and encoder not in list_models():
+                from lidar_nav_envs.rl import TrainingRunError, load_agent_encoder
+
+                try:
+                    encoder = load_agent_encoder(encoder)
+                except TrainingRunError as error:
+                    raise ValueError(str(error)) from error
+            else:
+                encoder = load(encoder)
     if _is_torch_module(encoder) and not isinstance(encoder, Encoder):
         raise TypeError(
             f"{type(encoder).__name__} is a torch module without the encoder protocol: give it "

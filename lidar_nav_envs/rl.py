@@ -653,6 +653,63 @@ def _load_or_build_agent(config: AgentConfig, venv, run_dir: Path, *, resume: bo
     return model
 
 
+def load_agent_encoder(run_dir: str | os.PathLike, *, initial: bool = False):
+    """The encoder that an end-to-end agent (``range-encoder`` / ``image-encoder``) learned.
+
+    Reads the run folder's ``config.json`` and stable-baselines3's ``model.zip`` (pickle: load
+    only runs you made yourself) and returns the actor's encoder as an
+    :class:`~lidar_nav_envs.sb3_adapters.AgentEncoder` in eval mode on the CPU, named
+    ``<setup>/<seed folder>`` after the folder (e.g. ``no-pretraining/seed-0``), so that
+    ``lidar-nav bench-encoders`` can ask whether it carries the pole.
+
+    ``initial=True``: the encoder that run *started* from instead, rebuilt from its config (the
+    agent's seed fixes its initial weights; no ``model.zip`` needed), named ``.../initial``:
+    the untrained reference that tells what TD3's training added.
+
+    Raises:
+        TrainingRunError: the folder holds no such run (the message says what it holds).
+    """
+    folder = Path(run_dir)
+    config_path, model_path = folder / "config.json", folder / "model.zip"
+    if not config_path.is_file():
+        raise TrainingRunError(f"{folder} is not an agent's run folder: it has no config.json")
+    try:
+        record = run_identity(json.loads(config_path.read_text()))
+    except (json.JSONDecodeError, AttributeError) as error:
+        raise TrainingRunError(f"{config_path} is not a run record: {error}") from error
+    observation = record.get("observation")
+    if observation not in END_TO_END_ENCODERS:
+        frozen = f" (its encoder is {record.get('encoder')!r})" if observation == "latent" else ""
+        raise TrainingRunError(
+            f"{folder} holds an agent on the {observation!r} observation{frozen}: only agents "
+            f"that trained their own encoder ({', '.join(END_TO_END_ENCODERS)}) have one to load"
+        )
+    if not initial and not model_path.is_file():
+        raise TrainingRunError(
+            f"{folder} has no model.zip yet: the agent saves it after its first epoch"
+        )
+    from lidar_nav_envs.sb3_adapters import AgentEncoder
+
+    name = f"{folder.parent.name}/{folder.name}"
+    if initial:
+        known = {f.name for f in fields(AgentConfig)}
+        config = AgentConfig(**{k: v for k, v in record.items() if k in known})
+        venv = make_vec_env(config)
+        try:
+            model = build_agent(config, venv, device="cpu")
+        finally:
+            venv.close()
+        metadata = {"name": f"{name}/initial", "run_dir": str(folder), "steps": 0}
+    else:
+        from stable_baselines3 import TD3
+
+        model = TD3.load(model_path, device="cpu")
+        evaluations = read_csv_rows(folder / "evaluations.csv")
+        steps = int(float(evaluations[-1]["steps"])) if evaluations else None
+        metadata = {"name": name, "run_dir": str(folder), "steps": steps}
+    return AgentEncoder(model.actor.features_extractor.vae, metadata).eval()
+
+
 def _curve_title(config: AgentConfig) -> str:
     """The learning curve's title: env, observation, encoder, goal."""
     return (

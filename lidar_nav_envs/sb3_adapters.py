@@ -11,6 +11,8 @@ it only when it builds a vector env or an agent, so that importing ``rl`` stays 
   :func:`lidar_nav_envs.rl.train_agent` evaluates at epoch ends).
 - :class:`UntrainedEncoderExtractor`: an untrained VAE encoder as the policy's features
   extractor, trained end to end by TD3 (the ``"range-encoder"`` and ``"image-encoder"`` agents).
+- :class:`AgentEncoder`: the encoder such an agent learned, as an encoder of the package's
+  protocol (what ``lidar-nav bench-encoders`` scores when given the agent's run folder).
 """
 
 from __future__ import annotations
@@ -148,4 +150,41 @@ class UntrainedEncoderExtractor(BaseFeaturesExtractor):
         return mean if goal is None else torch.cat([mean, goal.to(mean.dtype)], dim=1)
 
 
-__all__ = ["ENCODER_KINDS", "StepCallback", "UntrainedEncoderExtractor", "VecLatentObservation"]
+class AgentEncoder(torch.nn.Module):
+    """The encoder half of a VAE with no decoder, as an encoder of the package's protocol.
+
+    What an end-to-end agent learned (:func:`lidar_nav_envs.rl.load_agent_encoder`: its actor's
+    :class:`UntrainedEncoderExtractor`), or an untrained one as the reference it started from.
+    ``encode(x) -> (mean, std)`` is the posterior mean the actor reads (without the goal, where
+    the agent observed one) and the VAE head's std; it shares the given module's weights. Having
+    no decoder, a benchmark scores what it carries, not what it reconstructs.
+
+    Args:
+        vae: an :class:`~lidar_nav_envs.models.ImageVAE` or
+            :class:`~lidar_nav_envs.models.RangeVAE` (its decoder is not used).
+        metadata: where it came from (``name``, and e.g. ``run_dir``, ``steps``), as
+            ``.metadata``; ``name`` labels it in benchmark tables.
+    """
+
+    def __init__(self, vae: torch.nn.Module, metadata: dict[str, Any]) -> None:
+        super().__init__()
+        self.vae = vae
+        self.input_kind = vae.input_kind
+        self.latent_dim = int(vae.latent_dim)
+        if self.input_kind == "ranges":
+            self.num_beams = int(vae.num_beams)
+        self.metadata = dict(metadata)
+        self.name = str(metadata.get("name", "agent-encoder"))
+
+    def encode(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Posterior mean and std of ``x`` (ranges in metres, or 0/1 float images)."""
+        return self.vae.encode(x)
+
+
+__all__ = [
+    "ENCODER_KINDS",
+    "AgentEncoder",
+    "StepCallback",
+    "UntrainedEncoderExtractor",
+    "VecLatentObservation",
+]

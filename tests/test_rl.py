@@ -220,6 +220,60 @@ def test_goal_beside_the_end_to_end_encoder(tmp_path):
     assert set(model.observation_space.spaces) == {"scan", "goal"}
     assert model.policy.actor.features_extractor.features_dim == 16 + 2
 
+    # The encoder it learned, as an encoder of the protocol: the actor's features without the goal
+    import torch
+
+    from lidar_nav_envs.encoders import resolve_encoder
+    from lidar_nav_envs.models import TorchEncoder
+
+    encoder = resolve_encoder(str(tmp_path / "run"))
+    assert (encoder.input_kind, encoder.latent_dim, encoder.num_beams) == ("ranges", 16, 1080)
+    assert encoder.metadata["steps"] == END_TO_END["total_steps"]
+    scans = np.random.default_rng(0).uniform(0.0, 10.0, (3, 1080)).astype(np.float32)
+    mean, std = encoder.encode(scans)
+    extractor = model.policy.actor.features_extractor.eval()
+    goal = torch.zeros(3, 2)
+    with torch.no_grad():
+        features = extractor({"scan": torch.from_numpy(scans), "goal": goal}).numpy()
+    np.testing.assert_allclose(mean, features[:, :16], rtol=1e-5, atol=1e-5)
+    assert std.shape == (3, 16) and np.all(std > 0)
+    # TD3's updates changed it: the encoder it started from (rebuilt from the config) differs
+    initial = rl.load_agent_encoder(tmp_path / "run", initial=True)
+    assert initial.input_kind == "ranges" and initial.latent_dim == 16
+    assert not np.allclose(TorchEncoder(initial).encode(scans)[0], mean)
+
+
+def test_the_initial_encoder_of_an_end_to_end_run_is_the_one_it_started_from(tmp_path):
+    """Rebuilt from the config alone, it equals the saved encoder of a run that never updated."""
+    import torch
+
+    still = AgentConfig(
+        observation="range-encoder", encoder=None, **dict(END_TO_END, learning_starts=10_000)
+    )
+    train_agent(still, tmp_path / "still", progress=False)
+    trained = rl.load_agent_encoder(tmp_path / "still")
+    initial = rl.load_agent_encoder(tmp_path / "still", initial=True)
+    assert initial.name == f"{tmp_path.name}/still/initial" and initial.metadata["steps"] == 0
+    for a, b in zip(trained.state_dict().values(), initial.state_dict().values(), strict=True):
+        torch.testing.assert_close(a, b)
+
+
+def test_only_an_agent_that_trained_its_own_encoder_has_one_to_load(tmp_path):
+    with pytest.raises(TrainingRunError, match=r"no config\.json"):
+        rl.load_agent_encoder(tmp_path)
+    latent = AgentConfig(encoder="range-vae-simple-k16")
+    (tmp_path / "config.json").write_text(json.dumps(rl.recorded_config(latent)))
+    with pytest.raises(TrainingRunError, match=r"'range-vae-simple-k16'.*range-encoder"):
+        rl.load_agent_encoder(tmp_path)
+    end_to_end = AgentConfig(observation="range-encoder", encoder=None)
+    (tmp_path / "config.json").write_text(json.dumps(rl.recorded_config(end_to_end)))
+    with pytest.raises(TrainingRunError, match=r"no model\.zip yet"):
+        rl.load_agent_encoder(tmp_path)
+    from lidar_nav_envs.encoders import resolve_encoder
+
+    with pytest.raises(ValueError, match=r"no model\.zip yet"):
+        resolve_encoder(str(tmp_path))
+
 
 @pytest.mark.parametrize(("old", "new"), sorted(rl.DEPRECATED_OBSERVATIONS.items()))
 def test_deprecated_observation_names_warn_and_mean_the_new_ones(old, new):
