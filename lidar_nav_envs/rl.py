@@ -694,6 +694,8 @@ def load_agent_encoder(run_dir: str | os.PathLike, *, initial: bool = False):
     if initial:
         known = {f.name for f in fields(AgentConfig)}
         config = AgentConfig(**{k: v for k, v in record.items() if k in known})
+        # a small replay buffer: allocated from numpy, it leaves torch's initial weights alone
+        config = replace(config, buffer_size=min(config.buffer_size, 1_000))
         venv = make_vec_env(config)
         try:
             model = build_agent(config, venv, device="cpu")
