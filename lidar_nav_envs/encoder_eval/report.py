@@ -303,8 +303,10 @@ def _pole_lines(results: Mapping[str, Any]) -> list[str]:
         "",
         "Pole pixels: those drawn by beams ending within the pole's radius + 0.05 m of its "
         "centre; wall pixels: every other occupied pixel; p: the decoder's expected occupancy "
-        f"there (mean over {scans or '–'} test scans whose pole stands clear of the rest, "
-        "no other pixel within 0.3 m). Sample near pole: scans whose generative sample has an "
+        "there (mean over "
+        + (f"{scans} test scans" if scans else "the test scans")
+        + " whose pole stands clear of the rest, no other pixel within 0.3 m; – for an encoder "
+        "without a decoder). Sample near pole: scans whose generative sample has an "
         "occupied pixel within 0.3 m of the pole centre (chance: at another scan's pole "
         "position). R^2 of the pole position (robot frame) on test from a pole-blind baseline "
         "(the pole-free scan's bounding box and centroid), the latent, and both; gain = "
