@@ -20,11 +20,16 @@ def test_the_first_signal_only_sets_the_request_and_the_handlers_come_back():
 
 
 def test_a_second_signal_stops_at_once():
-    with pytest.raises(KeyboardInterrupt), stop_on_signals() as request:
-        signal.raise_signal(signal.SIGINT)
-        assert request.signal == signal.SIGINT
-        signal.raise_signal(signal.SIGINT)
-        pytest.fail("the second Ctrl-C did not stop the block")
+    # Ctrl-C as in a foreground process (a shell starts background jobs with SIGINT ignored)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt), stop_on_signals() as request:
+            signal.raise_signal(signal.SIGINT)
+            assert request.signal == signal.SIGINT
+            signal.raise_signal(signal.SIGINT)
+            pytest.fail("the second Ctrl-C did not stop the block")
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def test_an_ignored_signal_stays_ignored():
