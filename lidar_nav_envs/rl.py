@@ -678,6 +678,11 @@ def load_agent_encoder(run_dir: str | os.PathLike, *, initial: bool = False):
     except (json.JSONDecodeError, AttributeError) as error:
         raise TrainingRunError(f"{config_path} is not a run record: {error}") from error
     observation = record.get("observation")
+    if observation is None:
+        raise TrainingRunError(
+            f"{folder} is not an agent's run folder: its config.json records no observation (a "
+            "VAE training run? `lidar-nav export-vae` makes a model of it to benchmark)"
+        )
     if observation not in END_TO_END_ENCODERS:
         frozen = f" (its encoder is {record.get('encoder')!r})" if observation == "latent" else ""
         raise TrainingRunError(

@@ -261,6 +261,9 @@ def test_the_initial_encoder_of_an_end_to_end_run_is_the_one_it_started_from(tmp
 def test_only_an_agent_that_trained_its_own_encoder_has_one_to_load(tmp_path):
     with pytest.raises(TrainingRunError, match=r"no config\.json"):
         rl.load_agent_encoder(tmp_path)
+    (tmp_path / "config.json").write_text(json.dumps({"model": "image", "latent_dim": 16}))
+    with pytest.raises(TrainingRunError, match=r"records no observation.*export-vae"):
+        rl.load_agent_encoder(tmp_path)
     latent = AgentConfig(encoder="range-vae-simple-k16")
     (tmp_path / "config.json").write_text(json.dumps(rl.recorded_config(latent)))
     with pytest.raises(TrainingRunError, match=r"'range-vae-simple-k16'.*range-encoder"):
