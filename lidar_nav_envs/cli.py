@@ -564,9 +564,6 @@ def _engine_words(config) -> str:
 
 
 def _train(args: argparse.Namespace) -> int:
-    from lidar_nav_envs._runtime import enable_huge_pages
-
-    enable_huge_pages()
     from lidar_nav_envs.rl import holds_this_run, summarize, train_agent
 
     _set_torch_threads(args.threads)

@@ -70,6 +70,16 @@ def run_variant(
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def round_ratios(rounds: list[dict[str, float]], numerator: str, denominator: str) -> str:
+    """``numerator / denominator`` in every round that measured both, comma-separated (the
+    per-round speed-ups that a shared machine leaves comparable)."""
+    return ", ".join(
+        f"{row[numerator] / row[denominator]:.2f}"
+        for row in rounds
+        if numerator in row and denominator in row
+    )
+
+
 def publish(table: str, output: str | os.PathLike | None, command: str, **figures: Any) -> None:
     """Print ``table``; unless ``output`` is ``None`` (a quick run), also write it with
     ``figures`` (:func:`write_results`)."""

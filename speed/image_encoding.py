@@ -21,11 +21,8 @@ import argparse
 import json
 import sys
 import time
-from pathlib import Path
 
-from _record import command_line, machine, publish, run_variant
-
-ROOT = Path(__file__).resolve().parents[1]
+from _record import ROOT, command_line, machine, publish, round_ratios, run_variant
 
 VARIANTS = {
     "plain (NCHW, default allocator)": {"channels_last": False, "fast_allocator": False},
@@ -130,11 +127,7 @@ def main() -> int:
     ]
     summary = {}
     for name, r in best.items():
-        each = ", ".join(
-            f"{row[plain_name] / row[name]:.2f}"
-            for row in per_round
-            if name in row and plain_name in row
-        )
+        each = round_ratios(per_round, plain_name, name)  # times: plain / variant
         difference = float(np.max(np.abs(np.array(r["latent"]) - np.array(plain["latent"]))))
         speedup = plain["ms_per_image"] / r["ms_per_image"]
         lines.append(

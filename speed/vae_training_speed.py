@@ -18,11 +18,8 @@ import argparse
 import json
 import sys
 import time
-from pathlib import Path
 
-from _record import command_line, machine, publish, run_variant
-
-ROOT = Path(__file__).resolve().parents[1]
+from _record import ROOT, command_line, machine, publish, round_ratios, run_variant
 
 SETTINGS = ("thp", "channels_last", "bf16", "jemalloc", "lean_layers")
 """Each variant adds the next setting to the ones before it."""
@@ -166,11 +163,7 @@ def main() -> int:
         "|---|---:|---:|---:|---:|",
     ]
     for name, r in results.items():
-        each = ", ".join(
-            f"{row[name] / row['plain fp32']:.2f}"
-            for row in per_round
-            if name in row and "plain fp32" in row
-        )
+        each = round_ratios(per_round, name, "plain fp32")  # rates: variant / plain
         lines.append(
             f"| {name} | {r['images_per_s']:.1f} | {r['images_per_s'] / base:.2f} | {each} | "
             f"{r['final_loss']:.1f} |"

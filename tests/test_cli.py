@@ -287,13 +287,14 @@ def test_main_with_its_own_argv_never_replaces_the_calling_process(
     the process's own command line."""
     assert "--no-fast-cpu" in subcommands()[command].format_help()
     monkeypatch.setattr(sys, "argv", ["host-program", "--host-flag"])
+    monkeypatch.delenv("THP_MEM_ALLOC_ENABLE", raising=False)
     values = {"tmp": tmp_path, "file": a_file}
     words = CASES[command]["missing path"]
     if any("{data}" in word for word in words):
         values["data"] = request.getfixturevalue("dataset")
     code, err = run(capsys, command, *[word.format(**values) for word in words])
     assert code == 2, err
-    assert execve_calls == []
+    assert execve_calls == [] and "THP_MEM_ALLOC_ENABLE" not in os.environ
 
 
 def test_recorded_command_lines_hold_no_absolute_paths(tmp_path):
