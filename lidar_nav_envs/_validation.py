@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import warnings
 from collections.abc import Mapping
 from dataclasses import fields, is_dataclass
 from typing import Any, TypeVar
@@ -11,18 +10,13 @@ from typing import Any, TypeVar
 T = TypeVar("T")
 
 
-def renamed(what: str, old: str, new: str, *, stacklevel: int = 2) -> str:
-    """``new``, after a ``DeprecationWarning`` that ``what`` ``old`` is now called ``new``.
+def refuse_renamed(what: str, value: Any, renames: Mapping[str, str]) -> None:
+    """Raise ``ValueError`` naming the new name if ``value`` is an old one in ``renames``.
 
-    ``stacklevel`` counts from the function calling this one, as in ``warnings.warn``: the
-    warning points at the user's line that used the old name.
+    Old names are never aliased: a user who types one learns the current name in one line.
     """
-    warnings.warn(
-        f"{what} {old!r} is now called {new!r}; the old name will be removed",
-        DeprecationWarning,
-        stacklevel=stacklevel + 1,
-    )
-    return new
+    if isinstance(value, str) and value in renames:
+        raise ValueError(f"{what} {value!r} is now called {renames[value]!r}; use that name")
 
 
 def check_number(

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+import lidar_nav_envs
 from lidar_nav_envs.io import write_gif
 from lidar_nav_envs.stopping import Stopped
 
@@ -157,10 +158,6 @@ def _one_line(error: BaseException) -> str:
     return " ".join(message.split())
 
 
-def _notice(message: str) -> None:
-    print(f"{PROGRAM}: {message}", file=sys.stderr)
-
-
 # -- argument types: a bad value is a one-line usage error ------------------------------------
 
 
@@ -200,12 +197,11 @@ NON_NEGATIVE_NUMBER = _number(0.0, inclusive=True)
 
 
 def _renamed(flag: str, renames: dict[str, str]) -> Callable[[str], str]:
-    """A type that turns an old (deprecated) value of ``flag`` into its new one, with a notice."""
+    """A type that refuses an old value of ``flag`` (one used before 0.1.0), naming the new one."""
 
     def convert(text: str) -> str:
         if text in renames:
-            _notice(f"{flag} {text} is deprecated; use {flag} {renames[text]}")
-            return renames[text]
+            raise argparse.ArgumentTypeError(f"{text} is now called {renames[text]}; use that name")
         return text
 
     convert.__name__ = flag
@@ -244,18 +240,17 @@ def _env_id(text: str) -> str:
 
 
 def _bundled_name(text: str) -> str:
-    """A bundled model's name (an old name becomes the new one, with a notice)."""
-    from lidar_nav_envs.pretrained import canonical_name, list_models
+    """A bundled model's name (an old name is refused with the new one)."""
+    from lidar_nav_envs.pretrained import RENAMED_MODELS, list_models
 
-    current = canonical_name(text)
-    if current not in list_models():
+    if text in RENAMED_MODELS:
+        raise argparse.ArgumentTypeError(f"{text} is now called {RENAMED_MODELS[text]}")
+    if text not in list_models():
         raise argparse.ArgumentTypeError(
             f"unknown bundled model {text!r}; bundled: {', '.join(list_models())} "
             "('lidar-nav models' describes them)"
         )
-    if current != text:
-        _notice(f"the bundled model {text} is now called {current}; use that name")
-    return current
+    return text
 
 
 def _encoder(text: str) -> str:
@@ -298,11 +293,10 @@ def _setup_names(text: str) -> list[str]:
 
 
 def _setup(name: str) -> str:
-    from lidar_nav_envs.experiment import DEPRECATED_SETUPS, SETUPS
+    from lidar_nav_envs.experiment import RENAMED_SETUPS, SETUPS
 
-    if name in DEPRECATED_SETUPS:
-        _notice(f"the setup {name} is now called {DEPRECATED_SETUPS[name]}; use that name")
-        name = DEPRECATED_SETUPS[name]
+    if name in RENAMED_SETUPS:
+        raise argparse.ArgumentTypeError(f"the setup {name} is now called {RENAMED_SETUPS[name]}")
     if name not in SETUPS:
         raise argparse.ArgumentTypeError(f"unknown setup {name!r}; choose from {', '.join(SETUPS)}")
     return name
@@ -445,11 +439,20 @@ def _models(args: argparse.Namespace) -> int:
 
 
 def _import_scans(args: argparse.Namespace) -> int:
-    """Read a recording and store it as a dataset; user errors are one line, exit 2."""
+    """Read a recording, store it as a dataset and print the import's summary; user errors are
+    one line (an unknown format's with an example after it), exit 2."""
+    import warnings
+
     from gymnasium.error import DependencyNotInstalled
 
-    from lidar_nav_envs.datasets import DatasetError, import_recording, read_manifest
-    from lidar_nav_envs.readers import ReaderError, load_killian, read_scans
+    from lidar_nav_envs.datasets import DatasetError, describe_import, import_recording
+    from lidar_nav_envs.readers import (
+        ReaderError,
+        ReaderWarning,
+        UnknownFormatError,
+        load_killian,
+        read_scans,
+    )
 
     options = {
         name: value
@@ -461,33 +464,33 @@ def _import_scans(args: argparse.Namespace) -> int:
         if value is not None
     }
     try:
-        if args.source == "killian":
-            if options:
-                raise ValueError(
-                    "killian: --topic, --message and --sensor-max-range do not apply "
-                    "(Killian Court states its geometry and maximum range)"
-                )
-            recording = load_killian(on_error=args.on_error)
-        else:
-            recording = read_scans(args.source, on_error=args.on_error, **options)
-        import_recording(
-            recording,
-            args.out,
-            block_scans=args.block_scans,
-            seed=args.seed,
-            max_range=args.max_range,
-        )
+        with warnings.catch_warnings():  # what they say is in the summary
+            warnings.simplefilter("ignore", ReaderWarning)
+            if args.source == "killian":
+                if options:
+                    raise ValueError(
+                        "killian: --topic, --message and --sensor-max-range do not apply "
+                        "(Killian Court states its geometry and maximum range)"
+                    )
+                recording = load_killian(on_error=args.on_error)
+            else:
+                recording = read_scans(args.source, on_error=args.on_error, **options)
+            import_recording(
+                recording,
+                args.out,
+                block_scans=args.block_scans,
+                seed=args.seed,
+                max_range=args.max_range,
+            )
     except (ReaderError, DatasetError, ValueError, OSError, DependencyNotInstalled) as error:
-        message = " ".join(str(error).split())
-        print(f"lidar-nav import-scans: error: {message}", file=sys.stderr)
+        problem, example = str(error), ""
+        if isinstance(error, UnknownFormatError):  # one line, then the example
+            problem, _, example = problem.partition("\n")
+        print(f"lidar-nav import-scans: error: {' '.join(problem.split())}", file=sys.stderr)
+        if example:
+            print(example.rstrip("\n"), file=sys.stderr)
         return 2
-    manifest = read_manifest(args.out)
-    print(
-        f"{manifest['num_scans']} scans of {recording.source} in {args.out}, "
-        f"{manifest['collection']['rooms']} blocks of {args.block_scans} (splits: "
-        + ", ".join(f"{k} {len(v)}" for k, v in manifest["splits"].items())
-        + ")"
-    )
+    print(describe_import(args.out))
     return 0
 
 
@@ -506,6 +509,7 @@ def _train_vae(args: argparse.Namespace) -> int:
         init_from=args.init_from,
         small_object_weight=args.small_object_weight,
         base_rate_bias=args.base_rate_bias,
+        soft_target_px=args.soft_target_px,
         snapshot_every_images=args.snapshot_every,
     )
     with stop_on_signals() as stop:
@@ -582,7 +586,13 @@ def _train(args: argparse.Namespace) -> int:
     resume = args.resume or holds_this_run(config, run_dir)
     if resume and not args.resume:
         print(f"{run_dir} holds this very run: resuming it (finished runs just report)")
-    result = train_agent(config, run_dir, resume=resume, device=_usable_device(args.device))
+    result = train_agent(
+        config,
+        run_dir,
+        resume=resume,
+        device=_usable_device(args.device),
+        trust_pickle=args.trust_pickle,
+    )
     print(summarize(result))
     curve = result.run_dir / "learning_curve.png"
     if curve.exists():
@@ -646,6 +656,7 @@ def _experiment(args: argparse.Namespace) -> int:
         device=args.device if args.ray_address else _usable_device(args.device),
         gpus_per_task=args.gpus_per_task,
         on_result=_print_task_result,
+        trust_pickle=args.trust_pickle,
     )
     print((Path(args.out) / "summary.md").read_text())
     print(f"figure: {Path(args.out) / 'curves.png'}; {len(summary)} setups")
@@ -911,6 +922,19 @@ def _add_models(commands) -> None:
     models.set_defaults(run=_models)
 
 
+def _stored_max_range(text: str) -> float:
+    """``import-scans --max-range``: metres, positive and at most what a dataset stores."""
+    from lidar_nav_envs.datasets import MAX_STORED_RANGE
+
+    value = POSITIVE_NUMBER(text)
+    if value > MAX_STORED_RANGE:
+        raise argparse.ArgumentTypeError(
+            f"expected at most {MAX_STORED_RANGE:g} (metres: datasets store ranges as uint16 "
+            f"millimetres), got {text!r}"
+        )
+    return value
+
+
 def _add_import_scans(commands) -> None:
     import_scans = commands.add_parser(
         "import-scans",
@@ -924,15 +948,17 @@ def _add_import_scans(commands) -> None:
     )
     import_scans.add_argument("--out", required=True, help="the dataset folder to write")
     import_scans.add_argument(
-        "--block-scans", type=int, default=100, help="scans per block (a block is a 'room')"
+        "--block-scans", type=POSITIVE, default=100, help="scans per block (a block is a 'room')"
     )
     import_scans.add_argument(
         "--max-range",
-        type=float,
+        type=_stored_max_range,
         default=10.0,
         help="metres; longer ranges become no return (at most 65.535: stored as uint16 mm)",
     )
-    import_scans.add_argument("--seed", type=int, default=0, help="seeds the split of blocks")
+    import_scans.add_argument(
+        "--seed", type=NON_NEGATIVE, default=0, help="seeds the split of blocks"
+    )
     import_scans.add_argument(
         "--topic", help="ROS bags: the sensor_msgs/LaserScan topic (the reader's default: /scan)"
     )
@@ -944,15 +970,16 @@ def _add_import_scans(commands) -> None:
     )
     import_scans.add_argument(
         "--sensor-max-range",
-        type=float,
+        type=POSITIVE_NUMBER,
         help="CARMEN FLASER: metres at and above which a range is the scanner's no-return "
-        "code (default: the lowest of the log's top cluster of codes)",
+        "code (default: found from the log's codes, see the summary)",
     )
     import_scans.add_argument(
         "--on-error",
         choices=["raise", "skip"],
         default="raise",
-        help="malformed lines or messages: fail naming the first, or skip and count them",
+        help="malformed lines or messages: fail naming the first, or skip them (the summary "
+        "counts them by kind)",
     )
     import_scans.set_defaults(run=_import_scans)
 
@@ -1001,16 +1028,15 @@ def _add_fast_cpu_option(parser: argparse.ArgumentParser) -> None:
 
 
 def _add_train_vae(commands) -> None:
-    from lidar_nav_envs.vae_training import DEPRECATED_MODEL_KINDS, MODEL_KINDS
+    from lidar_nav_envs.vae_training import MODEL_KINDS, RENAMED_MODEL_KINDS
 
     train_vae = commands.add_parser("train-vae", help="train an image or range VAE")
     train_vae.add_argument(
         "--model",
         default="image",
-        type=_renamed("--model", DEPRECATED_MODEL_KINDS),
+        type=_renamed("--model", RENAMED_MODEL_KINDS),
         choices=MODEL_KINDS,
-        help="image: the occupancy-image VAE; range: the range VAE on the scan itself "
-        "('raw' is its deprecated old name)",
+        help="image: the occupancy-image VAE; range: the range VAE on the scan itself",
     )
     train_vae.add_argument(
         "--data", required=True, type=_folder, help="a folder made by lidar-nav collect"
@@ -1052,6 +1078,13 @@ def _add_train_vae(commands) -> None:
         "(default: torch's initialisation, p = 0.5 per pixel)",
     )
     train_vae.add_argument(
+        "--soft-target-px",
+        type=float,
+        default=0.0,
+        help="image VAE: a distance-based soft target, exp(-d^2 / 2 sigma^2) at d pixels from "
+        "the nearest occupied pixel, with this sigma in pixels (0: the paper's binary target)",
+    )
+    train_vae.add_argument(
         "--snapshot-every",
         type=POSITIVE,
         help="keep the weights every this many images in <run-dir>/snapshots/ (default: none)",
@@ -1061,19 +1094,18 @@ def _add_train_vae(commands) -> None:
 
 
 def _add_train(commands) -> None:
-    from lidar_nav_envs.rl import DEPRECATED_OBSERVATIONS, OBSERVATIONS
+    from lidar_nav_envs.rl import OBSERVATIONS, RENAMED_OBSERVATIONS
 
     train = commands.add_parser("train", help="train a TD3 agent (the paper's RL setup)")
     _add_agent_arguments(train)
     train.add_argument(
         "--obs",
         default="latent",
-        type=_renamed("--obs", DEPRECATED_OBSERVATIONS),
+        type=_renamed("--obs", RENAMED_OBSERVATIONS),
         choices=OBSERVATIONS,
         help="latent: a frozen encoder's latent (--encoder); range-encoder / image-encoder: an "
         "untrained range / image VAE encoder trained end to end (the paper's no-pretraining "
-        "agent); ranges: normalised ranges; oracle: privileged state ('raw' and 'image' are "
-        "deprecated old names)",
+        "agent); ranges: normalised ranges; oracle: privileged state",
     )
     train.add_argument(
         "--encoder",
@@ -1099,8 +1131,19 @@ def _add_train(commands) -> None:
         action="store_true",
         help="continue the run in --run-dir (default: only when it holds this very run)",
     )
+    _add_trust_pickle_option(train)
     _add_fast_cpu_option(train)
     train.set_defaults(run=_train)
+
+
+def _add_trust_pickle_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--trust-pickle",
+        action="store_true",
+        help="--engine sb3: resuming loads stable-baselines3's model.zip and replay buffer, "
+        "which unpickle and could run code; allow it for runs you made yourself (default: "
+        "refused)",
+    )
 
 
 def _add_experiment(commands) -> None:
@@ -1146,6 +1189,7 @@ def _add_experiment(commands) -> None:
         metavar="SETUP=STEPS",
         help="another budget for one setup (repeatable; default: --steps for every setup)",
     )
+    _add_trust_pickle_option(experiment)
     _add_fast_cpu_option(experiment)
     experiment.set_defaults(run=_experiment)
 
@@ -1287,15 +1331,6 @@ def _add_export_vae(commands) -> None:
     export.set_defaults(run=_export_vae)
 
 
-def _version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("lidar-nav-envs")
-    except PackageNotFoundError:
-        return "unknown (not installed)"
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The ``lidar-nav`` parser: one subcommand per job, each described with an example."""
     parser = _Parser(
@@ -1305,7 +1340,10 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=_HelpFormatter,
     )
     parser.add_argument(
-        "--version", action="version", version=f"%(prog)s {_version()}", help="show the version"
+        "--version",
+        action="version",
+        version=f"%(prog)s {lidar_nav_envs.__version__}",
+        help="show the version",
     )
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_rollout(commands)

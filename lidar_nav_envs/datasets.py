@@ -19,6 +19,11 @@ pole's centre in the robot frame, for probes). Shards are written atomically and
 the manifest's sha256 on load, so an interrupted collection resumes at the first missing room
 and a damaged shard is reported by name.
 
+A folder imported from a real recording (:func:`import_recording`) stores blocks of its
+trajectory as the rooms, with poses as float64 (NaN without poses) and ``timestamps`` (float64
+``(n,)``, seconds; NaN without them), and its manifest's ``"import"`` entry says what was read
+(:class:`ImportSummary`).
+
 Splits are by room (train, validation and test rooms never share a room), drawn from the
 collection seed, so the test split is the same for everyone who collects with that seed.
 """
@@ -33,7 +38,7 @@ import os
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -41,6 +46,10 @@ from lidar_nav_envs import seeds
 from lidar_nav_envs._validation import check_integer, check_number
 from lidar_nav_envs.cluster import TaskOutput, run_tasks
 from lidar_nav_envs.io import atomic_write, write_json
+
+if TYPE_CHECKING:
+    from lidar_nav_envs.readers import RecordedScans
+    from lidar_nav_envs.readers.report import ReadReport
 
 SPLITS = ("train", "validation", "test")
 FORMAT_VERSION = 1
@@ -379,7 +388,8 @@ class ScanDataset:
 
     Attributes:
         ranges: float32 ``(n, num_beams)`` in metres, 0.0 = no valid return.
-        poses: float32 ``(n, 3)``; target_relative: float32 ``(n, 2)`` (robot frame).
+        poses: ``(n, 3)``, float32 (float64 in a folder imported from a recording);
+            target_relative: float32 ``(n, 2)`` (robot frame).
         room: int ``(n,)`` room index; trajectory, step: int ``(n,)``.
         lidar: the sensor's configuration (a dict of :class:`~lidar_nav_envs.sensor.LidarConfig`
             fields); collection: the collection's configuration; split: its name.
@@ -405,6 +415,8 @@ class ScanDataset:
 
 
 SHARD_ARRAYS = ("ranges_mm", "poses", "target_relative", "trajectory", "step", "room_seed")
+IMPORTED_ARRAYS = ("timestamps",)
+"""Shard arrays of a folder imported from a recording, beside :data:`SHARD_ARRAYS`."""
 
 
 def _read_shard(path: Path, sha256: str) -> dict[str, np.ndarray]:
@@ -419,6 +431,7 @@ def _read_shard(path: Path, sha256: str) -> dict[str, np.ndarray]:
     try:
         with np.load(io.BytesIO(data), allow_pickle=False) as shard:
             arrays = {name: shard[name] for name in SHARD_ARRAYS}
+            arrays.update({name: shard[name] for name in IMPORTED_ARRAYS if name in shard})
     except (ValueError, KeyError, OSError) as error:
         raise DatasetError(f"{path} is not a readable shard: {error}") from error
     return arrays
@@ -467,8 +480,76 @@ MAX_STORED_RANGE = np.iinfo(np.uint16).max / MM
 """The longest range a dataset stores (metres): ``ranges_mm`` is uint16 millimetres."""
 
 
+@dataclass(frozen=True)
+class ImportSummary:
+    """What an import read: the ``"import"`` entry of an imported folder's manifest, and the
+    summary ``lidar-nav import-scans`` prints (:func:`describe_import`).
+
+    Attributes:
+        source: the recording's name (its file).
+        scans: the scans read, all of them stored.
+        angles: the beam angles as read (radians, sensor frame).
+        read_max_range: the recording's maximum range as read (metres).
+        max_range: the import's ``max_range`` (metres): ranges at or beyond it are stored as no
+            return, where it is shorter than ``read_max_range``.
+        cut: the valid ranges read that this made no return.
+        report: what the reader passed over: the lines not read as scans, by kind, and the raw
+            values read as no return, by reason
+            (:class:`~lidar_nav_envs.readers.report.ReadReport`).
+        poses: the pose check in words (:mod:`lidar_nav_envs.readers.poses`): ``"consistent:
+            ..."``, ``"like raw odometry: ..."``, ``"no revisits, not checked (...)"``, or
+            ``"none in the recording"``.
+    """
+
+    source: str
+    scans: int
+    angles: tuple[float, ...]
+    read_max_range: float
+    max_range: float
+    cut: int
+    report: ReadReport
+    poses: str
+
+    def lines(self) -> list[str]:
+        """What was read, in words: one line per subject."""
+        source = self.source or "the recording"
+        return [
+            f"read {self.scans} scans of {len(self.angles)} beams from {source} "
+            f"(maximum range {self.read_max_range:g} m)",
+            *self.report.lines(),
+            f"poses: {self.poses}",
+        ]
+
+    def as_json(self) -> dict[str, Any]:
+        return {
+            "source": self.source,
+            "scans": self.scans,
+            "angles": list(self.angles),
+            "read_max_range": self.read_max_range,
+            "max_range": self.max_range,
+            "cut": self.cut,
+            "report": self.report.as_json(),
+            "poses": self.poses,
+        }
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> ImportSummary:
+        from lidar_nav_envs.readers.report import ReadReport
+
+        return cls(
+            source=str(data["source"]),
+            scans=int(data["scans"]),
+            angles=tuple(float(angle) for angle in data["angles"]),
+            read_max_range=float(data["read_max_range"]),
+            max_range=float(data["max_range"]),
+            cut=int(data["cut"]),
+            report=ReadReport.from_json(data["report"]),
+            poses=str(data["poses"]),
+        )
+
+
 def import_recording(
-    recording,
+    recording: RecordedScans,
     folder: str | os.PathLike,
     *,
     block_scans: int = 100,
@@ -481,21 +562,26 @@ def import_recording(
     The trajectory is cut into contiguous blocks of ``block_scans`` scans; each block is a shard
     (a "room" of the split), and blocks are assigned to train, validation and test by a seeded
     permutation, so test scans are not the neighbours of training scans (except at block
-    boundaries). Ranges at or beyond ``max_range`` (metres) become no return; poses are
-    stored, the target positions (there is no pole in a recording) are NaN. Returns the
-    manifest path.
+    boundaries). Ranges at or beyond ``max_range`` (metres) become no return; poses (float64)
+    and timestamps are stored, the target positions (there is no pole in a recording) are
+    NaN. The manifest's ``"import"`` entry (:class:`ImportSummary`) keeps the beam angles,
+    what the reader passed over and the pose check's result; :func:`describe_import` puts it
+    in words, and :func:`load_recording` gives the recording back. Returns the manifest path.
 
     Refused with a :class:`DatasetError`, before anything is written: a recording too short to
     give every split with a non-zero fraction at least one block (the message names the block
     counts per split), and valid ranges longer than :data:`MAX_STORED_RANGE` (65.535 m, the
     uint16 millimetres of ``ranges_mm``): import those with a ``max_range`` of at most that.
-    Poses that look like raw odometry (:func:`~lidar_nav_envs.readers.pose_consistency`) are
-    stored with a :class:`~lidar_nav_envs.readers.PoseWarning`.
+    Poses that look like raw odometry, or that cannot be checked (no revisits; see
+    :func:`~lidar_nav_envs.readers.check_poses`), are stored with a
+    :class:`~lidar_nav_envs.readers.PoseWarning`.
     """
     from lidar_nav_envs.readers import check_poses
 
     check_integer("import_recording", "block_scans", block_scans, low=1, high=10**7)
     check_number("import_recording", "max_range", max_range, low=0.0, low_inclusive=False)
+    read_max_range = recording.max_range
+    cut = int(np.count_nonzero(recording.ranges >= max_range))
     if max_range < recording.max_range:
         recording = recording.with_max_range(max_range)
     count = len(recording)
@@ -505,17 +591,33 @@ def import_recording(
     ).room_splits()
     _check_import_splits(recording.source, count, block_scans, split_fractions, splits)
     ranges_mm = _stored_millimetres(recording.ranges, recording.source)
+    poses_checked = "none in the recording"
     if recording.poses is not None:
-        check_poses(recording, action="warn", what="replaying or mapping the dataset")
+        consistency = check_poses(recording, action="warn", what="replaying or mapping the dataset")
+        poses_checked = consistency.describe()
+        if consistency.checked:
+            poses_checked = f"{consistency.verdict}: {poses_checked}"
+    summary = ImportSummary(
+        source=recording.source,
+        scans=count,
+        angles=tuple(float(angle) for angle in recording.angles),
+        read_max_range=read_max_range,
+        max_range=max_range,
+        cut=cut,
+        report=recording.report,
+        poses=poses_checked,
+    )
+    poses = np.full((count, 3), np.nan) if recording.poses is None else recording.poses
+    timestamps = np.full(count, np.nan) if recording.timestamps is None else recording.timestamps
     folder = Path(folder)
     shards = {}
     for block in range(blocks):
         part = slice(block * block_scans, min(count, (block + 1) * block_scans))
         n = part.stop - part.start
-        poses = recording.poses[part] if recording.poses is not None else np.full((n, 3), np.nan)
         arrays = {
             "ranges_mm": ranges_mm[part],
-            "poses": poses.astype(np.float32),
+            "poses": poses[part].astype(np.float64),
+            "timestamps": timestamps[part].astype(np.float64),
             "target_relative": np.full((n, 2), np.nan, dtype=np.float32),
             "trajectory": np.zeros(n, dtype=np.int32),
             "step": np.arange(part.start, part.stop, dtype=np.int32),
@@ -542,8 +644,33 @@ def import_recording(
         "shards": shards,
         "complete": True,
         "num_scans": count,
+        "import": summary.as_json(),
     }
     return write_json(folder / "manifest.json", manifest)
+
+
+def describe_import(folder: str | os.PathLike) -> str:
+    """The summary of an imported folder, in lines: what was read (scans, lines not read as
+    scans by kind, no-return values by reason, the pose check) and how it is stored."""
+    manifest = read_manifest(folder)
+    collection = manifest["collection"]
+    splits = ", ".join(f"{split} {len(manifest['splits'].get(split, []))}" for split in SPLITS)
+    lines = []
+    cut = "ranges stored as read"
+    if "import" in manifest:
+        summary = ImportSummary.from_json(manifest["import"])
+        lines = summary.lines()
+        if summary.max_range < summary.read_max_range:
+            cut = (
+                f"ranges from {summary.max_range:g} m up stored as no return "
+                f"({summary.cut} reading(s))"
+            )
+    lines.append(
+        f"stored {manifest['num_scans']} scans of {collection['source']} in {folder}: "
+        f"{collection['rooms']} blocks of {collection['block_scans']} scans (splits: {splits}), "
+        f"{cut}"
+    )
+    return "\n".join(lines)
 
 
 def _check_import_splits(
@@ -574,24 +701,28 @@ def _stored_millimetres(ranges: np.ndarray, source: str) -> np.ndarray:
     millimetres = np.round(ranges * MM)  # float32 arithmetic, as the datasets were written
     too_long = millimetres > np.iinfo(np.uint16).max
     if too_long.any():
+        longest = np.format_float_positional(ranges.max(), trim="-")  # all its digits
         raise DatasetError(
             f"{source or 'the recording'}: {int(too_long.sum())} valid range(s) above "
-            f"{MAX_STORED_RANGE:g} m (the longest {float(ranges.max()):.3f} m) do not fit a "
-            f"dataset's ranges_mm (uint16 millimetres); import with max_range <= "
-            f"{MAX_STORED_RANGE:g} (lidar-nav import-scans --max-range)"
+            f"{MAX_STORED_RANGE:g} m (the longest {longest} m) do not fit a dataset's ranges_mm "
+            f"(uint16 millimetres, at most {np.iinfo(np.uint16).max} mm); import with "
+            f"max_range <= {MAX_STORED_RANGE:g} (lidar-nav import-scans --max-range)"
         )
     return millimetres.astype(np.uint16)
 
 
-def load_recording(folder: str | os.PathLike):
+def load_recording(folder: str | os.PathLike) -> RecordedScans:
     """The whole recording stored in a dataset folder made by :func:`import_recording`.
 
     Returns a :class:`~lidar_nav_envs.readers.RecordedScans` with every block in recording
-    order (all splits), ranges in metres (millimetre resolution), the beam angles of the
-    manifest's lidar, and the poses (``None`` where the recording had none). A folder
-    collected in simulation (its rooms are not one trajectory) is a :class:`DatasetError`.
+    order (all splits): ranges in metres (millimetre resolution), the beam angles, poses
+    (float64) and timestamps as read (``None`` where the recording had none; a folder
+    imported before they were kept has the manifest lidar's beam angles and no timestamps),
+    and the reader's report. A folder collected in simulation (its rooms are not one
+    trajectory) is a :class:`DatasetError`.
     """
     from lidar_nav_envs.readers import RecordedScans
+    from lidar_nav_envs.readers.report import ReadReport
     from lidar_nav_envs.sensor import LidarConfig
 
     folder = Path(folder)
@@ -616,11 +747,17 @@ def load_recording(folder: str | os.PathLike):
     ranges = np.concatenate([shard["ranges_mm"] for shard in shards]).astype(np.float32)
     ranges /= np.float32(MM)
     poses = np.concatenate([shard["poses"] for shard in shards]).astype(np.float64)
+    timestamps = None
+    if all("timestamps" in shard for shard in shards):
+        timestamps = np.concatenate([shard["timestamps"] for shard in shards])
     lidar = LidarConfig(**manifest["lidar"])
+    summary = ImportSummary.from_json(manifest["import"]) if "import" in manifest else None
     return RecordedScans(
         ranges=ranges,
-        angles=lidar.beam_angles,
+        angles=lidar.beam_angles if summary is None else np.array(summary.angles),
         max_range=max(lidar.max_range, float(ranges.max(initial=0.0))),
         poses=None if np.isnan(poses).any() else poses,
+        timestamps=None if timestamps is None or np.isnan(timestamps).any() else timestamps,
         source=str(collection.get("source", folder.name)),
+        report=ReadReport() if summary is None else summary.report,
     )

@@ -20,10 +20,6 @@ Outputs in ``<out>``: ``curves.csv`` (setup, seed, epoch, steps, reward, success
 (mean reward per epoch with the min-max band across seeds, as the paper's figure, and the
 reference agents' levels), ``summary.md`` / ``summary.json`` (per setup: epochs until solved,
 final reward, forgetting drops after first solving), ``experiment.json`` (what was run).
-
-Setup names: ``raw-vae`` is the old name of ``range-vae`` (deprecated, :data:`DEPRECATED_SETUPS`);
-an experiment folder made under the old name keeps its run folders (``<out>/raw-vae/seed-<k>``),
-which resume as the renamed setup's.
 """
 
 from __future__ import annotations
@@ -40,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from lidar_nav_envs import plotting
-from lidar_nav_envs._validation import renamed
+from lidar_nav_envs._validation import refuse_renamed
 from lidar_nav_envs.cluster import DEFAULT_RETRIES, TaskOutput, folder_files, run_tasks
 from lidar_nav_envs.io import read_csv_rows, write_csv_rows, write_json, write_text
 from lidar_nav_envs.progress import progress_bar
@@ -91,24 +87,8 @@ SETUPS: dict[str, dict[str, Any]] = {**PAPER_SETUPS, **EXTRA_SETUPS}
 LEARNED_CONTROL = "learned-pole-blind"
 """The setup every other one is compared with, where an experiment has it."""
 
-DEPRECATED_SETUPS: dict[str, str] = {"raw-vae": "range-vae"}
-"""Old setup names -> their current names."""
-
-
-def setup_name(name: str) -> str:
-    """The current name of a setup: ``name``, or its successor with a ``DeprecationWarning``."""
-    if name in DEPRECATED_SETUPS:
-        return renamed("the setup", name, DEPRECATED_SETUPS[name])
-    return name
-
-
-def setup_folder(out: Path, setup: str) -> Path:
-    """Where a setup's seeds live: ``<out>/<setup>``, or the folder of its old name where an
-    experiment made under that name has one (and the new name has none)."""
-    for old, new in DEPRECATED_SETUPS.items():
-        if new == setup and (out / old).is_dir() and not (out / new).exists():
-            return out / old
-    return out / setup
+RENAMED_SETUPS: dict[str, str] = {"raw-vae": "range-vae"}
+"""Setup names used before 0.1.0 -> their names; an old one is refused with the new name."""
 
 
 @dataclass(frozen=True)
@@ -119,7 +99,9 @@ class Task:
     seed's run folder, in the order of ``seeds`` (both in the driver's folder ``out``, where
     the task's small files land); ``storage``: where the task trains, at the same places
     relative to ``out`` (``""``: in ``out`` itself); ``device``: the networks' torch device
-    (``"auto"``: a GPU where the worker's torch sees one).
+    (``"auto"``: a GPU where the worker's torch sees one); ``trust_pickle``: a
+    stable-baselines3 seed stopped mid-run may resume from its pickled files
+    (:func:`lidar_nav_envs.rl.train_agent`).
     """
 
     setup: str
@@ -130,6 +112,7 @@ class Task:
     device: str = "auto"
     out: str = ""
     storage: str = ""
+    trust_pickle: bool = False
 
     @property
     def driver_folder(self) -> Path:
@@ -169,6 +152,7 @@ def _run_task(task: Task) -> TaskOutput:
             resume=(run_dir / marker).exists(),
             progress=False,
             device=task.device,
+            trust_pickle=task.trust_pickle,
         )
         files = folder_files(run_dir, [ENGINE_RECORD], under=task.key)
         for driver_folder, folder in zip(task.seed_dirs, seed_dirs, strict=True):
@@ -236,19 +220,21 @@ def plan(
     *,
     device: str = "auto",
     storage: str | None = None,
+    trust_pickle: bool = False,
 ) -> list[Task]:
     """The tasks of the experiment; a setup's fields override ``base``.
 
     A fast-engine setup is one task per stack of seeds (see :func:`_stacks`), a
     stable-baselines3 setup one task per seed. ``storage``: where they train (default:
-    ``out``).
+    ``out``); ``trust_pickle``: see :class:`Task`.
     """
     out = Path(out).absolute()
     where = Storage(storage).uri if storage else ""
     tasks = []
     for name, overrides in setups.items():
+        refuse_renamed("the setup", name, RENAMED_SETUPS)
         config = setup_config(base, overrides)
-        folder = setup_folder(out, name)
+        folder = out / name
         groups = _stacks(folder, seeds) if config.engine == "fast" else [(int(s),) for s in seeds]
         for group in groups:
             seed_dirs = tuple(str(folder / f"seed-{s}") for s in group)
@@ -263,6 +249,7 @@ def plan(
                     device=device,
                     out=str(out),
                     storage=where,
+                    trust_pickle=trust_pickle,
                 )
             )
     return tasks
@@ -559,6 +546,7 @@ def run_experiment(
     device: str = "auto",
     gpus_per_task: float | None = None,
     on_result: Callable[[dict[str, Any]], None] | None = None,
+    trust_pickle: bool = False,
 ) -> dict[str, Any]:
     """Plan, run (skipping finished tasks, resuming the others) and report the experiment.
 
@@ -570,12 +558,16 @@ def run_experiment(
     GPU, else 0; Ray hides the GPUs from tasks that ask for none, so ``"auto"`` trains on
     their CPUs unless this is set);
     ``on_result(summary)``: called with each task's summary (setup, seeds, final success
-    rates) as the task ends, in the order they end.
+    rates) as the task ends, in the order they end; ``trust_pickle``: stable-baselines3 seeds
+    stopped mid-run resume from their pickled files (:func:`lidar_nav_envs.rl.train_agent`;
+    without it such a seed is refused by name).
     """
     out = Path(out)
     setups = setups or PAPER_SETUPS
     base = base or AgentConfig()
-    tasks = plan(setups, seeds, base, out, device=device, storage=storage)
+    tasks = plan(
+        setups, seeds, base, out, device=device, storage=storage, trust_pickle=trust_pickle
+    )
     todo = [task for task in tasks if not finished(task)]
     if gpus_per_task is None:
         gpus_per_task = 1.0 if device.startswith("cuda") else 0.0

@@ -22,9 +22,6 @@ Setups (``observation=``):
 - ``"oracle"``: privileged state (:class:`~lidar_nav_envs.wrappers.OracleObservation`), the
   ceiling for any encoder at the same budget.
 
-``"raw"`` and ``"image"`` are the old names of ``"range-encoder"`` and ``"image-encoder"``
-(deprecated: :data:`DEPRECATED_OBSERVATIONS`); run folders recorded with them still resume.
-
 Actor and critic are two dense layers of 128 units (the paper). An *epoch* is
 ``epoch_steps`` environment steps (default 2,000, summed over the vector envs); after every
 epoch the deterministic policy plays ``eval_episodes`` episodes of a separate env whose episode
@@ -33,9 +30,11 @@ TensorBoard when installed, the progress bar). The reference agents (random, pol
 scripted oracle) play the same episodes once per run.
 
 A run folder holds ``config.json``, ``evaluations.csv``, ``references.json`` and
-``learning_curve.png``; besides, with ``"sb3"``, ``model.zip`` and ``replay_buffer.pkl``
-(stable-baselines3's own formats, which use pickle: resume only runs you made yourself) and
-TensorBoard logs, with ``"fast"`` the engine's ``engine.json`` and ``checkpoint.safetensors``.
+``learning_curve.png``; besides, with ``"sb3"``, the policy's weights in ``policy.safetensors``
+(what :func:`load_agent_encoder` reads), ``model.zip`` and ``replay_buffer.pkl``
+(stable-baselines3's own formats, which unpickle: only resuming reads them, and only with
+``trust_pickle=True``) and TensorBoard logs, with ``"fast"`` the engine's ``engine.json`` and
+``checkpoint.safetensors``.
 """
 
 from __future__ import annotations
@@ -53,7 +52,7 @@ import gymnasium as gym
 import numpy as np
 
 from lidar_nav_envs import plotting
-from lidar_nav_envs._validation import check_integer, check_number, renamed
+from lidar_nav_envs._validation import check_integer, check_number, refuse_renamed
 from lidar_nav_envs.agents import REFERENCE_AGENTS, evaluate, make_reference_agent, policy_agent
 from lidar_nav_envs.io import atomic_write, read_csv_rows, write_csv_rows, write_json
 from lidar_nav_envs.progress import Bar, progress_bar
@@ -69,14 +68,16 @@ OBSERVATIONS: tuple[Observation, ...] = (
     "ranges",
     "oracle",
 )
-DEPRECATED_OBSERVATIONS: dict[str, Observation] = {
+RENAMED_OBSERVATIONS: dict[str, Observation] = {
     "raw": "range-encoder",
     "image": "image-encoder",
 }
-"""Old ``observation`` values -> their current names."""
+"""``observation`` values used before 0.1.0 -> their names; an old one is refused by name."""
 END_TO_END_ENCODERS: dict[str, str] = {"range-encoder": "ranges", "image-encoder": "image"}
 """Observations whose untrained encoder TD3 trains end to end -> the input that encoder reads."""
 BUDGET_FIELDS = ("total_steps",)
+POLICY_WEIGHTS = "policy.safetensors"
+"""A stable-baselines3 run's policy weights (safetensors), saved beside ``model.zip``."""
 """What a resumed run may change: it trains on to a new budget (or stops at a smaller one)."""
 EVALUATION_COLUMNS = (
     "epoch",
@@ -156,10 +157,7 @@ class AgentConfig:
 
     def __post_init__(self) -> None:
         name = type(self).__name__
-        if self.observation in DEPRECATED_OBSERVATIONS:
-            current = DEPRECATED_OBSERVATIONS[self.observation]
-            renamed(f"{name}.observation", self.observation, current, stacklevel=3)
-            object.__setattr__(self, "observation", current)
+        refuse_renamed(f"{name}.observation", self.observation, RENAMED_OBSERVATIONS)
         if self.observation not in OBSERVATIONS:
             raise ValueError(
                 f"{name}.observation must be one of {OBSERVATIONS}, got {self.observation!r}"
@@ -227,18 +225,13 @@ class TrainingRunError(RunFolderError):
 
 
 def run_identity(record: dict[str, Any]) -> dict[str, Any]:
-    """A recorded :class:`AgentConfig` with old names read as the current ones (silently)."""
-    from lidar_nav_envs.pretrained import canonical_name
-
-    observation = record.get("observation")
+    """A recorded :class:`AgentConfig` with the values of fields added since it was recorded."""
     return {
         # records made before the engines and gradient_steps were fields trained with SB3,
         # one update per env step
         "engine": "sb3",
         "gradient_steps": record.get("num_envs"),
         **record,
-        "observation": DEPRECATED_OBSERVATIONS.get(observation, observation),
-        "encoder": canonical_name(record.get("encoder")),
     }
 
 
@@ -313,15 +306,6 @@ def make_vec_env(config: AgentConfig, encoder: Any = None):
             venv, encoder=encoder or config.encoder, precision=config.encoder_precision
         )
     return venv
-
-
-def __getattr__(name: str) -> Any:
-    # The SB3 adapters import stable-baselines3 and torch: reached on first use, not on import.
-    if name in ("VecLatentObservation", "UntrainedEncoderExtractor"):
-        from lidar_nav_envs import sb3_adapters
-
-        return getattr(sb3_adapters, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 # -- policies ---------------------------------------------------------------------------------
@@ -445,10 +429,14 @@ def train_agent(
     resume: bool = False,
     progress: bool = True,
     device: str = "auto",
+    trust_pickle: bool = False,
 ) -> RunResult:
     """Train (or resume) a TD3 agent, evaluating after every epoch; returns the final figures.
 
     ``device``: the torch device of the networks (``"auto"``: a GPU where torch sees one).
+    ``trust_pickle``: resuming a stable-baselines3 run loads its ``model.zip`` and
+    ``replay_buffer.pkl``, which unpickle (and so could run code): allowed only with
+    ``trust_pickle=True``, for runs you made yourself. The fast engine never needs it.
     """
     if config.engine == "fast":
         (result,) = train_agents(
@@ -461,7 +449,9 @@ def train_agent(
             device=device,
         )
         return result
-    return _train_with_sb3(config, run_dir, resume=resume, progress=progress, device=device)
+    return _train_with_sb3(
+        config, run_dir, resume=resume, progress=progress, device=device, trust_pickle=trust_pickle
+    )
 
 
 def train_agents(
@@ -473,8 +463,11 @@ def train_agents(
     resume: bool = False,
     progress: bool = True,
     device: str = "auto",
+    trust_pickle: bool = False,
 ) -> list[RunResult]:
     """Train (or resume) the agents of ``seeds`` for one setup (``config.seed`` is ignored).
+
+    ``trust_pickle`` as for :func:`train_agent` (stable-baselines3 runs only).
 
     The fast engine trains the seeds together in one process (the engine's state in
     ``run_dir``); stable-baselines3 trains them one after the other. Each seed's run folder
@@ -492,7 +485,9 @@ def train_agents(
     configs = [replace(config, seed=s) for s in seeds]
     if config.engine == "sb3":
         return [
-            _train_with_sb3(c, f, resume=resume, progress=progress, device=device)
+            _train_with_sb3(
+                c, f, resume=resume, progress=progress, device=device, trust_pickle=trust_pickle
+            )
             for c, f in zip(configs, folders, strict=True)
         ]
     return _train_with_engine(configs, Path(run_dir), folders, resume, progress, device)
@@ -579,7 +574,13 @@ def _scan_env(config: AgentConfig) -> gym.Env:
 
 
 def _train_with_sb3(
-    config: AgentConfig, run_dir: str | os.PathLike, *, resume: bool, progress: bool, device: str
+    config: AgentConfig,
+    run_dir: str | os.PathLike,
+    *,
+    resume: bool,
+    progress: bool,
+    device: str,
+    trust_pickle: bool,
 ) -> RunResult:
     """Train (or resume) one seed with stable-baselines3's TD3."""
     from lidar_nav_envs._runtime import resolve_device
@@ -598,7 +599,12 @@ def _train_with_sb3(
     try:
         references = _reference_levels(config, run_dir)
         model = _load_or_build_agent(
-            config, venv, run_dir, resume=resume, device=resolve_device(device)
+            config,
+            venv,
+            run_dir,
+            resume=resume,
+            device=resolve_device(device),
+            trust_pickle=trust_pickle,
         )
         session = _TrainingSession(
             config=config,
@@ -636,13 +642,21 @@ def _reference_levels(config: AgentConfig, run_dir: Path) -> dict[str, dict[str,
     return references
 
 
-def _load_or_build_agent(config: AgentConfig, venv, run_dir: Path, *, resume: bool, device: str):
+def _load_or_build_agent(
+    config: AgentConfig, venv, run_dir: Path, *, resume: bool, device: str, trust_pickle: bool
+):
     """The run's saved agent and replay buffer when resuming one, else a new agent; logging set."""
     from stable_baselines3 import TD3
     from stable_baselines3.common.logger import configure
 
     model_path, buffer_path = run_dir / "model.zip", run_dir / "replay_buffer.pkl"
     if resume and model_path.exists():
+        if not trust_pickle:
+            raise TrainingRunError(
+                f"resuming {run_dir} loads stable-baselines3's model.zip and replay_buffer.pkl, "
+                "which unpickle and could run code: pass trust_pickle=True (--trust-pickle) "
+                "for a run you made yourself"
+            )
         model = TD3.load(model_path, env=venv, device=device)
         if buffer_path.exists():
             model.load_replay_buffer(buffer_path)
@@ -656,8 +670,8 @@ def _load_or_build_agent(config: AgentConfig, venv, run_dir: Path, *, resume: bo
 def load_agent_encoder(run_dir: str | os.PathLike, *, initial: bool = False):
     """The encoder that an end-to-end agent (``range-encoder`` / ``image-encoder``) learned.
 
-    Reads the run folder's ``config.json`` and stable-baselines3's ``model.zip`` (pickle: load
-    only runs you made yourself) and returns the actor's encoder as an
+    Rebuilds the agent from the run folder's ``config.json``, loads the policy's weights from
+    its ``policy.safetensors`` (nothing is unpickled) and returns the actor's encoder as an
     :class:`~lidar_nav_envs.sb3_adapters.AgentEncoder` in eval mode on the CPU, named
     ``<setup>/<seed folder>`` after the folder (e.g. ``no-pretraining/seed-0``), so that
     ``lidar-nav bench-encoders`` can ask whether it carries the pole.
@@ -689,32 +703,60 @@ def load_agent_encoder(run_dir: str | os.PathLike, *, initial: bool = False):
             f"{folder} holds an agent on the {observation!r} observation{frozen}: only agents "
             f"that trained their own encoder ({', '.join(END_TO_END_ENCODERS)}) have one to load"
         )
-    if not initial and not model_path.is_file():
+    weights_path = folder / POLICY_WEIGHTS
+    if not initial and not weights_path.is_file():
         raise TrainingRunError(
-            f"{folder} has no model.zip yet: the agent saves it after its first epoch"
+            f"{folder} has no {POLICY_WEIGHTS}"
+            + (
+                " (only stable-baselines3's model.zip, which unpickles; it is not loaded)"
+                if model_path.is_file()
+                else " yet: the agent saves it after its first epoch"
+            )
         )
     from lidar_nav_envs.sb3_adapters import AgentEncoder
 
+    known = {f.name for f in fields(AgentConfig)}
+    config = AgentConfig(**{k: v for k, v in record.items() if k in known})
+    # a small replay buffer: allocated from numpy, it leaves torch's initial weights alone
+    config = replace(config, buffer_size=min(config.buffer_size, 1_000))
+    venv = make_vec_env(config)
+    try:
+        model = build_agent(config, venv, device="cpu")
+    finally:
+        venv.close()
     name = f"{folder.parent.name}/{folder.name}"
     if initial:
-        known = {f.name for f in fields(AgentConfig)}
-        config = AgentConfig(**{k: v for k, v in record.items() if k in known})
-        # a small replay buffer: allocated from numpy, it leaves torch's initial weights alone
-        config = replace(config, buffer_size=min(config.buffer_size, 1_000))
-        venv = make_vec_env(config)
-        try:
-            model = build_agent(config, venv, device="cpu")
-        finally:
-            venv.close()
         metadata = {"name": f"{name}/initial", "run_dir": str(folder), "steps": 0}
     else:
-        from stable_baselines3 import TD3
-
-        model = TD3.load(model_path, device="cpu")
+        _load_policy_weights(model.policy, weights_path)
         evaluations = read_csv_rows(folder / "evaluations.csv")
         steps = int(float(evaluations[-1]["steps"])) if evaluations else None
         metadata = {"name": name, "run_dir": str(folder), "steps": steps}
     return AgentEncoder(model.actor.features_extractor.vae, metadata).eval()
+
+
+def _save_policy_weights(policy, path: Path) -> None:
+    """The policy's parameters and buffers (actor, critics and their targets) as safetensors."""
+    from safetensors.torch import save
+
+    tensors = {k: v.detach().cpu().contiguous().clone() for k, v in policy.state_dict().items()}
+    with atomic_write(path) as handle:
+        handle.write(save(tensors))
+
+
+def _load_policy_weights(policy, path: Path) -> None:
+    from safetensors import SafetensorError
+    from safetensors.torch import load_file
+
+    try:
+        state = load_file(path)
+    except (SafetensorError, OSError) as error:
+        raise TrainingRunError(f"{path} is not a safetensors file: {error}") from error
+    try:
+        policy.load_state_dict(state)
+    except RuntimeError as error:
+        first = str(error).strip().splitlines()[0]
+        raise TrainingRunError(f"{path} does not fit the run's policy: {first}") from error
 
 
 def _curve_title(config: AgentConfig) -> str:
@@ -801,6 +843,7 @@ class _TrainingSession:
         model.logger.record("eval/success_rate", ev.success_rate)
         model.logger.dump(model.num_timesteps)
         write_csv_rows(self.run_dir / "evaluations.csv", self.rows, EVALUATION_COLUMNS)
+        _save_policy_weights(model.policy, self.run_dir / POLICY_WEIGHTS)
         with atomic_write(self.run_dir / "model.zip") as handle:  # a kill mid-save keeps the last
             model.save(handle)
         with atomic_write(self.run_dir / "replay_buffer.pkl") as handle:

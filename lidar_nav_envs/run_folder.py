@@ -45,7 +45,11 @@ def _same_run(
     def fixed(record: dict[str, Any]) -> dict[str, Any]:
         return {k: v for k, v in identity(record).items() if k not in may_change}
 
-    return fixed(recorded) == fixed(wanted)
+    expected = fixed(wanted)
+    try:
+        return fixed(recorded) == expected
+    except (KeyError, TypeError, AttributeError):  # a record of another kind of run
+        return False
 
 
 def read_record(run_dir: str | os.PathLike, *, error: type[Exception] = RunFolderError) -> dict:

@@ -24,7 +24,6 @@ once with jemalloc preloaded where it is installed) and the image VAE's lean lay
 from __future__ import annotations
 
 import io
-import json
 import math
 import os
 import time
@@ -37,17 +36,17 @@ import numpy as np
 
 from lidar_nav_envs import seeds
 from lidar_nav_envs._runtime import PRECISION_CHOICES, resolve_precision
-from lidar_nav_envs._validation import check_integer, check_number, renamed
+from lidar_nav_envs._validation import check_integer, check_number, refuse_renamed
 from lidar_nav_envs.datasets import ScanDataset, load_split, read_manifest
 from lidar_nav_envs.io import atomic_write, read_csv_rows, write_csv_rows, write_json
 from lidar_nav_envs.progress import Bar, BarFactory
-from lidar_nav_envs.run_folder import RunFolderError, open_run_folder
+from lidar_nav_envs.run_folder import RunFolderError, open_run_folder, read_record
 from lidar_nav_envs.stopping import Stopped, StopRequest
 
 ModelKind = Literal["image", "range"]
 MODEL_KINDS: tuple[ModelKind, ...] = ("image", "range")
-DEPRECATED_MODEL_KINDS: dict[str, ModelKind] = {"raw": "range"}
-"""Old ``model`` values -> their current names (run folders recorded with them still load)."""
+RENAMED_MODEL_KINDS: dict[str, ModelKind] = {"raw": "range"}
+"""``model`` values used before 0.1.0 -> their names; an old one is refused with the new name."""
 PRECISIONS = PRECISION_CHOICES
 LOG_COLUMNS = (
     "epoch",
@@ -77,8 +76,7 @@ class TrainingConfig:
     """A VAE training run.
 
     Attributes:
-        model: ``"image"`` (the paper's occupancy-image VAE) or ``"range"`` (the range VAE;
-            ``"raw"`` is its deprecated old name).
+        model: ``"image"`` (the paper's occupancy-image VAE) or ``"range"`` (the range VAE).
         latent_dim: ``k`` (the paper: 16 for simple and real rooms, 32 for cluttered ones).
         beta: KL weight of the ELBO (1 = plain VAE; the paper's beta-VAE used 3).
         epochs: passes over the training split.
@@ -107,6 +105,12 @@ class TrainingConfig:
             instead of torch's default near 0 (p = 0.5 for every pixel of an image that is
             about 99 % free); the architecture and the loss are the paper's. Image VAE only,
             for a fresh initialisation (not with ``init_from``).
+        soft_target_px: image VAE: the likelihood's target is
+            :func:`~lidar_nav_envs.models.vae.soft_occupancy` of the image with this sigma in
+            pixels (1 on occupied pixels, ``exp(-d^2 / (2 sigma^2))`` at ``d`` pixels from the
+            nearest one), so a drawing a few pixels off still earns likelihood; the small-object
+            weights spread the same way (``1 + (w - 1) * soft``). The encoder sees the binary
+            image; validation losses stay the paper's. 0: the paper's binary target.
         snapshot_every_images: also keep the weights every this many training images, as
             ``snapshots/images-<n>.safetensors`` in the run folder (``None``: no snapshots), so
             that metrics can be traced over training (``lidar-nav bench-encoders`` takes a
@@ -128,15 +132,12 @@ class TrainingConfig:
     init_from: str | None = None
     small_object_weight: float = 1.0
     base_rate_bias: bool = False
+    soft_target_px: float = 0.0
     snapshot_every_images: int | None = None
 
     def __post_init__(self) -> None:
         name = type(self).__name__
-        if self.model in DEPRECATED_MODEL_KINDS:
-            current = DEPRECATED_MODEL_KINDS[self.model]
-            object.__setattr__(
-                self, "model", renamed(f"{name}.model", self.model, current, stacklevel=3)
-            )
+        refuse_renamed(f"{name}.model", self.model, RENAMED_MODEL_KINDS)
         if self.model not in MODEL_KINDS:
             raise ValueError(f"{name}.model must be one of {MODEL_KINDS}, got {self.model!r}")
         if self.precision not in PRECISIONS:
@@ -175,6 +176,12 @@ class TrainingConfig:
                 f"{name}.base_rate_bias initialises a fresh decoder; init_from={self.init_from!r} "
                 "brings trained weights (drop one of the two)"
             )
+        check_number(name, "soft_target_px", self.soft_target_px, low=0.0, high=64.0)
+        if self.soft_target_px and self.model != "image":
+            raise ValueError(
+                f"{name}.soft_target_px softens the image VAE's binary target; the "
+                f"{self.model!r} model has none"
+            )
         if self.snapshot_every_images is not None:
             check_integer(
                 name, "snapshot_every_images", self.snapshot_every_images, low=1, high=10**12
@@ -198,11 +205,10 @@ class RunError(RunFolderError):
 
 
 def _upgraded_training(training: dict[str, Any]) -> dict[str, Any]:
-    """A recorded :class:`TrainingConfig` with old names read as the current ones (silently),
-    and the defaults of fields added since it was recorded (the run trained with them)."""
-    model = training.get("model")
+    """A recorded :class:`TrainingConfig` with the defaults of fields added since it was
+    recorded (the run trained with them)."""
     defaults = {f.name: f.default for f in fields(TrainingConfig) if f.default is not MISSING}
-    return {**defaults, **training, "model": DEPRECATED_MODEL_KINDS.get(model, model)}
+    return {**defaults, **training}
 
 
 def _run_identity(record: dict[str, Any]) -> dict[str, Any]:
@@ -250,9 +256,11 @@ class _Inputs:
         self.image_config = OccupancyImageConfig()
         self.draw = ImageDrawer(self.lidar, self.image_config)
 
-    def weights(self, ranges: np.ndarray, weight: float):
+    def weights(self, ranges: np.ndarray, weight: float, soft_target_px: float = 0.0):
         """Likelihood weights for a batch: ``weight`` on small-object beams or on the pixels
-        they draw, 1 elsewhere (the model input's shape), or ``None`` for ``weight == 1``."""
+        they draw, 1 elsewhere (the model input's shape), or ``None`` for ``weight == 1``.
+        With ``soft_target_px``, the pixels' weights spread as their soft target does
+        (``1 + (weight - 1) * soft``)."""
         import torch
 
         from lidar_nav_envs.scan_segments import small_object_beams
@@ -261,13 +269,24 @@ class _Inputs:
             return None
         small = small_object_beams(ranges, self.lidar)
         if self.kind == "range":
-            marked = small
-        else:
-            size = self.image_config.size
-            marked = np.zeros((len(ranges), size, size), dtype=np.bool_)
-            self.draw(np.where(small, ranges, 0.0).astype(np.float32), marked)
-            marked = marked[:, None]
-        batch = torch.from_numpy(np.where(marked, np.float32(weight), np.float32(1.0)))
+            return torch.from_numpy(np.where(small, np.float32(weight), np.float32(1.0)))
+        size = self.image_config.size
+        marked = np.zeros((len(ranges), size, size), dtype=np.bool_)
+        self.draw(np.where(small, ranges, 0.0).astype(np.float32), marked)
+        batch = self._soft(torch.from_numpy(marked)[:, None], soft_target_px)
+        return 1.0 + (weight - 1.0) * batch
+
+    def target(self, images, soft_target_px: float):
+        """The likelihood's target for an input batch: ``None`` (the input itself) at 0, else
+        its :func:`~lidar_nav_envs.models.vae.soft_occupancy`."""
+        return None if soft_target_px == 0.0 else self._soft(images, soft_target_px)
+
+    def _soft(self, images, soft_target_px: float):
+        import torch
+
+        from lidar_nav_envs.models.vae import soft_occupancy
+
+        batch = soft_occupancy(images, soft_target_px)
         if self.channels_last:
             batch = batch.contiguous(memory_format=torch.channels_last)
         return batch
@@ -360,14 +379,15 @@ def _load_initial_weights(model, init_from: str) -> None:
     if Path(init_from).is_dir():
         source, _, _ = trained_model(init_from)
         label = f"the run in {init_from}"
-    elif pretrained.canonical_name(init_from) in pretrained.list_models():
+    else:
+        refuse_renamed("init_from", init_from, pretrained.RENAMED_MODELS)
+        if init_from not in pretrained.list_models():
+            raise RunError(
+                f"init_from={init_from!r} is neither a run folder nor a bundled model "
+                f"(bundled: {', '.join(pretrained.list_models())})"
+            )
         source = pretrained.load(init_from)
         label = f"the bundled model {init_from!r}"
-    else:
-        raise RunError(
-            f"init_from={init_from!r} is neither a run folder nor a bundled model "
-            f"(bundled: {', '.join(pretrained.list_models())})"
-        )
     if (source.architecture, source.config()) != (model.architecture, model.config()):
         raise RunError(
             f"{label} is a {source.architecture} {source.config()}, but this run trains a "
@@ -437,9 +457,10 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
         )
     try:
         return torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as error:  # truncated, corrupted or foreign files
+    except Exception as error:  # truncated, corrupted or foreign files, pickled code
+        first = (str(error).strip().splitlines() or [""])[0]
         raise RunError(
-            f"{path} is not a readable checkpoint ({type(error).__name__}: {error}); "
+            f"{path} is not a readable checkpoint ({type(error).__name__}: {first}); "
             "delete it to restart the run"
         ) from error
 
@@ -653,13 +674,17 @@ class _TrainingSession:
 
         config, position = self.config, self.position
         scans = self.train.ranges[index]
+        images = self.inputs(scans)
         with _autocast(config):
             loss, parts = negative_elbo(
                 self.model,
-                self.inputs(scans),
+                images,
                 config.beta,
                 generator=_generator(config.seed, position.epoch, b),
-                weights=self.inputs.weights(scans, config.small_object_weight),
+                weights=self.inputs.weights(
+                    scans, config.small_object_weight, config.soft_target_px
+                ),
+                target=self.inputs.target(images, config.soft_target_px),
             )
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
@@ -746,7 +771,12 @@ def _untrained_model(run_dir: str | os.PathLike):
     record_path = run_dir / "config.json"
     if not record_path.is_file():
         raise RunError(f"{run_dir} has no config.json: not a training run folder of train-vae")
-    record = json.loads(record_path.read_text())
+    record = read_record(run_dir, error=RunError)
+    if not isinstance(record.get("training"), dict) or not isinstance(record.get("dataset"), dict):
+        raise RunError(
+            f"{run_dir} is not a training run folder of train-vae: its config.json records no "
+            "VAE training (an agent's run folder?)"
+        )
     known = {f.name for f in fields(TrainingConfig)}
     config = TrainingConfig(
         **{

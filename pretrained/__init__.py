@@ -7,8 +7,7 @@ seen, epochs, precision), the final train and validation losses, and the sha256 
 :func:`list_models` reads the sidecars; :func:`load` checks the weights' sha256, builds the
 architecture and loads the weights (as float32) without unpickling anything.
 
-The range VAEs were bundled as ``raw-vae-*`` before they took the range VAE's name; those names
-still load, with a ``DeprecationWarning`` (:data:`DEPRECATED_NAMES`).
+Names used before 0.1.0 (``raw-vae-*``, :data:`RENAMED_MODELS`) are refused with the current name.
 """
 
 from __future__ import annotations
@@ -21,17 +20,17 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from lidar_nav_envs._validation import renamed
+from lidar_nav_envs._validation import refuse_renamed
 
 SIDECAR_SUFFIX = ".json"
 WEIGHTS_SUFFIX = ".safetensors"
 
-DEPRECATED_NAMES: dict[str, str] = {
+RENAMED_MODELS: dict[str, str] = {
     "raw-vae-simple-k16": "range-vae-simple-k16",
     "raw-vae-cluttered-k32": "range-vae-cluttered-k32",
     "raw-vae-real-k16": "range-vae-real-k16",
 }
-"""Old bundled names -> the names they are bundled under now (same files, same bytes)."""
+"""Bundled names used before 0.1.0 -> the names of the same models now."""
 
 
 class PretrainedError(ValueError):
@@ -51,27 +50,19 @@ def list_models() -> list[str]:
     )
 
 
-def canonical_name(name: str) -> str:
-    """The current bundled name for ``name`` (a deprecated name maps to its successor), silently.
-
-    For reading records written under the old names (run folders, experiment folders); a name
-    that is neither current nor deprecated comes back unchanged.
-    """
-    return DEPRECATED_NAMES.get(name, name) if isinstance(name, str) else name
-
-
 def _current_name(name: str) -> str:
-    """``name``, or its successor with a ``DeprecationWarning`` if it is a deprecated name."""
-    if isinstance(name, str) and name in DEPRECATED_NAMES:
-        return renamed("the bundled model", name, DEPRECATED_NAMES[name], stacklevel=3)
+    """``name``; a name used before 0.1.0 is refused with its current name."""
+    try:
+        refuse_renamed("the bundled model", name, RENAMED_MODELS)
+    except ValueError as error:
+        raise KeyError(str(error)) from None
     return name
 
 
 def metadata(name: str) -> dict[str, Any]:
     """The sidecar of a bundled model; ``KeyError`` naming the known models if unknown.
 
-    A deprecated name (:data:`DEPRECATED_NAMES`) gives its successor's sidecar and a
-    ``DeprecationWarning``.
+    An old name (:data:`RENAMED_MODELS`) gets a ``KeyError`` that names the current one.
     """
     name = _current_name(name)
     return _sidecar(name)
@@ -182,9 +173,8 @@ def record_metrics(name: str, key: str, figures: Mapping[str, Any], folder=None)
 
 
 __all__ = [
-    "DEPRECATED_NAMES",
+    "RENAMED_MODELS",
     "PretrainedError",
-    "canonical_name",
     "list_models",
     "load",
     "load_weights_file",

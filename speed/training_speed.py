@@ -35,13 +35,13 @@ from _record import command_line, machine, write_results
 ROOT = Path(__file__).resolve().parents[1]
 
 SETUPS = {  # the names of lidar-nav experiment, plus the end-to-end image encoder
-    "raw-vae": {"observation": "latent", "encoder": "raw-vae-simple-k16"},
+    "range-vae": {"observation": "latent", "encoder": "range-vae-simple-k16"},
     "image-vae": {"observation": "latent", "encoder": "image-vae-simple-k16"},
     "oracle-observation": {"observation": "oracle", "encoder": None},
-    "no-pretraining": {"observation": "raw", "encoder": None},
-    "image-end-to-end": {"observation": "image", "encoder": None},
+    "no-pretraining": {"observation": "range-encoder", "encoder": None},
+    "image-end-to-end": {"observation": "image-encoder", "encoder": None},
 }
-END_TO_END = {"raw", "image"}
+END_TO_END = {"range-encoder", "image-encoder"}
 
 
 @dataclass

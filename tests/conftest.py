@@ -2,14 +2,23 @@
 
 from __future__ import annotations
 
+import os
 import warnings
 
 import numpy as np
 import pytest
+from hypothesis import settings
 
 from lidar_nav_envs.envs import SimpleRoomEnv
 from lidar_nav_envs.sensor import LidarConfig
 from lidar_nav_envs.worlds import make_world, rectangular_walls
+
+# CI runs hypothesis derandomized and without an example database: a green run does not depend
+# on the luck of the draw or on examples a previous run left behind. Elsewhere hypothesis draws
+# afresh (and may find a new failing example; it then prints how to reproduce it).
+settings.register_profile("ci", derandomize=True, database=None, print_blob=True)
+settings.register_profile("dev", print_blob=True)
+settings.load_profile("ci" if os.environ.get("CI") else os.environ.get("HYPOTHESIS_PROFILE", "dev"))
 
 BACKENDS = ("pybullet", "analytic")
 NOISELESS = LidarConfig(range_noise_std=0.0, dropout_probability=0.0)

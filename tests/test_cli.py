@@ -1,5 +1,5 @@
-"""``lidar-nav``: help for every flag, one-line user errors (exit 2) for every command, the
-deprecated names, and a restart that keeps the arguments it was given."""
+"""``lidar-nav``: help for every flag, one-line user errors (exit 2) for every command, and a
+restart that keeps the arguments it was given."""
 
 from __future__ import annotations
 
@@ -220,25 +220,6 @@ def test_the_engine_flags_make_the_agent_config():
     default = cli._agent_config(build_parser().parse_args(["train"]))
     assert default == AgentConfig()  # the flags' defaults are the config's
     assert default.engine == "fast"
-
-
-@pytest.mark.parametrize(
-    ("argv", "field", "value"),
-    [
-        (["train", "--obs", "raw"], "obs", "range-encoder"),
-        (["train", "--obs", "image"], "obs", "image-encoder"),
-        (["train", "--encoder", "raw-vae-simple-k16"], "encoder", "range-vae-simple-k16"),
-        (["train-vae", "--model", "raw", "--data", ".", "--run-dir", "r"], "model", "range"),
-        (["experiment", "--setups", "raw-vae,image-vae"], "setups", ["range-vae", "image-vae"]),
-        (["experiment", "--setup-steps", "raw-vae=100"], "setup_steps", [("range-vae", 100)]),
-    ],
-)
-def test_deprecated_names_still_work_with_a_one_line_notice(argv, field, value, capsys):
-    args = build_parser().parse_args(argv)
-    assert getattr(args, field) == value
-    err = capsys.readouterr().err
-    assert len(err.strip().splitlines()) == 1
-    assert "deprecated" in err or "now called" in err
 
 
 class Restarted(BaseException):

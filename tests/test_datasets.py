@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import warnings
 
 import numpy as np
 import pytest
@@ -147,7 +148,7 @@ def test_cluttered_collection_skips_unusable_rooms(tmp_path):
 
 def test_imported_recording_is_split_by_blocks(tmp_path):
     from lidar_nav_envs.datasets import import_recording
-    from lidar_nav_envs.readers import RecordedScans
+    from lidar_nav_envs.readers import PoseWarning, RecordedScans
 
     rng = np.random.default_rng(0)
     ranges = rng.uniform(0.5, 20.0, size=(250, 180)).astype(np.float32)
@@ -159,7 +160,8 @@ def test_imported_recording_is_split_by_blocks(tmp_path):
         timestamps=np.arange(250.0),
         source="synthetic",
     )
-    import_recording(recording, tmp_path, block_scans=25, seed=1)
+    with pytest.warns(PoseWarning, match="could not be checked"):  # a straight line
+        import_recording(recording, tmp_path, block_scans=25, seed=1)
     whole = load_recording(tmp_path)  # the recording back, in order, from all splits
     np.testing.assert_array_equal(whole.ranges, np.where(ranges <= 10.0, np.round(ranges, 3), 0))
     np.testing.assert_allclose(whole.angles, recording.angles, rtol=0, atol=1e-12)
@@ -221,6 +223,7 @@ def straight_recording(ranges, source="synthetic"):
     )
 
 
+@pytest.mark.filterwarnings("ignore::lidar_nav_envs.readers.PoseWarning")
 def test_ranges_above_the_storable_maximum_are_refused_and_the_longest_stored_exactly(tmp_path):
     assert MAX_STORED_RANGE == 65.535
     ranges = np.full((30, 4), 5.0)
@@ -236,6 +239,7 @@ def test_ranges_above_the_storable_maximum_are_refused_and_the_longest_stored_ex
     assert load_recording(tmp_path / "cut").ranges[3, 1] == 0.0
 
 
+@pytest.mark.filterwarnings("ignore::lidar_nav_envs.readers.PoseWarning")
 def test_a_recording_too_short_for_the_splits_fails_at_import_naming_the_sizes(tmp_path):
     short = straight_recording(np.full((123, 4), 2.0), source="short.log")
     with pytest.raises(
@@ -296,9 +300,21 @@ def test_cli_import_errors_are_one_line_naming_file_and_line_exit_2(tmp_path, ca
     assert (
         err.startswith("lidar-nav import-scans: error: ") and "bad.log: line 7: range: 'x'" in err
     )
-    with pytest.warns(UserWarning, match=r"skipped 1 malformed line\(s\)"):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
         assert main([*argv, str(tmp_path / "b"), "--on-error", "skip"]) == 0
-    assert "40 scans" in capsys.readouterr().out
+    assert not [w for w in caught if "lidar_nav_envs" in w.filename or "skipped" in str(w)]
+    out, err = capsys.readouterr()
+    assert err == "" and "40 scans" in out  # the summary says what was skipped, and why
+    assert "malformed FLASER lines: 1 (the first: line 7: range: 'x' is not a number)" in out
+    assert read_manifest(tmp_path / "b")["import"]["report"]["skipped"] == [
+        {
+            "kind": "malformed FLASER lines",
+            "count": 1,
+            "first": "line 7: range: 'x' is not a number",
+            "malformed": True,
+        }
+    ]
     assert main([*argv, str(tmp_path / "c"), "--topic", "/scan"]) == 2
     assert "the option(s) topic do not apply" in capsys.readouterr().err
     assert main(["import-scans", "--source", str(tmp_path / "none.log"), "--out", "x"]) == 2

@@ -5,7 +5,6 @@ from __future__ import annotations
 import ast
 import contextlib
 import csv
-import importlib
 import io
 import json
 import math
@@ -569,7 +568,8 @@ def test_recorded_scans_without_a_pole_leave_the_pole_probe_empty(tmp_path):
         timestamps=np.arange(60.0),
         source="synthetic",
     )
-    import_recording(recording, tmp_path / "real", block_scans=10, seed=0)
+    with pytest.warns(UserWarning, match="could not be checked"):  # a single straight pass
+        import_recording(recording, tmp_path / "real", block_scans=10, seed=0)
     results = bench_encoders(
         tmp_path / "real", [NearestRangeEncoder()], tmp_path / "out", progress=False, max_scans=20
     )
@@ -653,23 +653,6 @@ def test_the_benchmark_uses_the_shared_helpers_instead_of_its_own_copies(path):
         if isinstance(node, ast.Constant) and type(node.value) is int
     }
     assert not salts & literals, "a seed salt written out: use the constant of lidar_nav_envs.seeds"
-
-
-def test_old_module_name_warns_and_is_the_new_package():
-    old_source = Path(encoder_eval.__file__).parents[1] / "benchmarks.py"
-    assert not any(
-        isinstance(node, (ast.FunctionDef, ast.ClassDef))
-        for node in ast.walk(ast.parse(old_source.read_text()))
-    ), "the deprecated alias must only re-export"
-    sys.modules.pop("lidar_nav_envs.benchmarks", None)
-    try:
-        with pytest.warns(DeprecationWarning, match=r"import lidar_nav_envs\.encoder_eval"):
-            old = importlib.import_module("lidar_nav_envs.benchmarks")
-        assert old.bench_encoders is encoder_eval.bench_encoders
-        assert old.welch_t_test is encoder_eval.welch_t_test
-        assert set(old.__all__) == set(encoder_eval.__all__)
-    finally:
-        sys.modules.pop("lidar_nav_envs.benchmarks", None)
 
 
 def test_capped_splits_are_seeded_subsets_in_scan_order(tiny):

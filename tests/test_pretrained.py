@@ -111,25 +111,6 @@ def test_unknown_name_lists_the_bundled_models():
         pretrained.load("image-vae-simple-k61")
 
 
-@pytest.mark.parametrize(("old", "new"), sorted(pretrained.DEPRECATED_NAMES.items()))
-def test_deprecated_range_vae_names_warn_and_load_the_renamed_model(old, new):
-    assert old not in pretrained.list_models() and new in pretrained.list_models()
-    with pytest.warns(DeprecationWarning, match=new):
-        meta = pretrained.metadata(old)
-    assert meta == pretrained.metadata(new) and meta["name"] == new
-    assert meta["weights"]["file"] == f"{new}.safetensors"
-    assert pretrained.canonical_name(old) == new and pretrained.canonical_name(new) == new
-    pytest.importorskip("torch")
-    import torch
-
-    with pytest.warns(DeprecationWarning, match=new):
-        model = pretrained.load(old)
-    reference = pretrained.load(new)
-    assert model.metadata["name"] == new
-    for a, b in zip(model.state_dict().values(), reference.state_dict().values(), strict=True):
-        assert torch.equal(a, b)
-
-
 def test_sidecar_commands_record_no_absolute_path():
     for name in pretrained.list_models():
         command = pretrained.metadata(name)["command"]
@@ -177,9 +158,14 @@ def test_wheel_contains_the_weights_and_no_top_level_wrappers(tmp_path):
     )
     wheel = next(tmp_path.glob("lidar_nav_envs-*.whl"))
     names = zipfile.ZipFile(wheel).namelist()
-    assert "lidar_nav_envs/wrappers/__init__.py" in names
-    assert "lidar_nav_envs/pretrained/__init__.py" in names
-    assert "lidar_nav_envs/encoder_eval/run.py" in names
+    # every module of the source tree, at its installed place (no subpackage left out)
+    sources = {"lidar_nav_envs": "lidar_nav_envs", "wrappers": "lidar_nav_envs/wrappers"}
+    sources["pretrained"] = "lidar_nav_envs/pretrained"
+    for folder, installed in sources.items():
+        for path in (ROOT / folder).rglob("*.py"):
+            relative = path.relative_to(ROOT / folder).as_posix()
+            assert f"{installed}/{relative}" in names, f"{folder}/{relative} is not in the wheel"
+    assert "lidar_nav_envs/py.typed" in names
     for model in EXPECTED:
         assert f"lidar_nav_envs/pretrained/{model}.safetensors" in names
         assert f"lidar_nav_envs/pretrained/{model}.json" in names

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from recordings_for_tests import drifting
+from recordings_for_tests import drifting, flaser_line
 
 from lidar_nav_envs.readers import (
     PoseConsistency,
@@ -647,11 +647,6 @@ def test_real_bag_missing_topic_lists_the_topics():
 
 # ---------------------------------------------------------------------------------------------
 # FLASER beam angles, no-return codes, old bags, options, pose consistency
-
-
-def flaser_line(ranges, stamp: float = 1.0) -> str:
-    values = " ".join(f"{r:g}" for r in ranges)
-    return f"FLASER {len(ranges)} {values} 0 0 0 0 0 0 {stamp} host {stamp}"
 
 
 @pytest.mark.parametrize(

@@ -46,12 +46,20 @@ def env():
 # -- actions ------------------------------------------------------------------------------------
 
 finite_or_not = st.floats(allow_nan=True, allow_infinity=True, width=64)
+
+
+def float_arrays(dtype) -> st.SearchStrategy:
+    """Arrays of ``dtype`` whose elements are any value that dtype holds, NaN and +-inf too
+    (subnormals left out: a process that flushes them to zero cannot hold them)."""
+    elements = hnp.from_dtype(
+        np.dtype(dtype), allow_nan=True, allow_infinity=True, allow_subnormal=False
+    )
+    shapes = st.sampled_from([(2,), (), (1,), (3,), (1, 2), (2, 1), (2, 2)])
+    return shapes.flatmap(lambda shape: hnp.arrays(dtype, shape, elements=elements))
+
+
 ACTIONS = st.one_of(
-    hnp.arrays(
-        st.sampled_from([np.float16, np.float32, np.float64]),
-        st.sampled_from([(2,), (), (1,), (3,), (1, 2), (2, 1), (2, 2)]),
-        elements=finite_or_not,
-    ),
+    st.sampled_from([np.float16, np.float32, np.float64]).flatmap(float_arrays),
     hnp.arrays(st.sampled_from([np.int8, np.int64, np.uint8]), (2,)),
     hnp.arrays(np.bool_, (2,)),
     hnp.arrays(np.complex128, (2,)),

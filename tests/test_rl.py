@@ -87,7 +87,7 @@ def test_resume_continues_the_curve(engine, tmp_path, monkeypatch):
         train_agent(config, tmp_path / "run", progress=False)
     monkeypatch.setattr(rl, "plot_learning_curve", original)
     assert [int(r["steps"]) for r in rows(tmp_path / "run")] == [100, 200]
-    train_agent(config, tmp_path / "run", resume=True, progress=False)
+    train_agent(config, tmp_path / "run", resume=True, progress=False, trust_pickle=True)
     logged = rows(tmp_path / "run")
     assert [int(r["steps"]) for r in logged] == [100, 200, 300, 400]
     assert [int(r["epoch"]) for r in logged] == [1, 2, 3, 4]
@@ -101,7 +101,7 @@ def test_a_resumed_run_trains_on_to_a_new_budget_and_nothing_else_may_change(eng
     train_agent(config, tmp_path / "run", progress=False)
     longer = replace(config, total_steps=300)
     assert rl.holds_this_run(longer, tmp_path / "run")
-    train_agent(longer, tmp_path / "run", resume=True, progress=False)
+    train_agent(longer, tmp_path / "run", resume=True, progress=False, trust_pickle=True)
     assert [int(r["steps"]) for r in rows(tmp_path / "run")] == [100, 200, 300]
     with pytest.raises(TrainingRunError, match="another configuration"):
         train_agent(replace(longer, batch_size=16), tmp_path / "run", resume=True, progress=False)
@@ -270,31 +270,12 @@ def test_only_an_agent_that_trained_its_own_encoder_has_one_to_load(tmp_path):
         rl.load_agent_encoder(tmp_path)
     end_to_end = AgentConfig(observation="range-encoder", encoder=None)
     (tmp_path / "config.json").write_text(json.dumps(rl.recorded_config(end_to_end)))
-    with pytest.raises(TrainingRunError, match=r"no model\.zip yet"):
+    with pytest.raises(TrainingRunError, match=r"no policy\.safetensors yet"):
         rl.load_agent_encoder(tmp_path)
     from lidar_nav_envs.encoders import resolve_encoder
 
-    with pytest.raises(ValueError, match=r"no model\.zip yet"):
+    with pytest.raises(ValueError, match=r"no policy\.safetensors yet"):
         resolve_encoder(str(tmp_path))
-
-
-@pytest.mark.parametrize(("old", "new"), sorted(rl.DEPRECATED_OBSERVATIONS.items()))
-def test_deprecated_observation_names_warn_and_mean_the_new_ones(old, new):
-    with pytest.warns(DeprecationWarning, match=repr(new)):
-        config = AgentConfig(observation=old, encoder=None)
-    assert config == AgentConfig(observation=new, encoder=None)
-
-
-def test_a_run_recorded_with_old_names_is_the_same_run(tmp_path):
-    config = AgentConfig(observation="range-encoder", encoder=None, **END_TO_END)
-    recorded = {**rl.recorded_config(config), "observation": "raw"}
-    (tmp_path / "config.json").write_text(json.dumps(recorded))
-    assert rl.holds_this_run(config, tmp_path)
-    assert not rl.holds_this_run(AgentConfig(observation="ranges", **END_TO_END), tmp_path)
-    latent = AgentConfig(encoder="range-vae-simple-k16")
-    old = {**rl.recorded_config(latent), "encoder": "raw-vae-simple-k16"}
-    (tmp_path / "config.json").write_text(json.dumps(old))
-    assert rl.holds_this_run(latent, tmp_path)
 
 
 def test_importing_rl_imports_neither_torch_nor_stable_baselines3():
@@ -307,28 +288,6 @@ def test_importing_rl_imports_neither_torch_nor_stable_baselines3():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
-
-
-def test_vec_latent_observation_is_reached_lazily_from_rl():
-    from lidar_nav_envs import sb3_adapters
-
-    assert rl.VecLatentObservation is sb3_adapters.VecLatentObservation
-
-
-def test_old_setup_names_warn_and_old_experiment_folders_keep_their_runs(tmp_path):
-    from lidar_nav_envs import experiment
-
-    with pytest.warns(DeprecationWarning, match="'range-vae'"):
-        assert experiment.setup_name("raw-vae") == "range-vae"
-    assert experiment.setup_name("image-vae") == "image-vae"
-    (tmp_path / "raw-vae" / "seed-0").mkdir(parents=True)  # an experiment made before the rename
-    setups = {name: experiment.PAPER_SETUPS[name] for name in ("range-vae", "image-vae")}
-    tasks = experiment.plan(setups, [0], AgentConfig(), tmp_path)
-    folders = {task.setup: task.seed_dirs for task in tasks}
-    assert folders == {
-        "range-vae": (str(tmp_path / "raw-vae" / "seed-0"),),
-        "image-vae": (str(tmp_path / "image-vae" / "seed-0"),),
-    }
 
 
 def test_the_engine_is_resolved_and_recorded():

@@ -267,26 +267,6 @@ def test_weighted_likelihood_scales_the_marked_terms():
     assert torch.allclose(twice_parts.kl, parts.kl)
 
 
-def test_deprecated_model_name_raw_warns_and_trains_the_range_vae():
-    with pytest.warns(DeprecationWarning, match="'range'"):
-        config = TrainingConfig(model="raw", latent_dim=4)
-    assert config.model == "range"
-
-
-def test_run_recorded_with_the_old_model_name_loads_and_resumes(dataset, tmp_path):
-    import json
-
-    short = TrainingConfig(**{**RANGE.__dict__, "epochs": 1})
-    train_vae(short, dataset, tmp_path / "run")
-    path = tmp_path / "run" / "config.json"
-    record = json.loads(path.read_text())
-    record["training"]["model"] = "raw"  # as runs recorded it before the rename
-    path.write_text(json.dumps(record))
-    model, _, _ = trained_model(tmp_path / "run")
-    assert model.architecture == "range-vae"
-    assert train_vae(RANGE, dataset, tmp_path / "run", resume=True).epochs_done == 2
-
-
 def test_base_rate_bias_starts_every_pixel_near_the_images_occupancy(dataset, tmp_path):
     from lidar_nav_envs.datasets import load_split
     from lidar_nav_envs.models import ImageVAE

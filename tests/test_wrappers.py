@@ -277,11 +277,3 @@ def test_vector_latent_samples_come_from_the_wrapper_generator_seeded_by_reset()
         gym.vector.SyncVectorEnv([lambda: FakeScanEnv()] * 2), encoder=ChunkMeanEncoder(4)
     ).reset(seed=3)[0]
     assert not np.array_equal(first, mean)  # samples, not the mean
-
-
-def test_raw_ranges_observation_is_a_deprecated_name_of_ranges_observation():
-    from lidar_nav_envs import wrappers
-
-    with pytest.warns(DeprecationWarning, match="RangesObservation"):
-        old = wrappers.RawRangesObservation
-    assert old is RangesObservation

@@ -15,8 +15,7 @@ a hand-wrapped env; an encoder given as an object is the one argument a spec can
 
 Vector envs: :class:`LatentVectorObservation` encodes all sub-envs of a gymnasium vector env in
 one batch (:class:`BatchedLatentObservation`, which the stable-baselines3 adapter
-``lidar_nav_envs.sb3_adapters.VecLatentObservation`` shares). ``RawRangesObservation`` is the old
-name of :class:`RangesObservation` (deprecated).
+``lidar_nav_envs.sb3_adapters.VecLatentObservation`` shares).
 """
 
 from __future__ import annotations
@@ -34,8 +33,6 @@ from lidar_nav_envs.wrappers.occupancy_image import OccupancyImageObservation
 from lidar_nav_envs.wrappers.oracle import OracleObservation
 from lidar_nav_envs.wrappers.ranges import RangesObservation
 from lidar_nav_envs.wrappers.vector import ReportDeadWorkers, WorkerDiedError
-
-from lidar_nav_envs._validation import renamed
 
 OBSERVATIONS = ("scan", "ranges", "image", "latent", "oracle")
 
@@ -65,13 +62,13 @@ def wrap_observation(env: gym.Env, observation: str = "scan", *, encoder: Any = 
     return env
 
 
-DEPRECATED_NAMES = {"RawRangesObservation": "RangesObservation"}
-"""Old wrapper names -> their current names (the same classes)."""
+RENAMED_WRAPPERS = {"RawRangesObservation": "RangesObservation"}
+"""Wrapper names used before 0.1.0 -> their names; an old one is refused with the new name."""
 
 
 def __getattr__(name: str) -> Any:
-    if name in DEPRECATED_NAMES:
-        return globals()[renamed("the wrapper", name, DEPRECATED_NAMES[name])]
+    if name in RENAMED_WRAPPERS:
+        raise AttributeError(f"{name} is now called {RENAMED_WRAPPERS[name]}; use that name")
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 

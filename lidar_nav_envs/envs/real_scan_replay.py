@@ -57,8 +57,9 @@ class ReplayConfig:
         pose_check: what to do with poses that look like raw odometry (revisits that disagree,
             see :mod:`lidar_nav_envs.readers.poses`; the map would be blurred and doubled):
             ``"raise"`` (default) refuses the recording with a ``ReaderError``, ``"warn"``
-            replays it with a ``PoseWarning``. The bundled Killian Court is not checked (its
-            poses are optimised; the test suite checks them).
+            replays it with a ``PoseWarning``. A recording without revisits (a single pass)
+            cannot be checked: it is replayed with a ``PoseWarning`` that says so. The bundled
+            Killian Court is not checked (its poses are optimised; the test suite checks them).
     """
 
     dataset: str | RecordedScans = "killian"

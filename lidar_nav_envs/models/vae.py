@@ -63,6 +63,7 @@ __all__ = [
     "gaussian_kl",
     "negative_elbo",
     "reparameterize",
+    "soft_occupancy",
 ]
 
 POSTERIOR_MIN_STD = 1e-4
@@ -717,6 +718,34 @@ class RangeVAE(VAE):
         }
 
 
+def soft_occupancy(images: Tensor, sigma_px: float) -> Tensor:
+    """A distance-based soft target: ``exp(-d^2 / (2 sigma^2))`` per pixel, ``d`` the distance
+    in pixels to the nearest occupied pixel of the same image (1 on occupied pixels; offsets
+    of more than ``ceil(3 sigma)`` pixels along a row or column count as 0); ``sigma_px = 0``
+    gives ``images`` back as float32.
+
+    ``images``: ``(N, 1, H, W)``, 1 = occupied (bool or float in [0, 1]); returns float32 of
+    the same shape and memory format. The Gaussian of the distance separates into a row and a
+    column factor, so the max over neighbours is two 1D passes of ``2 * ceil(3 sigma) + 1``
+    shifts each (exact for the Euclidean distance).
+    """
+    check_number("soft_occupancy", "sigma_px", sigma_px, low=0.0, high=64.0)
+    out = images.float()
+    if sigma_px == 0.0:
+        return out
+    radius = math.ceil(3.0 * sigma_px)
+    factors = [math.exp(-(d * d) / (2.0 * sigma_px * sigma_px)) for d in range(radius + 1)]
+    for dim in (2, 3):
+        padded = F.pad(out, (radius, radius, 0, 0) if dim == 3 else (0, 0, radius, radius))
+        size = out.shape[dim]
+        result = out.clone()
+        for d in range(1, radius + 1):
+            for start in (radius - d, radius + d):
+                torch.maximum(result, padded.narrow(dim, start, size) * factors[d], out=result)
+        out = result
+    return out
+
+
 def negative_elbo(
     model: VAE,
     x: Tensor,
@@ -724,6 +753,7 @@ def negative_elbo(
     *,
     generator: torch.Generator | None = None,
     weights: Tensor | None = None,
+    target: Tensor | None = None,
 ) -> tuple[Tensor, ELBOParts]:
     """The paper's Eq. 1 negated: ``-E_q[log p(x|z)] + beta * KL(q(z|x) || N(0, I))``.
 
@@ -742,6 +772,9 @@ def negative_elbo(
             num_beams)`` scans): a *weighted* likelihood, e.g. one that lets small obstacles
             count (:mod:`lidar_nav_envs.scan_segments`). The reconstruction part is then the
             weighted sum.
+        target: ``None`` for the paper's ELBO (the likelihood of ``x`` itself), else the
+            likelihood's target in the prepared input's shape, e.g. the image VAE's
+            :func:`soft_occupancy` of ``x`` (the encoder still sees ``x``).
 
     Returns:
         ``(loss, parts)``: the 0-d loss to minimise (nats per input) and the detached
@@ -751,7 +784,7 @@ def negative_elbo(
     output = model(x, generator=generator)
     with torch.autocast(device_type=output.mean.device.type, enabled=False):
         reconstruction = -model.reconstruction_log_likelihood(
-            output.recon, output.target, weights
+            output.recon, output.target if target is None else target, weights
         ).mean()
         kl = gaussian_kl(output.mean.float(), output.std.float()).mean()
         loss = reconstruction + beta * kl

@@ -39,12 +39,23 @@ def _zip_member(archive: zipfile.ZipFile, path: Path) -> str:
     raise ReaderError(f"{path}: expected one .g2o file in the zip archive, found {names}")
 
 
+def check_file(path: Path, what: str) -> None:
+    """Refuse a missing path (``FileNotFoundError``) or a folder (:class:`ReaderError`) where a
+    file, ``what`` (``"CARMEN log"``), is expected."""
+    if not path.exists():
+        raise FileNotFoundError(f"no such {what}: {path}")
+    if path.is_dir():
+        raise ReaderError(f"{path}: is a folder, not a {what} file")
+
+
 @contextmanager
-def text_lines(path: Path, *, allow_zip: bool) -> Iterator[Iterator[tuple[int, str]]]:
+def text_lines(path: Path, *, allow_zip: bool, what: str) -> Iterator[Iterator[tuple[int, str]]]:
     """Numbered lines (from 1) of a text file, gzip or (``allow_zip``) zip archive.
 
+    ``what`` names the file's kind where it is missing or a folder (:func:`check_file`).
     Decompression errors (a truncated gzip, a bad CRC) become :class:`ReaderError`.
     """
+    check_file(path, what)
     with path.open("rb") as raw:
         magic = raw.read(4)
         raw.seek(0)

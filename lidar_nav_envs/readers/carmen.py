@@ -37,7 +37,11 @@ timestamp host logger_timestamp``
     ``maxrange`` are no return. CARMEN prints angles in radians with 6 decimals; a start angle
     or resolution within 1e-4 deg of a multiple of 1/8 deg is taken as that multiple.
 
-Other messages (ODOM, NEFF, PARAM, RLASER, ...) and ``#`` comments are ignored.
+Other messages (ODOM, NEFF, PARAM, RLASER, ...: a line starting with an upper-case name),
+``#`` comments and blank lines are not read, only counted by kind in
+:attr:`RecordedScans.report`; any other line is malformed (``on_error`` decides). Range values
+that are not a distance (``nan``, ``inf``, zero, negative, beyond 1000 m) are no return, and
+counted there by reason too.
 """
 
 from __future__ import annotations
@@ -54,6 +58,7 @@ from lidar_nav_envs.readers._scans import (
     Scan,
     ScanBuilder,
     finite,
+    other_line_kind,
     parse_floats,
     parse_int,
 )
@@ -107,12 +112,16 @@ def read_carmen(
             :mod:`lidar_nav_envs.readers.no_return`).
         messages: which scan messages to read (``"FLASER"``, ``"ROBOTLASER1"``). A log holding
             both kinds for the same scans should be read with one of them.
-        on_error: ``"raise"`` (default) or ``"skip"`` malformed lines.
+        on_error: ``"raise"`` (default) or ``"skip"`` malformed lines (a scan message that
+            does not parse, a line that is no CARMEN message).
 
     Poses are the laser poses stated in the messages (FLASER: the corrected pose ``x y
-    theta`` after the ranges); timestamps the messages' ``timestamp`` field (seconds).
+    theta`` after the ranges); timestamps the messages' ``timestamp`` field (seconds). What
+    was not read as scans, and which raw values were read as no return, is in the result's
+    :attr:`~lidar_nav_envs.readers.RecordedScans.report`.
     Raises :class:`~lidar_nav_envs.readers.ReaderError` for malformed lines, scans of
-    different geometry in one file, a truncated gzip, or a file without scans.
+    different geometry in one file, a truncated gzip, a folder, or a file without scans, and
+    ``FileNotFoundError`` for a missing file.
     """
     path = Path(path)
     kinds = tuple(messages)
@@ -122,12 +131,23 @@ def read_carmen(
     if max_range is not None and not (math.isfinite(max_range) and max_range > 0.0):
         raise ValueError(f"max_range must be finite and positive, got {max_range!r}")
     builder = ScanBuilder(path, on_error)
-    with text_lines(path, allow_zip=False) as lines:
+    with text_lines(path, allow_zip=False, what="CARMEN log") as lines:
         for lineno, line in lines:
             tokens = line.split()
-            if not tokens or tokens[0] not in kinds:
-                continue
-            builder.parse(lineno, tokens, parse_flaser if tokens[0] == "FLASER" else parse_rl1)
+            if tokens and tokens[0] in kinds:
+                parser = parse_flaser if tokens[0] == "FLASER" else parse_rl1
+                builder.parse(lineno, tokens, parser, kind=f"malformed {tokens[0]} lines")
+            elif tokens and tokens[0] in CARMEN_MESSAGES:
+                builder.other_line(lineno, f"{tokens[0]} lines (not selected by messages)")
+            elif (kind := other_line_kind(tokens)) is not None:
+                builder.other_line(lineno, kind)
+            else:
+                builder.bad_line(
+                    lineno,
+                    f"not a CARMEN message: starts with {tokens[0][:20]!r}, not with a message "
+                    "name such as FLASER or ODOM",
+                    kind="lines that are not CARMEN messages",
+                )
     return builder.finish(max_range, what=" or ".join(kinds))
 
 

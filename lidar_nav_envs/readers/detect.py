@@ -9,7 +9,14 @@ from typing import Any
 from lidar_nav_envs.readers._files import ZIP_MAGICS, head, text_lines
 from lidar_nav_envs.readers.carmen import read_carmen
 from lidar_nav_envs.readers.g2o import read_g2o
-from lidar_nav_envs.readers.recording import OnError, PathLike, ReaderError, RecordedScans
+from lidar_nav_envs.readers.recording import (
+    FROM_ARRAYS_EXAMPLE,
+    OnError,
+    PathLike,
+    ReaderError,
+    RecordedScans,
+    UnknownFormatError,
+)
 from lidar_nav_envs.readers.rosbag import OLD_BAG_MAGICS, read_rosbag
 
 _OPTIONS: dict[Callable[..., RecordedScans], tuple[str, str]] = {
@@ -66,7 +73,12 @@ def detect_reader(path: Path) -> Callable[..., RecordedScans]:
         return read_g2o
     if ".log" in names or ".clf" in names:
         return read_carmen
-    raise ReaderError(f"{path}: cannot tell the format (not a ROS bag, g2o file or CARMEN log)")
+    raise UnknownFormatError(
+        f"{path}: cannot tell the format (not a ROS bag, g2o file or CARMEN log); a format of "
+        "your own needs no reader: build a RecordedScans from its arrays (angles in radians in "
+        "the sensor frame, poses (N, 3) as x, y in metres and yaw in radians), e.g.:\n"
+        + FROM_ARRAYS_EXAMPLE
+    )
 
 
 def _first_keyword(path: Path, max_lines: int = 2000) -> str | None:
@@ -75,7 +87,7 @@ def _first_keyword(path: Path, max_lines: int = 2000) -> str | None:
     The first known keyword decides: in a g2o file a VERTEX_SE2 precedes its ROBOTLASER1.
     """
     try:
-        with text_lines(path, allow_zip=False) as lines:
+        with text_lines(path, allow_zip=False, what="recording") as lines:
             for lineno, line in lines:
                 word = line.split(maxsplit=1)[0] if line.strip() else ""
                 if word in ("VERTEX_SE2", "EDGE_SE2"):

@@ -6,7 +6,9 @@ the vertex pose carried to the laser with the laser's offset from the robot stat
 ROBOTLASER1 line (in Killian the laser and robot poses there are equal, so the pose is the
 vertex pose). A vertex without a scan (the next VERTEX_SE2 or the end of the file comes first)
 is dropped: there is nothing to replay there. A ROBOTLASER1 without a vertex of its own has no
-optimised pose and is a malformed line. ``EDGE_SE2`` and every other line are ignored.
+optimised pose and is a malformed line. ``EDGE_SE2`` and every other record (a line starting
+with an upper-case tag), comments and blank lines are not read, only counted by kind in
+:attr:`RecordedScans.report`, as the dropped vertices are; any other line is malformed.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ import numpy as np
 
 from lidar_nav_envs.readers import _scans
 from lidar_nav_envs.readers._files import text_lines
-from lidar_nav_envs.readers._scans import LineError, Scan, ScanBuilder
+from lidar_nav_envs.readers._scans import LineError, Scan, ScanBuilder, other_line_kind
 from lidar_nav_envs.readers.carmen import parse_rl1_with_robot
 from lidar_nav_envs.readers.recording import OnError, PathLike, RecordedScans
 
@@ -42,27 +44,43 @@ def read_g2o(path: PathLike, *, on_error: OnError = "raise") -> RecordedScans:
     """
     path = Path(path)
     builder = ScanBuilder(path, on_error)
-    # The pending vertex: its pose, or the line number of a malformed one, or None.
-    vertex: np.ndarray | int | None = None
-    with text_lines(path, allow_zip=True) as lines:
+    # The pending vertex: its line number and pose (None where the vertex was malformed).
+    vertex: tuple[int, np.ndarray | None] | None = None
+    with text_lines(path, allow_zip=True, what="g2o file") as lines:
         for lineno, line in lines:
             tokens = line.split()
-            if not tokens:
-                continue
-            if tokens[0] == "VERTEX_SE2":
+            if tokens and tokens[0] == "VERTEX_SE2":
+                if vertex is not None and vertex[1] is not None:
+                    builder.other_line(vertex[0], "VERTEX_SE2 lines without a scan")
                 try:
-                    vertex = _parse_vertex(tokens)
+                    vertex = (lineno, _parse_vertex(tokens))
                 except LineError as error:
-                    vertex = lineno
-                    builder.bad_line(lineno, str(error))
-            elif tokens[0] == "ROBOTLASER1":
-                if isinstance(vertex, int):  # its vertex was malformed: skipped with it
+                    vertex = (lineno, None)
+                    builder.bad_line(lineno, str(error), kind="malformed VERTEX_SE2 lines")
+            elif tokens and tokens[0] == "ROBOTLASER1":
+                if vertex is not None and vertex[1] is None:  # skipped with its vertex
                     builder.bad_line(
-                        lineno, f"ROBOTLASER1 of the malformed vertex at line {vertex}"
+                        lineno,
+                        f"ROBOTLASER1 of the malformed vertex at line {vertex[0]}",
+                        kind="ROBOTLASER1 lines of malformed vertices",
                     )
                 else:
-                    builder.parse(lineno, tokens, _scan_parser(vertex))
+                    pose = None if vertex is None else vertex[1]
+                    builder.parse(
+                        lineno, tokens, _scan_parser(pose), kind="malformed ROBOTLASER1 lines"
+                    )
                 vertex = None
+            elif (kind := other_line_kind(tokens)) is not None:
+                builder.other_line(lineno, kind)
+            else:
+                builder.bad_line(
+                    lineno,
+                    f"not a g2o record: starts with {tokens[0][:20]!r}, not with a tag such as "
+                    "VERTEX_SE2 or EDGE_SE2",
+                    kind="lines that are not g2o records",
+                )
+    if vertex is not None and vertex[1] is not None:
+        builder.other_line(vertex[0], "VERTEX_SE2 lines without a scan")
     return builder.finish(None, what="VERTEX_SE2 + ROBOTLASER1")
 
 

@@ -4,18 +4,26 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
 
+from lidar_nav_envs.readers.report import ReadReport
 from lidar_nav_envs.sensor import INVALID_RANGE, LidarConfig
 
 OnError = Literal["raise", "skip"]
 """What a reader does with a malformed line or message: raise, or skip it and count it."""
 
 PathLike = str | os.PathLike[str]
+
+FROM_ARRAYS_EXAMPLE = """\
+    from lidar_nav_envs.readers import RecordedScans  # ranges (N, B) in metres, 0 = no return
+    scans = RecordedScans(ranges=ranges, angles=angles, max_range=30.0, poses=poses, timestamps=t)
+    lidar_nav_envs.datasets.import_recording(scans, "data/mine")  # or room={"dataset": scans}
+"""
+"""Three lines that build a recording of a format of one's own, for the refusals to name."""
 
 _TWO_PI = 2.0 * math.pi
 
@@ -24,8 +32,14 @@ class ReaderError(ValueError):
     """A recording that cannot be read: malformed, truncated, empty, or of the wrong kind."""
 
 
+class UnknownFormatError(ReaderError):
+    """A file of no format the readers know; the message's first line says so, the lines after
+    it build a :class:`RecordedScans` from arrays instead (:data:`FROM_ARRAYS_EXAMPLE`)."""
+
+
 class ReaderWarning(UserWarning):
-    """Lines or messages were skipped (``on_error="skip"``), or the poses look inconsistent."""
+    """Lines or messages were skipped (``on_error="skip"``), or the poses look inconsistent
+    or could not be checked."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -42,7 +56,10 @@ class RecordedScans:
             radians; yaw as in the log, not wrapped) at each scan, or ``None`` (ROS bags).
         timestamps: float64 ``(N,)``, seconds (the clock of the log), or ``None``.
         source: name of the file the scans came from.
-        skipped: number of malformed lines or messages skipped (``on_error="skip"``).
+        report: what the reader passed over: the lines that are not scans, by kind (malformed
+            ones skipped with ``on_error="skip"`` among them), and the raw values read as no
+            return, by reason (:class:`~lidar_nav_envs.readers.report.ReadReport`; empty for
+            a recording built from arrays).
 
     The arrays are read-only (copies, unless given as read-only arrays of the right dtype).
     Any recording can be built directly from arrays, e.g. from a format of your own::
@@ -56,7 +73,7 @@ class RecordedScans:
     poses: npt.NDArray[np.float64] | None = None
     timestamps: npt.NDArray[np.float64] | None = None
     source: str = ""
-    skipped: int = 0
+    report: ReadReport = field(default_factory=ReadReport)
 
     def __post_init__(self) -> None:
         ranges = _readonly(self.ranges, np.float32)
@@ -86,8 +103,8 @@ class RecordedScans:
             if array.shape != shape or not np.all(np.isfinite(array)):
                 raise ValueError(f"{name} must be finite with shape {shape}, got {array.shape}")
             object.__setattr__(self, name, array)
-        if isinstance(self.skipped, bool) or not isinstance(self.skipped, int) or self.skipped < 0:
-            raise ValueError(f"skipped must be a non-negative integer, got {self.skipped!r}")
+        if not isinstance(self.report, ReadReport):
+            raise TypeError(f"report must be a ReadReport, got {type(self.report).__name__}")
 
     def __len__(self) -> int:
         return len(self.ranges)
@@ -99,6 +116,11 @@ class RecordedScans:
             f"max_range={self.max_range:g} m, {poses}, source={self.source!r}, "
             f"skipped={self.skipped})"
         )
+
+    @property
+    def skipped(self) -> int:
+        """Malformed lines or messages skipped (``on_error="skip"``)."""
+        return self.report.malformed
 
     @property
     def num_beams(self) -> int:
@@ -132,7 +154,7 @@ class RecordedScans:
             poses=None if self.poses is None else self.poses[index].reshape(-1, 3),
             timestamps=None if self.timestamps is None else self.timestamps[index].reshape(-1),
             source=self.source,
-            skipped=self.skipped,
+            report=self.report,
         )
 
     def with_ranges(self, ranges: npt.ArrayLike) -> RecordedScans:
@@ -147,7 +169,7 @@ class RecordedScans:
             poses=self.poses,
             timestamps=self.timestamps,
             source=self.source,
-            skipped=self.skipped,
+            report=self.report,
         )
 
     def with_max_range(self, max_range: float) -> RecordedScans:
@@ -163,7 +185,7 @@ class RecordedScans:
             poses=self.poses,
             timestamps=self.timestamps,
             source=self.source,
-            skipped=self.skipped,
+            report=self.report,
         )
 
 

@@ -26,6 +26,7 @@ from lidar_nav_envs.readers.ros1_records import ROS1_MAGIC, BagFormatError, read
 LASER_SCAN = "sensor_msgs/msg/LaserScan"
 OLD_BAG_MAGICS = (b"#ROSRECORD V", b"#ROSLOG V", b"#ROSBAG V")
 """How ROS1 bags of every format version start (only ``#ROSBAG V2.0`` is read)."""
+MALFORMED = "malformed LaserScan messages"
 
 
 def read_rosbag(
@@ -69,7 +70,7 @@ def read_rosbag(
             connections = [conn for conn in reader.connections if conn.topic == topic]
             parser = _laser_scan_parser(reader.deserialize)
             for number, (conn, _, raw) in enumerate(reader.messages(connections), start=1):
-                builder.parse(number, (raw, conn.msgtype), parser)
+                builder.parse(number, (raw, conn.msgtype), parser, kind=MALFORMED)
     except ReaderError:
         raise
     except Exception as error:  # rosbags raises assorted errors (even AssertionError)
@@ -121,7 +122,7 @@ def _read_without_index(path: Path, topic: str, builder: ScanBuilder) -> None:
     for number, raw in messages:
         if number in wanted:
             count += 1
-            builder.parse(count, (raw, LASER_SCAN), parser)
+            builder.parse(count, (raw, LASER_SCAN), parser, kind=MALFORMED)
 
 
 def _laser_scan_parser(deserialize: Callable[[bytes, str], Any]) -> Callable[[Any], Scan]:

@@ -4,7 +4,8 @@ Observation: the recorded scan whose sensor pose is *nearest* to the robot's sen
 (distance ``|dxy| + heading_weight * |dyaw|``, metres) is re-projected into the robot's actual
 pose: its end points (world frame, from the recorded pose) are expressed in the robot's sensor
 frame and binned into the sensor's beams (nearest beam by bearing; the closest point wins; beams
-without a point, or outside the sensor's field of view, have no return). Scans are therefore
+without a point have no return, and so have points more than half a beam step outside the first
+or the last beam of a fan). Scans are therefore
 real measurements, only moved; at a recorded pose the observation is that recording. The
 virtual target pole, absent from the recordings, is then drawn in: beams that would hit it
 are shortened to it (exact ray casts against the pole's circle).
@@ -27,6 +28,27 @@ from lidar_nav_envs.geometry import NO_HIT, FloatArray, Primitives, ray_cast, ro
 from lidar_nav_envs.occupancy_map import OccupancyMap
 from lidar_nav_envs.sensor import LidarConfig
 from lidar_nav_envs.sim.base import segment_direction
+
+
+def _beam_of_bearing(bearing: FloatArray, lidar: LidarConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The nearest beam of each bearing (radians, robot frame) and whether it is in the fan.
+
+    A fan of less than a full circle is measured from its centre, so that both edge beams
+    (-90 and +90 degrees of a 181-beam fan) catch the bearings up to half a step outside them,
+    and the bearings behind the fan fall outside it. A full circle wraps around.
+    """
+    if lidar.num_beams < 2:
+        raise ValueError(f"the replay needs a lidar of at least 2 beams, got {lidar.num_beams}")
+    step = lidar.angle_increment
+    first = lidar.angle_min + math.radians(lidar.mount_yaw_deg)
+    if lidar.full_circle:
+        offset = np.mod(bearing - first, 2 * math.pi)
+        beam = np.rint(offset / step).astype(np.int64) % lidar.num_beams
+        return beam, np.ones(len(beam), dtype=bool)
+    half_span = step * (lidar.num_beams - 1) / 2
+    from_centre = (bearing - (first + half_span) + math.pi) % (2 * math.pi) - math.pi
+    beam = np.rint((from_centre + half_span) / step).astype(np.int64)
+    return beam, (beam >= 0) & (beam < lidar.num_beams)
 
 
 class ReplayBackend:
@@ -116,20 +138,7 @@ class ReplayBackend:
         local = rotate(points - np.asarray(origin, dtype=np.float64), -yaw)
         distance = np.hypot(local[:, 0], local[:, 1])
         bearing = np.arctan2(local[:, 1], local[:, 0])
-        first = lidar.angle_min + math.radians(lidar.mount_yaw_deg)
-        step = lidar.angle_increment
-        if lidar.full_circle:
-            offset = np.mod(bearing - first, 2 * math.pi)
-            beam = np.rint(offset / step).astype(np.int64) % lidar.num_beams
-            inside = np.ones(len(beam), dtype=bool)
-        else:
-            offset = (bearing - first + math.pi) % (2 * math.pi) - math.pi
-            beam = (
-                np.rint(offset / step).astype(np.int64)
-                if step > 0
-                else np.zeros_like(offset, dtype=np.int64)
-            )
-            inside = (beam >= 0) & (beam < lidar.num_beams)
+        beam, inside = _beam_of_bearing(bearing, lidar)
         distances = np.full(lidar.num_beams, np.inf)
         np.minimum.at(distances, beam[inside], distance[inside])
         pole, _ = ray_cast(origin, rotate(lidar.beam_directions, yaw), scene, lidar.max_range)
