@@ -243,6 +243,41 @@ def evaluate(
     )
 
 
+EVALUATION_COLUMNS = (
+    "epoch",
+    "steps",
+    "mean_reward",
+    "success_rate",
+    "collision_rate",
+    "wall_seconds",
+    "steps_per_second",
+)
+"""The columns of every training run's ``evaluations.csv`` (both engines), one row per epoch."""
+
+
+def evaluation_row(
+    *,
+    epoch: int,
+    steps: int,
+    mean_reward: float,
+    success_rate: float,
+    collision_rate: float,
+    wall_seconds: float,
+    steps_per_second: float,
+) -> dict[str, Any]:
+    """One epoch's row of ``evaluations.csv``: after ``steps`` env steps, the evaluation's
+    figures (rates in [0, 1]) and the run's wall-clock time and speed so far."""
+    return {
+        "epoch": epoch,
+        "steps": steps,
+        "mean_reward": f"{mean_reward:.4f}",
+        "success_rate": f"{success_rate:.4f}",
+        "collision_rate": f"{collision_rate:.4f}",
+        "wall_seconds": f"{wall_seconds:.1f}",
+        "steps_per_second": f"{steps_per_second:.1f}",
+    }
+
+
 def policy_agent(model: Any, name: str = "agent") -> Callable[..., np.ndarray]:
     """An SB3-style model (``predict(obs, deterministic=True)``) as an evaluation agent."""
 

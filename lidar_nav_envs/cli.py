@@ -740,6 +740,15 @@ def _pole_curve(args: argparse.Namespace) -> int:
     return 0
 
 
+def _agent_encoder_or_spec(spec: str) -> Any:
+    """An agent's run folder becomes the encoder it trained; other encoder specs go on as given."""
+    if not (Path(spec) / "config.json").is_file():
+        return spec
+    from lidar_nav_envs.rl import load_agent_encoder
+
+    return load_agent_encoder(spec)
+
+
 def _bench_encoders(args: argparse.Namespace) -> int:
     from lidar_nav_envs.datasets import DatasetError
     from lidar_nav_envs.encoder_eval import (
@@ -750,11 +759,12 @@ def _bench_encoders(args: argparse.Namespace) -> int:
     )
 
     _set_torch_threads(args.threads)
-    encoders = [name.strip() for name in args.encoders.split(",") if name.strip()]
-    if not encoders:
+    specs = [name.strip() for name in args.encoders.split(",") if name.strip()]
+    if not specs:
         raise CliError(
             "--encoders names no encoder: give bundled names or package.module:attribute"
         )
+    encoders = [_agent_encoder_or_spec(spec) for spec in specs]
     try:
         results = bench_encoders(
             resolve_dataset(args.dataset),
@@ -1207,9 +1217,10 @@ def _add_bench_encoders(commands) -> None:
     bench.add_argument(
         "--encoders",
         required=True,
-        help="comma-separated bundled model names, package.module:attribute, and/or the run "
-        "folders of agents that trained their own encoder (--obs range-encoder/image-encoder: "
-        "their actor's encoder, no decoder)",
+        help="comma-separated encoder specs: bundled model names, package.module:attribute, "
+        "models exported by export-vae (FOLDER/NAME), and/or the run folders of agents that "
+        "trained their own encoder (--obs range-encoder/image-encoder: their actor's encoder, "
+        "no decoder)",
     )
     bench.add_argument("--out", required=True, help="folder for results.md/csv/json and figures")
     bench.add_argument(

@@ -22,9 +22,11 @@ present: ``image_config`` (an :class:`~lidar_nav_envs.preprocessing.OccupancyIma
 image encoders trained at another resolution) and ``num_beams`` (for range encoders).
 
 A ``torch.nn.Module`` with the same three members, whose ``encode`` takes and returns tensors,
-is adapted automatically (:class:`lidar_nav_envs.models.TorchEncoder`); a string names a bundled
-model (:func:`lidar_nav_envs.pretrained.load`), ``package.module:attribute``, or the run folder of
-an agent that trained its own encoder (:func:`lidar_nav_envs.rl.load_agent_encoder`).
+is adapted automatically (:class:`lidar_nav_envs.models.TorchEncoder`). A string is an *encoder
+spec* (:func:`resolve_encoder`): a bundled model's name, ``package.module:attribute``, or a model
+exported by ``lidar-nav export-vae``. The encoder that an agent trained end to end lives in its
+run folder; :func:`lidar_nav_envs.rl.load_agent_encoder` loads it (this module, below the RL
+layer, reads no run folders).
 """
 
 from __future__ import annotations
@@ -56,16 +58,46 @@ def _is_torch_module(obj: Any) -> bool:
     )
 
 
+def _load_named(spec: str) -> Any:
+    """A bundled model by name, or a model exported into a folder (see :func:`resolve_encoder`)."""
+    from lidar_nav_envs.pretrained import list_models, load
+
+    path = Path(spec)
+    if spec in list_models() or not (path.exists() or path.with_suffix(".json").exists()):
+        return load(spec)  # a KeyError names the bundled models
+    if path.is_dir():
+        if (path / "config.json").is_file():
+            raise ValueError(
+                f"{spec} is a run folder, not an encoder: an agent's trained encoder loads with "
+                "lidar_nav_envs.rl.load_agent_encoder (lidar-nav bench-encoders takes the folder "
+                "itself); a VAE training run becomes one with lidar-nav export-vae"
+            )
+        sidecars = sorted(path.glob("*.json"))
+        if len(sidecars) != 1:
+            found = ", ".join(p.stem for p in sidecars) or "none"
+            raise ValueError(
+                f"{spec} holds {len(sidecars)} exported models ({found}): name one as {spec}/NAME"
+            )
+        return load(sidecars[0].stem, folder=path)
+    if path.suffix in (".json", ".safetensors"):
+        return load(path.stem, folder=path.parent)
+    return load(path.name, folder=path.parent)
+
+
 def resolve_encoder(encoder: Any, *, precision: str = "fp32") -> Encoder:
-    """An :class:`Encoder` from a bundled model name, a torch module, or a protocol object.
+    """An :class:`Encoder` from an encoder spec, a torch module, or a protocol object.
 
-    A string that names a folder (and no bundled model) is the run folder of an agent trained
-    end to end: its actor's encoder (:func:`lidar_nav_envs.rl.load_agent_encoder`).
+    A string is one of:
 
-    ``"package.module:attribute"`` imports ``package.module`` (running its code) and uses the
-    attribute: an encoder object, or a class or factory called without arguments. Torch modules
-    run in ``precision`` (``"fp32"`` or ``"bf16"``, see
-    :class:`lidar_nav_envs.models.TorchEncoder`); other encoders ignore it.
+    - a bundled model's name (``lidar-nav models``);
+    - ``"package.module:attribute"``: imports ``package.module`` (running its code) and uses
+      the attribute: an encoder object, or a class or factory called without arguments;
+    - a model exported by ``lidar-nav export-vae``: ``FOLDER/NAME`` (or ``FOLDER/NAME.json``)
+      for ``FOLDER/NAME.json`` and ``NAME.safetensors``, or a folder holding one such model.
+
+    A run folder is refused with a pointer to what loads it. Torch modules run in
+    ``precision`` (``"fp32"`` or ``"bf16"``, see :class:`lidar_nav_envs.models.TorchEncoder`);
+    other encoders ignore it.
     """
     if isinstance(encoder, str):
         if ":" in encoder:
@@ -79,17 +111,7 @@ def resolve_encoder(encoder: Any, *, precision: str = "fp32") -> Encoder:
                 target if hasattr(target, "encode") and not isinstance(target, type) else (target())
             )
         else:
-            from lidar_nav_envs.pretrained import list_models, load
-
-            if Path(encoder).is_dir() and encoder not in list_models():
-                from lidar_nav_envs.rl import TrainingRunError, load_agent_encoder
-
-                try:
-                    encoder = load_agent_encoder(encoder)
-                except TrainingRunError as error:
-                    raise ValueError(str(error)) from error
-            else:
-                encoder = load(encoder)
+            encoder = _load_named(encoder)
     if _is_torch_module(encoder) and not isinstance(encoder, Encoder):
         raise TypeError(
             f"{type(encoder).__name__} is a torch module without the encoder protocol: give it "

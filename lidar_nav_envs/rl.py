@@ -53,7 +53,14 @@ import numpy as np
 
 from lidar_nav_envs import plotting
 from lidar_nav_envs._validation import check_integer, check_number, refuse_renamed
-from lidar_nav_envs.agents import REFERENCE_AGENTS, evaluate, make_reference_agent, policy_agent
+from lidar_nav_envs.agents import (
+    EVALUATION_COLUMNS,
+    REFERENCE_AGENTS,
+    evaluate,
+    evaluation_row,
+    make_reference_agent,
+    policy_agent,
+)
 from lidar_nav_envs.io import atomic_write, read_csv_rows, write_csv_rows, write_json
 from lidar_nav_envs.progress import Bar, progress_bar
 from lidar_nav_envs.run_folder import RunFolderError, holds_run, open_run_folder
@@ -76,18 +83,9 @@ RENAMED_OBSERVATIONS: dict[str, Observation] = {
 END_TO_END_ENCODERS: dict[str, str] = {"range-encoder": "ranges", "image-encoder": "image"}
 """Observations whose untrained encoder TD3 trains end to end -> the input that encoder reads."""
 BUDGET_FIELDS = ("total_steps",)
+"""What a resumed run may change: it trains on to a new budget (or stops at a smaller one)."""
 POLICY_WEIGHTS = "policy.safetensors"
 """A stable-baselines3 run's policy weights (safetensors), saved beside ``model.zip``."""
-"""What a resumed run may change: it trains on to a new budget (or stops at a smaller one)."""
-EVALUATION_COLUMNS = (
-    "epoch",
-    "steps",
-    "mean_reward",
-    "success_rate",
-    "collision_rate",
-    "wall_seconds",
-    "steps_per_second",
-)
 
 
 @dataclass(frozen=True)
@@ -829,15 +827,15 @@ class _TrainingSession:
             policy_agent(model), self.eval_env, episodes=config.eval_episodes, seed=config.eval_seed
         )
         self.rows.append(
-            {
-                "epoch": len(self.rows) + 1,
-                "steps": int(model.num_timesteps),
-                "mean_reward": f"{ev.mean_reward:.4f}",
-                "success_rate": f"{ev.success_rate:.4f}",
-                "collision_rate": f"{ev.collision_rate:.4f}",
-                "wall_seconds": f"{time.perf_counter() - self.started_at:.1f}",
-                "steps_per_second": f"{self.steps_per_second():.1f}",
-            }
+            evaluation_row(
+                epoch=len(self.rows) + 1,
+                steps=int(model.num_timesteps),
+                mean_reward=ev.mean_reward,
+                success_rate=ev.success_rate,
+                collision_rate=ev.collision_rate,
+                wall_seconds=time.perf_counter() - self.started_at,
+                steps_per_second=self.steps_per_second(),
+            )
         )
         model.logger.record("eval/mean_reward", ev.mean_reward)
         model.logger.record("eval/success_rate", ev.success_rate)

@@ -36,6 +36,7 @@ from lidar_nav_envs.models.vae import (  # noqa: E402
     ConvTranspose2dSummedBiasGrad,
     fill_invalid_ranges_torch,
     gaussian_kl,
+    soft_occupancy,
 )
 from lidar_nav_envs.preprocessing import (  # noqa: E402
     OccupancyImageConfig,
@@ -673,3 +674,30 @@ def test_torch_encoder_runs_image_encoders_channels_last_with_the_same_latents()
     mean_cl, std_cl = encoder.encode(x.numpy())
     np.testing.assert_allclose(mean_cl, mean.numpy(), rtol=1e-4, atol=1e-5)
     np.testing.assert_allclose(std_cl, std.numpy(), rtol=1e-4, atol=1e-5)
+
+
+def test_soft_occupancy_is_the_gaussian_of_the_distance_to_the_nearest_occupied_pixel():
+    scipy_ndimage = pytest.importorskip("scipy.ndimage")
+    images = np.random.default_rng(0).random((3, 1, 40, 40)) < 0.01
+    sigma = 1.5
+    soft = soft_occupancy(torch.from_numpy(images), sigma).numpy()
+    distance = np.stack([scipy_ndimage.distance_transform_edt(~im[0]) for im in images])[:, None]
+    exact = np.exp(-(distance**2) / (2 * sigma**2))
+    window = distance <= math.ceil(3 * sigma)  # offsets within the window along each axis
+    np.testing.assert_allclose(soft[window], exact[window], atol=1e-6)
+    assert np.all(soft[images] == 1.0) and np.all(soft[distance > 2 * math.ceil(3 * sigma)] == 0)
+    assert torch.equal(
+        soft_occupancy(torch.from_numpy(images), 0.0), torch.from_numpy(images).float()
+    )
+
+
+def test_a_soft_target_changes_the_likelihood_not_the_encoder_input():
+    model = ImageVAE(latent_dim=4, image_config=OccupancyImageConfig(size=64))
+    images = torch.from_numpy(np.random.default_rng(1).random((2, 1, 64, 64)) < 0.02).float()
+    generator = torch.Generator().manual_seed(0)
+    plain, _ = negative_elbo(model.eval(), images, generator=generator)
+    generator = torch.Generator().manual_seed(0)
+    same, _ = negative_elbo(model, images, generator=generator, target=images)
+    generator = torch.Generator().manual_seed(0)
+    soft, _ = negative_elbo(model, images, generator=generator, target=soft_occupancy(images, 2.0))
+    assert torch.equal(plain, same) and not torch.isclose(plain, soft)

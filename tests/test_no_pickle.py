@@ -95,7 +95,7 @@ def test_python_entry_points_refuse_without_unpickling(tmp_path, marker):
     assert "policy.safetensors" in one_line(error.value)
     with pytest.raises(ValueError) as error:
         resolve_encoder(str(run))
-    assert "not loaded" in one_line(error.value)
+    assert "load_agent_encoder" in one_line(error.value)
     with pytest.raises(ValueError):
         gym.make("SimpleRoom-v0", observation="latent", encoder=str(run))
     config = train_config()

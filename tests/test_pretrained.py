@@ -171,3 +171,25 @@ def test_wheel_contains_the_weights_and_no_top_level_wrappers(tmp_path):
         assert f"lidar_nav_envs/pretrained/{model}.json" in names
     top_level = {name.split("/")[0] for name in names}
     assert not {"wrappers", "pretrained", "tests", "benchmarks", "speed"} & top_level
+
+
+def test_an_exported_model_is_an_encoder_spec(tmp_path):
+    """``FOLDER/NAME``, ``FOLDER/NAME.json`` and a folder of one model all load it."""
+    pytest.importorskip("torch")
+    from lidar_nav_envs.encoders import resolve_encoder
+
+    name = "range-vae-simple-k16"
+    folder = tmp_path / "mine"
+    folder.mkdir()
+    for suffix in (".json", ".safetensors"):
+        shutil.copy(ROOT / "pretrained" / f"{name}{suffix}", folder / f"{name}{suffix}")
+    for spec in (folder, folder / name, folder / f"{name}.json"):
+        assert resolve_encoder(str(spec)).latent_dim == 16
+    shutil.copy(folder / f"{name}.json", folder / "other.json")
+    with pytest.raises(ValueError, match="holds 2 exported models"):
+        resolve_encoder(str(folder))
+    (folder / "config.json").write_text("{}")
+    with pytest.raises(ValueError, match=r"is a run folder.*load_agent_encoder"):
+        resolve_encoder(str(folder))
+    with pytest.raises(KeyError, match="bundled models"):
+        resolve_encoder("no-such-model")

@@ -226,7 +226,7 @@ def test_goal_beside_the_end_to_end_encoder(tmp_path):
     from lidar_nav_envs.encoders import resolve_encoder
     from lidar_nav_envs.models import TorchEncoder
 
-    encoder = resolve_encoder(str(tmp_path / "run"))
+    encoder = resolve_encoder(rl.load_agent_encoder(tmp_path / "run"))
     assert (encoder.input_kind, encoder.latent_dim, encoder.num_beams) == ("ranges", 16, 1080)
     assert encoder.metadata["steps"] == END_TO_END["total_steps"]
     scans = np.random.default_rng(0).uniform(0.0, 10.0, (3, 1080)).astype(np.float32)
@@ -274,7 +274,7 @@ def test_only_an_agent_that_trained_its_own_encoder_has_one_to_load(tmp_path):
         rl.load_agent_encoder(tmp_path)
     from lidar_nav_envs.encoders import resolve_encoder
 
-    with pytest.raises(ValueError, match=r"no policy\.safetensors yet"):
+    with pytest.raises(ValueError, match=r"is a run folder.*load_agent_encoder"):
         resolve_encoder(str(tmp_path))
 
 

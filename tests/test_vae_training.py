@@ -372,3 +372,22 @@ def test_a_stop_request_checkpoints_after_the_batch_and_the_resumed_run_is_the_s
         whole.state_dict().items(), parts.state_dict().items(), strict=True
     ):
         assert torch.equal(a, b), name
+
+
+def test_a_soft_target_is_for_the_image_vae_and_trains_resumably(dataset, tmp_path):
+    with pytest.raises(ValueError, match="soft_target_px softens the image VAE"):
+        TrainingConfig(model="range", soft_target_px=2.0)
+    with pytest.raises(ValueError, match="soft_target_px"):
+        TrainingConfig(soft_target_px=-1.0)
+    config = TrainingConfig(
+        model="image",
+        latent_dim=4,
+        epochs=1,
+        max_images=4,
+        batch_size=2,
+        precision="fp32",
+        small_object_weight=5.0,
+        soft_target_px=2.0,
+    )
+    result = train_vae(config, dataset, tmp_path / "run")
+    assert result.images_seen == 4 and np.isfinite(result.final_train_loss)

@@ -29,6 +29,7 @@ import gymnasium as gym
 import numpy as np
 
 from lidar_nav_envs import seeds as seed_streams
+from lidar_nav_envs.agents import EVALUATION_COLUMNS, evaluation_row
 from lidar_nav_envs.io import atomic_write, read_csv_rows, write_csv_rows, write_json
 from lidar_nav_envs.td3.config import Schedule, TD3Config
 from lidar_nav_envs.td3.observations import ObservationBatcher
@@ -393,8 +394,6 @@ class _Trainer:
         )
 
     def _evaluate_and_save(self, run_dir: Path, bar: Any) -> None:
-        from lidar_nav_envs.rl import EVALUATION_COLUMNS  # the columns of every run folder
-
         start = time.perf_counter()
         encoding = self.clock["encoding"]
         evaluations = self.evaluate()
@@ -406,15 +405,13 @@ class _Trainer:
         self.epochs += 1
         for k, ev in enumerate(evaluations):
             self.rows[k].append(
-                {
-                    "epoch": len(self.rows[k]) + 1,
-                    "steps": self.steps,
-                    "mean_reward": f"{ev['mean_reward']:.4f}",
-                    "success_rate": f"{ev['success_rate']:.4f}",
-                    "collision_rate": f"{ev['collision_rate']:.4f}",
-                    "wall_seconds": f"{elapsed:.1f}",
-                    "steps_per_second": f"{rate:.1f}",
-                }
+                evaluation_row(
+                    epoch=len(self.rows[k]) + 1,
+                    steps=self.steps,
+                    **ev,
+                    wall_seconds=elapsed,
+                    steps_per_second=rate,
+                )
             )
             write_csv_rows(self.folders[k] / "evaluations.csv", self.rows[k], EVALUATION_COLUMNS)
         self.save(run_dir)
