@@ -24,7 +24,6 @@ final reward, forgetting drops after first solving), ``experiment.json`` (what w
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import os
@@ -267,21 +266,17 @@ def _seed_folders(tasks: Sequence[Task]) -> list[tuple[str, int, Path]]:
 def _curves(tasks: Sequence[Task]) -> list[dict[str, Any]]:
     rows = []
     for setup, seed, folder in _seed_folders(tasks):
-        path = folder / "evaluations.csv"
-        if not path.exists():
-            continue
-        with path.open() as handle:
-            for row in csv.DictReader(handle):
-                rows.append(
-                    {
-                        "setup": setup,
-                        "seed": seed,
-                        "epoch": int(row["epoch"]),
-                        "steps": int(row["steps"]),
-                        "mean_reward": float(row["mean_reward"]),
-                        "success_rate": float(row["success_rate"]),
-                    }
-                )
+        for row in read_csv_rows(folder / "evaluations.csv"):  # [] where the seed has none
+            rows.append(
+                {
+                    "setup": setup,
+                    "seed": seed,
+                    "epoch": int(row["epoch"]),
+                    "steps": int(row["steps"]),
+                    "mean_reward": float(row["mean_reward"]),
+                    "success_rate": float(row["success_rate"]),
+                }
+            )
     return rows
 
 

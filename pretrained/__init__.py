@@ -5,7 +5,10 @@ package's folder. The sidecar records the architecture and its parameters, the l
 beta, the dataset (env, rooms, trajectories, seed, split sizes), the training budget (images
 seen, epochs, precision), the final train and validation losses, and the sha256 of the weights.
 :func:`list_models` reads the sidecars; :func:`load` checks the weights' sha256, builds the
-architecture and loads the weights (as float32) without unpickling anything.
+architecture and loads the weights (as float32) without unpickling anything. :func:`save`
+writes a model in this form (``lidar-nav export-vae`` through
+:func:`lidar_nav_envs.vae_training.export_pretrained`, which adds what the run trained on).
+Importing this package imports neither torch nor any training code.
 
 Names used before 0.1.0 (``raw-vae-*``, :data:`RENAMED_MODELS`) are refused with the current name.
 """
@@ -24,6 +27,8 @@ from lidar_nav_envs._validation import refuse_renamed
 
 SIDECAR_SUFFIX = ".json"
 WEIGHTS_SUFFIX = ".safetensors"
+MODEL_ENTRIES = ("name", "architecture", "params", "input_kind", "latent_dim", "weights")
+"""The sidecar entries :func:`save` takes from the model itself (what :func:`load` reads)."""
 
 RENAMED_MODELS: dict[str, str] = {
     "raw-vae-simple-k16": "range-vae-simple-k16",
@@ -153,6 +158,50 @@ def load(name: str, *, folder: str | os.PathLike | None = None):
     return model
 
 
+def save(model, name: str, folder: str | os.PathLike, *, details: Mapping[str, Any]) -> Path:
+    """Write ``model`` in the bundled form into ``folder``; returns the sidecar's path.
+
+    ``<name>.safetensors`` holds the model's tensors (floating-point ones as float16),
+    ``<name>.json`` the entries :data:`MODEL_ENTRIES`, taken from the model (its
+    ``architecture``, ``config()`` as ``params``, ``input_kind``, ``latent_dim``; the weights'
+    file, dtype, size and sha256), beside ``details``: what the model was trained on and how
+    (e.g. ``beta``, ``dataset``, ``training``, ``losses``), which may not set those entries.
+    ``load(name, folder=folder)`` loads it back. Needs torch and safetensors.
+    """
+    import torch
+    from safetensors.torch import save as save_safetensors
+
+    from lidar_nav_envs.io import atomic_write, write_json
+
+    clash = sorted(set(details) & set(MODEL_ENTRIES))
+    if clash:
+        raise ValueError(f"details may not set {clash}: save takes them from the model")
+    state = {
+        key: (value.to(torch.float16) if value.is_floating_point() else value).contiguous()
+        for key, value in model.state_dict().items()
+    }
+    data = save_safetensors(state)
+    folder = Path(folder)
+    weights_path = folder / f"{name}{WEIGHTS_SUFFIX}"
+    with atomic_write(weights_path) as handle:
+        handle.write(data)
+    sidecar = {
+        "name": name,
+        "architecture": model.architecture,
+        "params": model.config(),
+        "input_kind": model.input_kind,
+        "latent_dim": model.latent_dim,
+        **details,
+        "weights": {
+            "file": weights_path.name,
+            "dtype": "float16",
+            "bytes": len(data),
+            "sha256": hashlib.sha256(data).hexdigest(),
+        },
+    }
+    return write_json(folder / f"{name}{SIDECAR_SUFFIX}", sidecar)
+
+
 def record_metrics(name: str, key: str, figures: Mapping[str, Any], folder=None) -> Path:
     """Add (or replace) the entry ``key`` of a bundled model's sidecar, atomically.
 
@@ -173,6 +222,7 @@ def record_metrics(name: str, key: str, figures: Mapping[str, Any], folder=None)
 
 
 __all__ = [
+    "MODEL_ENTRIES",
     "RENAMED_MODELS",
     "PretrainedError",
     "list_models",
@@ -180,4 +230,5 @@ __all__ = [
     "load_weights_file",
     "metadata",
     "record_metrics",
+    "save",
 ]

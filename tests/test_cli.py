@@ -13,6 +13,7 @@ import pytest
 
 from lidar_nav_envs import cli
 from lidar_nav_envs.cli import build_parser, main
+from lidar_nav_envs.cli.agents import _agent_config
 
 
 def run(capsys, *argv: str) -> tuple[int, str]:
@@ -162,10 +163,25 @@ def test_a_bug_ends_in_a_traceback_and_a_request_to_report_it(capsys, monkeypatc
         raise RuntimeError("an internal mistake")
 
     monkeypatch.setattr("lidar_nav_envs.pretrained.list_models", broken)
-    monkeypatch.setattr(cli, "_bundled_name", str)  # let the parser through
+    monkeypatch.setattr(cli.encoders, "bundled_name", str)  # let the parser through
     code, err = run(capsys, "models")
     assert code == 1
     assert "Traceback" in err and "an internal mistake" in err and "report it" in err
+
+
+def test_a_missing_optional_dependency_is_a_user_error_not_a_bug(capsys, monkeypatch):
+    from gymnasium.error import DependencyNotInstalled
+
+    message = "reading it needs rosbags: pip install 'lidar-nav-envs[real]'"
+
+    def needs_an_extra():
+        raise DependencyNotInstalled(message)
+
+    monkeypatch.setattr("lidar_nav_envs.pretrained.list_models", needs_an_extra)
+    monkeypatch.setattr(cli.encoders, "bundled_name", str)  # let the parser through
+    code, err = run(capsys, "models")
+    assert code == 2 and "Traceback" not in err
+    assert err == f"lidar-nav models: error: {message}\n"
 
 
 @pytest.mark.parametrize("command", list(CASES))
@@ -210,14 +226,14 @@ def test_the_engine_flags_make_the_agent_config():
 
     argv = ["train", "--engine", "sb3", "--envs", "4", "--batch-size", "256"]
     args = build_parser().parse_args([*argv, "--gradient-steps", "4", "--obs", "oracle"])
-    config = cli._agent_config(args, observation="oracle", encoder=None)
+    config = _agent_config(args, observation="oracle", encoder=None)
     assert (config.engine, config.num_envs, config.batch_size, config.utd_ratio) == (
         "sb3",
         4,
         256,
         1.0,
     )
-    default = cli._agent_config(build_parser().parse_args(["train"]))
+    default = _agent_config(build_parser().parse_args(["train"]))
     assert default == AgentConfig()  # the flags' defaults are the config's
     assert default.engine == "fast"
 

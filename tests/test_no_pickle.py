@@ -18,8 +18,8 @@ torch = pytest.importorskip("torch")
 
 import lidar_nav_envs  # noqa: F401, E402
 from lidar_nav_envs import pretrained, rl  # noqa: E402
-from lidar_nav_envs.cli import _agent_config as agent_config  # noqa: E402
 from lidar_nav_envs.cli import build_parser, main  # noqa: E402
+from lidar_nav_envs.cli.agents import _agent_config as agent_config  # noqa: E402
 from lidar_nav_envs.encoders import resolve_encoder  # noqa: E402
 from lidar_nav_envs.vae_training import RunError, load_checkpoint  # noqa: E402
 

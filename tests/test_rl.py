@@ -74,7 +74,7 @@ def test_resume_continues_the_curve(engine, tmp_path, monkeypatch):
         observation="oracle", encoder=None, engine=engine, **{**TINY, "total_steps": 400}
     )
     calls = {"n": 0}
-    original = rl.plot_learning_curve
+    original = rl.runs.plot_learning_curve
 
     def crash_after_two(*args, **kwargs):
         original(*args, **kwargs)
@@ -82,10 +82,10 @@ def test_resume_continues_the_curve(engine, tmp_path, monkeypatch):
         if calls["n"] == 2:
             raise KeyboardInterrupt
 
-    monkeypatch.setattr(rl, "plot_learning_curve", crash_after_two)
+    monkeypatch.setattr(rl.runs, "plot_learning_curve", crash_after_two)
     with pytest.raises(KeyboardInterrupt):
         train_agent(config, tmp_path / "run", progress=False)
-    monkeypatch.setattr(rl, "plot_learning_curve", original)
+    monkeypatch.setattr(rl.runs, "plot_learning_curve", original)
     assert [int(r["steps"]) for r in rows(tmp_path / "run")] == [100, 200]
     train_agent(config, tmp_path / "run", resume=True, progress=False, trust_pickle=True)
     logged = rows(tmp_path / "run")

@@ -17,10 +17,9 @@ torch = pytest.importorskip("torch")
 pytest.importorskip("stable_baselines3")
 pytest.importorskip("safetensors")
 
-from lidar_nav_envs.agents import evaluate  # noqa: E402
+from lidar_nav_envs.agents import EVALUATION_COLUMNS, evaluate  # noqa: E402
 from lidar_nav_envs.io import read_csv_rows  # noqa: E402
 from lidar_nav_envs.rl import (  # noqa: E402
-    EVALUATION_COLUMNS,
     AgentConfig,
     build_agent,
     make_vec_env,

@@ -99,20 +99,20 @@ def test_a_run_stopped_while_logging_an_epoch_resumes_with_the_whole_log(
 ):
     # The epoch's checkpoint comes after its log row: stopped in between, the run resumes
     # before the epoch's end and logs it again (it used to resume after it, without its row).
-    from lidar_nav_envs import vae_training
+    from lidar_nav_envs.vae_training import loop
 
     train_vae(RANGE, dataset, tmp_path / "whole")
-    write_log = vae_training.write_csv_rows
+    write_log = loop.write_csv_rows
     logs = []
 
     def stop_instead_of_logging(*args, **kwargs):
         logs.append(1)
         raise Stop
 
-    monkeypatch.setattr(vae_training, "write_csv_rows", stop_instead_of_logging)
+    monkeypatch.setattr(loop, "write_csv_rows", stop_instead_of_logging)
     with pytest.raises(Stop):
         train_vae(RANGE, dataset, tmp_path / "parts")
-    monkeypatch.setattr(vae_training, "write_csv_rows", write_log)
+    monkeypatch.setattr(loop, "write_csv_rows", write_log)
     train_vae(RANGE, dataset, tmp_path / "parts", resume=True)
 
     def losses(run):  # every column but the last (images/s, a timing)
@@ -204,10 +204,11 @@ def test_init_from_a_run_starts_from_its_weights_and_snapshots_trace_training(da
     config = replace(RANGE, epochs=1, max_images=16, init_from=str(first), snapshot_every_images=8)
     second = tmp_path / "second"
     # No training step at all would leave the weights equal: check the load itself first.
-    from lidar_nav_envs.vae_training import _load_initial_weights, build_for
+    from lidar_nav_envs.vae_training import build_for
+    from lidar_nav_envs.vae_training.run_folder import load_initial_weights
 
     fresh = build_for(config, {"num_beams": 1080, "max_range": 10.0, "fov_deg": 360.0})
-    _load_initial_weights(fresh, str(first))
+    load_initial_weights(fresh, str(first))
     for key, value in source.state_dict().items():
         assert torch.equal(fresh.state_dict()[key], value), key
     train_vae(config, dataset, second)
@@ -235,12 +236,12 @@ def test_init_from_refuses_unknown_names_and_other_architectures(dataset, tmp_pa
 
 def test_small_object_weights_mark_the_pole_beams_and_pixels(dataset):
     from lidar_nav_envs.datasets import load_split
-    from lidar_nav_envs.vae_training import _Inputs
+    from lidar_nav_envs.vae_training.batches import Inputs
 
     train = load_split(dataset, "train")
     ranges = train.ranges[:8]
     for model in ("range", "image"):
-        inputs = _Inputs(TrainingConfig(model=model), train)
+        inputs = Inputs(TrainingConfig(model=model), train)
         assert inputs.weights(ranges, 1.0) is None  # the paper's ELBO: no weights at all
         weights = inputs.weights(ranges, 20.0)
         assert tuple(weights.shape) == tuple(inputs(ranges).shape)
@@ -270,10 +271,10 @@ def test_weighted_likelihood_scales_the_marked_terms():
 def test_base_rate_bias_starts_every_pixel_near_the_images_occupancy(dataset, tmp_path):
     from lidar_nav_envs.datasets import load_split
     from lidar_nav_envs.models import ImageVAE
-    from lidar_nav_envs.vae_training import _Inputs
+    from lidar_nav_envs.vae_training.batches import Inputs
 
     train = load_split(dataset, "train")
-    inputs = _Inputs(TrainingConfig(model="image"), train)
+    inputs = Inputs(TrainingConfig(model="image"), train)
     rate = inputs.base_rate(train.ranges[:8])
     assert rate == pytest.approx(float(inputs(train.ranges[:8]).mean()), rel=1e-6)
     assert 1e-4 < rate < 0.05  # a room image is mostly free space

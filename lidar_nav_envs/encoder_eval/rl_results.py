@@ -7,7 +7,6 @@ pole_blind)`` (the reference agents' success rates, when known) beside each enco
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import os
@@ -19,11 +18,11 @@ from typing import Any
 import numpy as np
 
 from lidar_nav_envs.encoder_eval.errors import BenchmarkError
+from lidar_nav_envs.io import read_csv_rows
 
 
 def _final_success(path: Path) -> float | None:
-    with path.open() as handle:
-        rows = [row for row in csv.DictReader(handle) if row.get("success_rate") not in (None, "")]
+    rows = [row for row in read_csv_rows(path) if row.get("success_rate") not in (None, "")]
     if not rows:
         return None
     last = max(rows, key=lambda row: int(row["epoch"]))

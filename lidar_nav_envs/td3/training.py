@@ -29,7 +29,7 @@ import gymnasium as gym
 import numpy as np
 
 from lidar_nav_envs import seeds as seed_streams
-from lidar_nav_envs.agents import EVALUATION_COLUMNS, evaluation_row
+from lidar_nav_envs.agents import EVALUATION_COLUMNS, Evaluation, evaluation_row, play_episodes
 from lidar_nav_envs.io import atomic_write, read_csv_rows, write_csv_rows, write_json
 from lidar_nav_envs.td3.config import Schedule, TD3Config
 from lidar_nav_envs.td3.observations import ObservationBatcher
@@ -198,6 +198,13 @@ def _without_budget(record: dict[str, Any]) -> dict[str, Any]:
     return record
 
 
+def _unbatched(batch: Any, count: int) -> list[Any]:
+    """A vector env's batched observation (an array, or a dict of arrays) as one per env."""
+    if isinstance(batch, dict):
+        return [{key: value[i] for key, value in batch.items()} for i in range(count)]
+    return list(batch)
+
+
 class _Trainer:
     """The state of one stacked training (envs, learners, buffers, counters, generators)."""
 
@@ -218,9 +225,14 @@ class _Trainer:
 
         self.seeds, self.td3, self.schedule = seeds, td3, schedule
         count = len(seeds)
-        self.envs = [make_env() for _ in range(count * td3.num_envs)]
+        # gymnasium's vector API: sub-env k * num_envs + j is seed k's env j; an episode that
+        # ends is reset in the same step (its last observation in info["final_obs"])
+        self.envs = gym.vector.SyncVectorEnv(
+            [make_env] * (count * td3.num_envs),
+            autoreset_mode=gym.vector.AutoresetMode.SAME_STEP,
+        )
         self.eval_envs = [make_env() for _ in range(count * schedule.eval_episodes)]
-        first = self.envs[0]
+        first = self.eval_envs[0]
         action_space = first.action_space
         if not isinstance(action_space, gym.spaces.Box) or not np.allclose(
             action_space.low, -action_space.high
@@ -259,12 +271,13 @@ class _Trainer:
     # -- one vector step ---------------------------------------------------------------------
 
     def _reset_envs(self) -> np.ndarray:
-        observations = []
-        for k, s in enumerate(self.seeds):
-            for j in range(self.td3.num_envs):
-                rng = seed_streams.stream(s, seed_streams.TD3_ENVS, j, self.epochs)
-                env = self.envs[k * self.td3.num_envs + j]
-                observations.append(env.reset(seed=int(rng.integers(2**31)))[0])
+        """Reset every training env, env ``j`` of seed ``s`` from its stream for this epoch."""
+        seeds = [
+            int(seed_streams.stream(s, seed_streams.TD3_ENVS, j, self.epochs).integers(2**31))
+            for s in self.seeds
+            for j in range(self.td3.num_envs)
+        ]
+        observations, _ = self.envs.reset(seed=seeds)
         return self._features(observations).reshape(len(self.seeds), self.td3.num_envs, -1)
 
     def _features(self, observations: list[Any]) -> np.ndarray:
@@ -288,29 +301,27 @@ class _Trainer:
         actions = self._explore(observations)
         flat = (actions * self.action_scale).reshape(-1, self.action_dim)
         start = time.perf_counter()
-        outcome, rewards, dones, resets = [], [], [], []
-        for i, env in enumerate(self.envs):
-            obs, reward, terminated, truncated, _ = env.step(flat[i])
-            outcome.append(obs)
-            rewards.append(reward)
-            dones.append(terminated)
-            if terminated or truncated:
-                resets.append((i, env.reset()[0]))
+        batch, rewards, terminated, truncated, info = self.envs.step(flat)
         self.clock["env"] += time.perf_counter() - start
-        features = self._features(outcome + [o for _, o in resets])
-        count = len(self.envs)
-        next_features, restart = features[:count], features[count:]
+        ended = np.flatnonzero(terminated | truncated)
+        # one encoder batch: each env's next observation (an ended episode's last one), then
+        # the first observations of the episodes that start in their place
+        outcome = _unbatched(batch, len(flat))
+        starts = [outcome[i] for i in ended]
+        for i in ended:
+            outcome[i] = info["final_obs"][i]
+        features = self._features(outcome + starts)
+        count = len(flat)
+        next_features, current = features[:count], features[:count].copy()
+        current[ended] = features[count:]
         shape = (len(self.seeds), self.td3.num_envs)
         self.buffer.add(
             observations=observations,
             actions=actions,
             rewards=np.asarray(rewards, dtype=np.float32).reshape(shape),
             next_observations=next_features.reshape(*shape, -1),
-            dones=np.asarray(dones, dtype=np.float32).reshape(shape),
+            dones=np.asarray(terminated, dtype=np.float32).reshape(shape),
         )
-        current = next_features.copy()
-        for (i, _), row in zip(resets, restart, strict=True):
-            current[i] = row
         return current.reshape(*shape, -1)
 
     def _train(self) -> None:
@@ -408,7 +419,9 @@ class _Trainer:
                 evaluation_row(
                     epoch=len(self.rows[k]) + 1,
                     steps=self.steps,
-                    **ev,
+                    mean_reward=ev.mean_reward,
+                    success_rate=ev.success_rate,
+                    collision_rate=ev.collision_rate,
                     wall_seconds=elapsed,
                     steps_per_second=rate,
                 )
@@ -419,46 +432,29 @@ class _Trainer:
             for seed, rows in zip(self.seeds, self.rows, strict=True):
                 self.on_evaluation(seed, rows)
         if bar is not None:
-            success = np.mean([ev["success_rate"] for ev in evaluations])
+            success = np.mean([ev.success_rate for ev in evaluations])
             bar.set_postfix(success=f"{success:.2f}")
 
-    def evaluate(self) -> list[dict[str, float]]:
-        """The deterministic policies on the evaluation episodes, one dict per seed."""
+    def evaluate(self) -> list[Evaluation]:
+        """The deterministic policies on the evaluation episodes, one evaluation per seed.
+
+        Seed ``k``'s policy plays episodes ``0..eval_episodes-1`` (reset with ``eval_seed + i``)
+        in its own envs; every step encodes and acts for all seeds' envs still playing at once.
+        """
         episodes, seed = self.schedule.eval_episodes, self.schedule.eval_seed
         count = len(self.eval_envs)
-        observations = [
-            env.reset(seed=seed + i % episodes)[0] for i, env in enumerate(self.eval_envs)
-        ]
-        features = self._features(observations)
-        totals = np.zeros(count)
-        outcomes = ["timeout"] * count
-        active = list(range(count))
-        while active:
+        features = np.zeros((count, self.batcher.features), dtype=np.float32)
+
+        def act(indices: list[int], observations: list[Any]) -> np.ndarray:
+            features[indices] = self._features(observations)
             actions = self.learner.act(features.reshape(len(self.seeds), episodes, -1))
-            flat = (actions * self.action_scale).reshape(count, -1)
-            still, fresh = [], []
-            for i in active:
-                obs, reward, terminated, truncated, info = self.eval_envs[i].step(flat[i])
-                totals[i] += float(reward)
-                if terminated:
-                    outcomes[i] = info["event"]
-                if not (terminated or truncated):
-                    still.append(i)
-                    fresh.append(obs)
-            if still:
-                features[still] = self._features(fresh)
-            active = still
-        results = []
-        for k in range(len(self.seeds)):
-            mine = outcomes[k * episodes : (k + 1) * episodes]
-            results.append(
-                {
-                    "mean_reward": float(np.mean(totals[k * episodes : (k + 1) * episodes])),
-                    "success_rate": mine.count("reached") / episodes,
-                    "collision_rate": mine.count("collision") / episodes,
-                }
-            )
-        return results
+            return (actions * self.action_scale).reshape(count, -1)[indices]
+
+        played = play_episodes(act, self.eval_envs, [seed + i % episodes for i in range(count)])
+        return [
+            Evaluation.of(played[k * episodes : (k + 1) * episodes], agent=f"seed-{s}")
+            for k, s in enumerate(self.seeds)
+        ]
 
     # -- checkpoints -------------------------------------------------------------------------
 
@@ -513,5 +509,6 @@ class _Trainer:
         self.epochs = int(counters["epochs"])
 
     def close(self) -> None:
-        for env in self.envs + self.eval_envs:
+        self.envs.close()
+        for env in self.eval_envs:
             env.close()

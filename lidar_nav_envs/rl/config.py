@@ -1,0 +1,208 @@
+"""What a TD3 run is: :class:`AgentConfig`, the setups and engines it names, and its run folder's
+identity (``config.json``: what it records, what a resumed run may change, opening the folder).
+
+Imports neither torch nor stable-baselines3.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import gymnasium as gym
+
+from lidar_nav_envs._validation import check_integer, check_number, refuse_renamed
+from lidar_nav_envs.run_folder import RunFolderError, holds_run, open_run_folder
+
+Observation = Literal["latent", "range-encoder", "image-encoder", "ranges", "oracle"]
+Engine = Literal["fast", "sb3"]
+ENGINES: tuple[Engine, ...] = ("fast", "sb3")
+OBSERVATIONS: tuple[Observation, ...] = (
+    "latent",
+    "range-encoder",
+    "image-encoder",
+    "ranges",
+    "oracle",
+)
+RENAMED_OBSERVATIONS: dict[str, Observation] = {
+    "raw": "range-encoder",
+    "image": "image-encoder",
+}
+"""``observation`` values used before 0.1.0 -> their names; an old one is refused by name."""
+END_TO_END_ENCODERS: dict[str, str] = {"range-encoder": "ranges", "image-encoder": "image"}
+"""Observations whose untrained encoder TD3 trains end to end -> the input that encoder reads."""
+BUDGET_FIELDS = ("total_steps",)
+"""What a resumed run may change: it trains on to a new budget (or stops at a smaller one)."""
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    """A TD3 training run.
+
+    Attributes:
+        env_id: a registered id (``SimpleRoom-v0``, ``ClutteredRoom-v0``).
+        observation: one of :data:`OBSERVATIONS` (see :mod:`lidar_nav_envs.rl`).
+        encoder: the frozen encoder for ``"latent"`` (a bundled name or ``module:attribute``).
+        encoder_precision: ``"auto"`` (default: bf16 where the CPU computes it natively, about
+            4x faster encoding with AMX; fp32 elsewhere, where bf16 is emulated and slower),
+            ``"bf16"`` or ``"fp32"``, for torch encoders; training and evaluation use the same.
+        target_in_scan: ``False`` leaves the target pole out of every scan (the env option of
+            the same name; it is still reached and rewarded): the *learned pole-blind control*,
+            an agent that can only learn to explore the room. An encoder carries usable pole
+            information only where its agent beats this control.
+        goal_in_observation: add the target's position in the robot frame (the env option of
+            the same name) beside the scan, image or latent; ignored with ``"oracle"`` (which
+            holds it already). A deviation from the paper, whose agent sees the latent alone.
+        latent_dim: features of the untrained encoder for ``"range-encoder"`` and
+            ``"image-encoder"`` (default 16); with ``"latent"`` it must equal the encoder's
+            latent size where given.
+        total_steps: environment steps to train for.
+        epoch_steps: environment steps between evaluations.
+        eval_episodes, eval_seed: the evaluation episodes (episode ``i``: seed ``eval_seed + i``).
+        num_envs: vector envs stepped together (their observations are encoded in one batch).
+        seed: the agent's and the training envs' seed.
+        learning_rate, batch_size, buffer_size, learning_starts, gamma: TD3's.
+        gradient_steps: gradient updates after every vector step of ``num_envs`` env steps;
+            the update-to-data ratio is ``gradient_steps / num_envs`` (default 4 / 8 = 0.5, with
+            batch 128: the engine's wall-clock settings, see ``speed/rl_engine.py``; the paper
+            fixes neither; earlier runs of ``lidar-nav train`` used 4 / 4 with batch 256, as
+            their ``config.json`` records).
+        action_noise: std of the Gaussian exploration noise in TD3's scaled action units
+            (the action box +-2 m maps to +-1, so 0.6 is 1.2 m).
+        net_arch: hidden layers of actor and critic.
+        backend: the envs' lidar backend.
+        engine: ``"fast"`` or ``"sb3"`` (see :mod:`lidar_nav_envs.rl`); ``None`` (default): the
+            fast engine, except for the end-to-end encoders, which only ``"sb3"`` trains. The
+            resolved engine is what the config holds (and records).
+    """
+
+    env_id: str = "SimpleRoom-v0"
+    observation: Observation = "latent"
+    encoder: str | None = "range-vae-simple-k16-small-objects-x20"
+    encoder_precision: str = "auto"
+    target_in_scan: bool = True
+    goal_in_observation: bool = False
+    latent_dim: int | None = None
+    total_steps: int = 30_000
+    epoch_steps: int = 2_000
+    eval_episodes: int = 20
+    eval_seed: int = 10_000
+    num_envs: int = 8
+    seed: int = 0
+    learning_rate: float = 1e-3
+    batch_size: int = 128
+    buffer_size: int = 200_000
+    learning_starts: int = 1_000
+    gamma: float = 0.99
+    gradient_steps: int = 4
+    action_noise: float = 0.6
+    net_arch: tuple[int, ...] = (128, 128)
+    backend: str = "analytic"
+    engine: Engine | None = None
+
+    def __post_init__(self) -> None:
+        name = type(self).__name__
+        refuse_renamed(f"{name}.observation", self.observation, RENAMED_OBSERVATIONS)
+        if self.observation not in OBSERVATIONS:
+            raise ValueError(
+                f"{name}.observation must be one of {OBSERVATIONS}, got {self.observation!r}"
+            )
+        if self.observation == "latent" and not self.encoder:
+            raise ValueError(
+                f"{name}: observation 'latent' needs an encoder (a bundled name "
+                "such as 'image-vae-simple-k16' or 'module:attribute')"
+            )
+        if self.env_id not in gym.registry:
+            raise ValueError(
+                f"{name}.env_id {self.env_id!r} is not registered; known ids "
+                "include SimpleRoom-v0 and ClutteredRoom-v0"
+            )
+        if self.latent_dim is not None:
+            check_integer(name, "latent_dim", self.latent_dim, low=1, high=4096)
+        for field_name, low in (
+            ("total_steps", 1),
+            ("epoch_steps", 1),
+            ("eval_episodes", 1),
+            ("num_envs", 1),
+            ("batch_size", 1),
+            ("buffer_size", 1),
+            ("learning_starts", 0),
+            ("gradient_steps", 0),
+            ("seed", 0),
+            ("eval_seed", 0),
+        ):
+            check_integer(name, field_name, getattr(self, field_name), low=low, high=10**12)
+        check_number(
+            name, "learning_rate", self.learning_rate, low=0.0, high=1.0, low_inclusive=False
+        )
+        check_number(name, "gamma", self.gamma, low=0.0, high=1.0)
+        if not isinstance(self.target_in_scan, bool):
+            raise TypeError(f"{name}.target_in_scan must be a bool, got {self.target_in_scan!r}")
+        check_number(name, "action_noise", self.action_noise, low=0.0, high=100.0)
+        object.__setattr__(self, "net_arch", tuple(int(u) for u in self.net_arch))
+        object.__setattr__(self, "engine", self._resolved_engine())
+
+    def _resolved_engine(self) -> Engine:
+        end_to_end = self.observation in END_TO_END_ENCODERS
+        if self.engine is None:
+            return "sb3" if end_to_end else "fast"
+        if self.engine not in ENGINES:
+            raise ValueError(
+                f"{type(self).__name__}.engine must be one of {ENGINES} or None, got "
+                f"{self.engine!r}"
+            )
+        if self.engine == "fast" and end_to_end:
+            raise ValueError(
+                f"the fast engine trains frozen encoders and plain observations; observation "
+                f"{self.observation!r} trains its encoder end to end: use engine='sb3' "
+                "(--engine sb3) or leave the engine unset"
+            )
+        return self.engine
+
+    @property
+    def utd_ratio(self) -> float:
+        """Gradient updates per env step."""
+        return self.gradient_steps / self.num_envs
+
+
+class TrainingRunError(RunFolderError):
+    """A run folder or argument does not fit the requested training (the message says how)."""
+
+
+def run_identity(record: dict[str, Any]) -> dict[str, Any]:
+    """A recorded :class:`AgentConfig` with the values of fields added since it was recorded."""
+    return {
+        # records made before the engines and gradient_steps were fields trained with SB3,
+        # one update per env step
+        "engine": "sb3",
+        "gradient_steps": record.get("num_envs"),
+        **record,
+    }
+
+
+def recorded_config(config: AgentConfig) -> dict[str, Any]:
+    """``config`` as its run folder's ``config.json`` records it."""
+    return json.loads(json.dumps(asdict(config)))
+
+
+def holds_this_run(config: AgentConfig, run_dir: str | os.PathLike) -> bool:
+    """Whether ``run_dir`` holds a run of exactly ``config`` (so it can be resumed)."""
+    return holds_run(
+        run_dir, recorded_config(config), identity=run_identity, may_change=BUDGET_FIELDS
+    )
+
+
+def open_run(config: AgentConfig, run_dir: str | os.PathLike, *, resume: bool) -> Path:
+    """Open ``run_dir`` for a new run of ``config``, or resume the run of ``config`` it holds
+    (only :data:`BUDGET_FIELDS` may differ); ``config.json`` then records ``config``."""
+    return open_run_folder(
+        run_dir,
+        recorded_config(config),
+        resume=resume,
+        identity=run_identity,
+        may_change=BUDGET_FIELDS,
+        error=TrainingRunError,
+    )

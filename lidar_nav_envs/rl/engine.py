@@ -1,0 +1,79 @@
+"""The fast engine's path: the seeds of one setup trained together by :mod:`lidar_nav_envs.td3`
+(which this module hands the setup's envs, encoder, settings and run folders).
+
+torch and the engine are imported only when a run starts.
+"""
+
+from __future__ import annotations
+
+from dataclasses import fields
+from pathlib import Path
+from typing import Any
+
+from lidar_nav_envs.io import read_csv_rows, write_json
+from lidar_nav_envs.rl.config import AgentConfig, TrainingRunError, open_run, recorded_config
+from lidar_nav_envs.rl.envs import frozen_encoder, scan_env
+from lidar_nav_envs.rl.runs import RunResult, reference_levels, run_result, update_learning_curve
+
+
+def train_with_engine(
+    configs: list[AgentConfig],
+    run_dir: Path,
+    folders: list[Path],
+    resume: bool,
+    progress: bool,
+    device: str,
+) -> list[RunResult]:
+    """The fast engine on the seeds of ``configs`` (one setup); see
+    :func:`lidar_nav_envs.rl.train_agents`."""
+    from lidar_nav_envs._runtime import resolve_device
+    from lidar_nav_envs.td3 import EngineRunError, Schedule, TD3Config, train_seeds
+
+    config = configs[0]
+    for c, folder in zip(configs, folders, strict=True):
+        open_run(c, folder, resume=resume)
+    references = reference_levels(config, folders[0])
+    for folder in folders[1:]:
+        if not (folder / "references.json").exists():
+            write_json(folder / "references.json", references)
+    folder_of = {c.seed: f for c, f in zip(configs, folders, strict=True)}
+
+    def on_evaluation(seed: int, rows: list[dict[str, Any]]) -> None:
+        update_learning_curve(config, folder_of[seed], rows, references)
+
+    setup = {k: v for k, v in recorded_config(config).items() if k != "seed"}
+    try:
+        engine = train_seeds(
+            lambda: scan_env(config),
+            run_dir,
+            seeds=[c.seed for c in configs],
+            td3=_shared_fields(TD3Config, config),
+            schedule=_shared_fields(Schedule, config),
+            encoder=frozen_encoder(config),
+            encoder_precision=config.encoder_precision,
+            resume=resume,
+            device=resolve_device(device),
+            progress=progress,
+            description={"agent": setup},
+            seed_folders=folders,
+            on_evaluation=on_evaluation,
+        )
+    except EngineRunError as error:
+        raise TrainingRunError(str(error)) from error
+    return [
+        run_result(
+            folder,
+            read_csv_rows(folder / "evaluations.csv"),
+            steps=engine.steps,
+            references=references,
+            steps_per_second=engine.steps_per_second,
+        )
+        for folder in folders
+    ]
+
+
+def _shared_fields(cls: type, config: AgentConfig) -> Any:
+    """A ``cls`` (the engine's TD3Config or Schedule) holding ``config``'s values of the fields
+    both have; its own defaults for the rest."""
+    names = {f.name for f in fields(cls)} & {f.name for f in fields(AgentConfig)}
+    return cls(**{name: getattr(config, name) for name in names})

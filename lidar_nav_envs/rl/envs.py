@@ -1,0 +1,103 @@
+"""The envs of a setup: one env (evaluation, examples), the SB3 vector env, the env the fast
+engine steps, and the setup's frozen encoder, checked against the setup.
+
+stable-baselines3 and the encoders are imported only when a function needs them.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+
+from lidar_nav_envs.rl.config import AgentConfig, TrainingRunError
+
+
+def _env_kwargs(config: AgentConfig) -> dict[str, Any]:
+    """Env arguments of the setup (besides the observation)."""
+    kwargs: dict[str, Any] = {"backend": config.backend}
+    if config.observation != "oracle":
+        kwargs["goal_in_observation"] = config.goal_in_observation
+    if not config.target_in_scan:
+        kwargs["target_in_scan"] = False
+    return kwargs
+
+
+def _base_observation(config: AgentConfig) -> str:
+    """The observation wrapper applied inside each env (``latent`` is batched outside)."""
+    return {
+        "latent": "scan",
+        "range-encoder": "scan",
+        "image-encoder": "image",
+        "ranges": "ranges",
+        "oracle": "oracle",
+    }[config.observation]
+
+
+def make_env(
+    config: AgentConfig, *, render_mode: str | None = None, encoder: Any = None
+) -> gym.Env:
+    """One env of the setup, latent observations included (evaluation, examples)."""
+    if config.observation == "latent":
+        return gym.make(
+            config.env_id,
+            observation="latent",
+            encoder=encoder or config.encoder,
+            render_mode=render_mode,
+            **_env_kwargs(config),
+        )
+    return gym.make(
+        config.env_id,
+        observation=_base_observation(config),
+        render_mode=render_mode,
+        **_env_kwargs(config),
+    )
+
+
+def make_vec_env(config: AgentConfig, encoder: Any = None):
+    """The SB3 vector env of the setup; latents are encoded for all sub-envs in one batch."""
+    from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
+
+    env_kwargs = {**_env_kwargs(config), "observation": _base_observation(config)}
+    venv = sb3_make_vec_env(
+        config.env_id, n_envs=config.num_envs, seed=config.seed, env_kwargs=env_kwargs
+    )
+    if config.observation == "latent":
+        from lidar_nav_envs.sb3_adapters import VecLatentObservation
+
+        venv = VecLatentObservation(
+            venv, encoder=encoder or config.encoder, precision=config.encoder_precision
+        )
+    return venv
+
+
+def scan_env(config: AgentConfig) -> gym.Env:
+    """One env of the setup as the fast engine steps it (latents are encoded by the engine)."""
+    return gym.make(config.env_id, observation=_base_observation(config), **_env_kwargs(config))
+
+
+def frozen_encoder(config: AgentConfig) -> Any:
+    """The setup's frozen encoder (``"latent"``), checked against the setup; else ``None``."""
+    if config.observation != "latent":
+        return None
+    from lidar_nav_envs.encoders import resolve_encoder
+
+    encoder = resolve_encoder(config.encoder, precision=config.encoder_precision)
+    _check_encoder_fits(config, encoder)
+    return encoder
+
+
+def _check_encoder_fits(config: AgentConfig, encoder: Any) -> None:
+    if config.latent_dim is not None and config.latent_dim != encoder.latent_dim:
+        raise TrainingRunError(
+            f"latent_dim={config.latent_dim} disagrees with encoder {config.encoder!r}, whose "
+            f"latent has {encoder.latent_dim} dimensions"
+        )
+    meta = getattr(encoder, "metadata", None) or getattr(
+        getattr(encoder, "module", None), "metadata", None
+    )
+    if meta and meta.get("dataset", {}).get("env_id") not in (None, config.env_id):
+        raise TrainingRunError(
+            f"encoder {config.encoder!r} was trained on {meta['dataset']['env_id']} scans, not "
+            f"{config.env_id}; pick a matching encoder (lidar_nav_envs.pretrained.list_models())"
+        )

@@ -1,0 +1,338 @@
+"""The stable-baselines3 path: building SB3's TD3 for a setup, training one seed with it
+(evaluating at every epoch end), the policy's weights in ``policy.safetensors``, and loading the
+encoder an end-to-end agent learned (:func:`load_agent_encoder`).
+
+stable-baselines3 and torch are imported only inside the functions that use them.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from lidar_nav_envs.agents import EVALUATION_COLUMNS, evaluate, evaluation_row, policy_agent
+from lidar_nav_envs.io import atomic_write, read_csv_rows, write_csv_rows
+from lidar_nav_envs.progress import Bar, progress_bar
+from lidar_nav_envs.rl.config import (
+    END_TO_END_ENCODERS,
+    AgentConfig,
+    TrainingRunError,
+    open_run,
+    run_identity,
+)
+from lidar_nav_envs.rl.envs import frozen_encoder, make_env, make_vec_env
+from lidar_nav_envs.rl.runs import RunResult, reference_levels, run_result, update_learning_curve
+
+POLICY_WEIGHTS = "policy.safetensors"
+"""A stable-baselines3 run's policy weights (safetensors), saved beside ``model.zip``."""
+
+
+def build_agent(
+    config: AgentConfig, venv, *, tensorboard_log: str | None = None, device: str = "auto"
+):
+    """The SB3 TD3 agent for the setup (``device``: torch's; ``"auto"`` as SB3's)."""
+    from stable_baselines3 import TD3
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    policy_kwargs: dict[str, Any] = {"net_arch": list(config.net_arch)}
+    policy = "MlpPolicy"
+    if config.observation in END_TO_END_ENCODERS:
+        from lidar_nav_envs.sb3_adapters import UntrainedEncoderExtractor
+
+        lidar = venv.get_attr("lidar")[0]
+        policy_kwargs.update(
+            features_extractor_class=UntrainedEncoderExtractor,
+            features_extractor_kwargs={
+                "kind": END_TO_END_ENCODERS[config.observation],
+                "latent_dim": config.latent_dim or 16,
+                "num_beams": lidar.num_beams,
+                "max_range": lidar.max_range,
+            },
+        )
+    if isinstance(venv.observation_space, gym.spaces.Dict):
+        policy = "MultiInputPolicy"
+    noise = NormalActionNoise(mean=np.zeros(2), sigma=np.full(2, config.action_noise))
+    return TD3(
+        policy,
+        venv,
+        learning_rate=config.learning_rate,
+        buffer_size=config.buffer_size,
+        learning_starts=config.learning_starts,
+        batch_size=config.batch_size,
+        gamma=config.gamma,
+        train_freq=1,
+        gradient_steps=config.gradient_steps,
+        action_noise=noise,
+        policy_kwargs=policy_kwargs,
+        seed=config.seed,
+        verbose=0,
+        tensorboard_log=tensorboard_log,
+        device=device,
+    )
+
+
+def train_with_sb3(
+    config: AgentConfig,
+    run_dir: str | os.PathLike,
+    *,
+    resume: bool,
+    progress: bool,
+    device: str,
+    trust_pickle: bool,
+) -> RunResult:
+    """Train (or resume) one seed with stable-baselines3's TD3."""
+    from lidar_nav_envs._runtime import resolve_device
+
+    run_dir = open_run(config, run_dir, resume=resume)
+    encoder = frozen_encoder(config)
+    venv = make_vec_env(config, encoder)
+    eval_env = make_env(replace(config, num_envs=1), encoder=encoder)
+    try:
+        references = reference_levels(config, run_dir)
+        model = _load_or_build_agent(
+            config,
+            venv,
+            run_dir,
+            resume=resume,
+            device=resolve_device(device),
+            trust_pickle=trust_pickle,
+        )
+        session = _TrainingSession(
+            config=config,
+            run_dir=run_dir,
+            model=model,
+            eval_env=eval_env,
+            references=references,
+            rows=read_csv_rows(run_dir / "evaluations.csv") if resume else [],
+        )
+        session.run(resume=resume, progress=progress)
+    finally:
+        venv.close()
+        eval_env.close()
+    return session.result()
+
+
+def _load_or_build_agent(
+    config: AgentConfig, venv, run_dir: Path, *, resume: bool, device: str, trust_pickle: bool
+):
+    """The run's saved agent and replay buffer when resuming one, else a new agent; logging set."""
+    from stable_baselines3 import TD3
+    from stable_baselines3.common.logger import configure
+
+    model_path, buffer_path = run_dir / "model.zip", run_dir / "replay_buffer.pkl"
+    if resume and model_path.exists():
+        if not trust_pickle:
+            raise TrainingRunError(
+                f"resuming {run_dir} loads stable-baselines3's model.zip and replay_buffer.pkl, "
+                "which unpickle and could run code: pass trust_pickle=True (--trust-pickle) "
+                "for a run you made yourself"
+            )
+        model = TD3.load(model_path, env=venv, device=device)
+        if buffer_path.exists():
+            model.load_replay_buffer(buffer_path)
+    else:
+        model = build_agent(config, venv, device=device)
+    outputs = ["csv", "tensorboard"] if _tensorboard_available() else ["csv"]
+    model.set_logger(configure(str(run_dir / "logs"), outputs))
+    return model
+
+
+@dataclass
+class _TrainingSession:
+    """One session of a run: learn, evaluate at every epoch end, save, plot (mutable state)."""
+
+    config: AgentConfig
+    run_dir: Path
+    model: Any
+    eval_env: gym.Env
+    references: dict[str, dict[str, Any]]
+    rows: list[dict[str, Any]]
+    bar: Bar | None = None
+    started_at: float = field(default_factory=time.perf_counter)
+    started_steps: int = 0
+
+    def run(self, *, resume: bool, progress: bool) -> None:
+        """Learn up to the budget, then evaluate the last steps if no epoch end covered them."""
+        from lidar_nav_envs.sb3_adapters import StepCallback
+
+        self.started_steps = int(self.model.num_timesteps)
+        self.started_at = time.perf_counter()
+        if progress:
+            self.bar = progress_bar(
+                self.config.total_steps,
+                initial=self.started_steps,
+                description="train TD3",
+                unit="step",
+            )
+        try:
+            remaining = self.config.total_steps - self.started_steps
+            if remaining > 0:
+                self.model.learn(
+                    remaining,
+                    callback=StepCallback(self.on_step),
+                    reset_num_timesteps=not resume,
+                    progress_bar=False,
+                )
+            if not self.rows or int(self.rows[-1]["steps"]) < self.model.num_timesteps:
+                self.evaluate()
+        finally:
+            if self.bar is not None:
+                self.bar.close()
+
+    def on_step(self, steps: int) -> bool:
+        """After every vector step: advance the bar; evaluate when an epoch has ended."""
+        if self.bar is not None:
+            self.bar.update(steps - self.bar.n)
+        if steps // self.config.epoch_steps > len(self.rows):
+            self.evaluate()
+        return True
+
+    def steps_per_second(self) -> float:
+        elapsed = time.perf_counter() - self.started_at
+        return (self.model.num_timesteps - self.started_steps) / max(elapsed, 1e-9)
+
+    def evaluate(self) -> None:
+        """Play the evaluation episodes, log them, save the agent and buffer, redraw the curve."""
+        config, model = self.config, self.model
+        ev = evaluate(
+            policy_agent(model), self.eval_env, episodes=config.eval_episodes, seed=config.eval_seed
+        )
+        self.rows.append(
+            evaluation_row(
+                epoch=len(self.rows) + 1,
+                steps=int(model.num_timesteps),
+                mean_reward=ev.mean_reward,
+                success_rate=ev.success_rate,
+                collision_rate=ev.collision_rate,
+                wall_seconds=time.perf_counter() - self.started_at,
+                steps_per_second=self.steps_per_second(),
+            )
+        )
+        model.logger.record("eval/mean_reward", ev.mean_reward)
+        model.logger.record("eval/success_rate", ev.success_rate)
+        model.logger.dump(model.num_timesteps)
+        write_csv_rows(self.run_dir / "evaluations.csv", self.rows, EVALUATION_COLUMNS)
+        _save_policy_weights(model.policy, self.run_dir / POLICY_WEIGHTS)
+        with atomic_write(self.run_dir / "model.zip") as handle:  # a kill mid-save keeps the last
+            model.save(handle)
+        with atomic_write(self.run_dir / "replay_buffer.pkl") as handle:
+            model.save_replay_buffer(handle)
+        update_learning_curve(config, self.run_dir, self.rows, self.references)
+        if self.bar is not None:
+            self.bar.set_postfix(success=f"{ev.success_rate:.2f}", reward=f"{ev.mean_reward:+.2f}")
+
+    def result(self) -> RunResult:
+        return run_result(
+            self.run_dir,
+            self.rows,
+            steps=int(self.model.num_timesteps),
+            references=self.references,
+            steps_per_second=self.steps_per_second(),
+        )
+
+
+def load_agent_encoder(run_dir: str | os.PathLike, *, initial: bool = False):
+    """The encoder that an end-to-end agent (``range-encoder`` / ``image-encoder``) learned.
+
+    Rebuilds the agent from the run folder's ``config.json``, loads the policy's weights from
+    its ``policy.safetensors`` (nothing is unpickled) and returns the actor's encoder as an
+    :class:`~lidar_nav_envs.sb3_adapters.AgentEncoder` in eval mode on the CPU, named
+    ``<setup>/<seed folder>`` after the folder (e.g. ``no-pretraining/seed-0``), so that
+    ``lidar-nav bench-encoders`` can ask whether it carries the pole.
+
+    ``initial=True``: the encoder that run *started* from instead, rebuilt from its config (the
+    agent's seed fixes its initial weights; no ``model.zip`` needed), named ``.../initial``:
+    the untrained reference that tells what TD3's training added.
+
+    Raises:
+        TrainingRunError: the folder holds no such run (the message says what it holds).
+    """
+    folder = Path(run_dir)
+    config_path, model_path = folder / "config.json", folder / "model.zip"
+    if not config_path.is_file():
+        raise TrainingRunError(f"{folder} is not an agent's run folder: it has no config.json")
+    try:
+        record = run_identity(json.loads(config_path.read_text()))
+    except (json.JSONDecodeError, AttributeError) as error:
+        raise TrainingRunError(f"{config_path} is not a run record: {error}") from error
+    observation = record.get("observation")
+    if observation is None:
+        raise TrainingRunError(
+            f"{folder} is not an agent's run folder: its config.json records no observation (a "
+            "VAE training run? `lidar-nav export-vae` makes a model of it to benchmark)"
+        )
+    if observation not in END_TO_END_ENCODERS:
+        frozen = f" (its encoder is {record.get('encoder')!r})" if observation == "latent" else ""
+        raise TrainingRunError(
+            f"{folder} holds an agent on the {observation!r} observation{frozen}: only agents "
+            f"that trained their own encoder ({', '.join(END_TO_END_ENCODERS)}) have one to load"
+        )
+    weights_path = folder / POLICY_WEIGHTS
+    if not initial and not weights_path.is_file():
+        raise TrainingRunError(
+            f"{folder} has no {POLICY_WEIGHTS}"
+            + (
+                " (only stable-baselines3's model.zip, which unpickles; it is not loaded)"
+                if model_path.is_file()
+                else " yet: the agent saves it after its first epoch"
+            )
+        )
+    from lidar_nav_envs.sb3_adapters import AgentEncoder
+
+    known = {f.name for f in fields(AgentConfig)}
+    config = AgentConfig(**{k: v for k, v in record.items() if k in known})
+    # a small replay buffer: allocated from numpy, it leaves torch's initial weights alone
+    config = replace(config, buffer_size=min(config.buffer_size, 1_000))
+    venv = make_vec_env(config)
+    try:
+        model = build_agent(config, venv, device="cpu")
+    finally:
+        venv.close()
+    name = f"{folder.parent.name}/{folder.name}"
+    if initial:
+        metadata = {"name": f"{name}/initial", "run_dir": str(folder), "steps": 0}
+    else:
+        _load_policy_weights(model.policy, weights_path)
+        evaluations = read_csv_rows(folder / "evaluations.csv")
+        steps = int(float(evaluations[-1]["steps"])) if evaluations else None
+        metadata = {"name": name, "run_dir": str(folder), "steps": steps}
+    return AgentEncoder(model.actor.features_extractor.vae, metadata).eval()
+
+
+def _save_policy_weights(policy, path: Path) -> None:
+    """The policy's parameters and buffers (actor, critics and their targets) as safetensors."""
+    from safetensors.torch import save
+
+    tensors = {k: v.detach().cpu().contiguous().clone() for k, v in policy.state_dict().items()}
+    with atomic_write(path) as handle:
+        handle.write(save(tensors))
+
+
+def _load_policy_weights(policy, path: Path) -> None:
+    from safetensors import SafetensorError
+    from safetensors.torch import load_file
+
+    try:
+        state = load_file(path)
+    except (SafetensorError, OSError) as error:
+        raise TrainingRunError(f"{path} is not a safetensors file: {error}") from error
+    try:
+        policy.load_state_dict(state)
+    except RuntimeError as error:
+        first = str(error).strip().splitlines()[0]
+        raise TrainingRunError(f"{path} does not fit the run's policy: {first}") from error
+
+
+def _tensorboard_available() -> bool:
+    try:
+        import tensorboard  # noqa: F401
+    except ImportError:
+        return False
+    return True

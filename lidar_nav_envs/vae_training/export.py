@@ -1,0 +1,90 @@
+"""Export of a trained VAE: a run folder's model and what it was trained on (dataset, budget,
+losses, machine), handed to :func:`lidar_nav_envs.pretrained.save`, which writes the bundled
+form (``<name>.safetensors`` and the sidecar ``<name>.json``) that
+:func:`lidar_nav_envs.pretrained.load` reads.
+
+torch is imported only when a model is exported.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+from pathlib import Path
+from typing import Any
+
+from lidar_nav_envs import pretrained
+from lidar_nav_envs._runtime import resolve_precision
+from lidar_nav_envs.io import read_csv_rows
+from lidar_nav_envs.vae_training.run_folder import RunError, trained_model
+
+COLLECTION_ENTRIES = (
+    "env_id",
+    "source",
+    "rooms",
+    "trajectories_per_room",
+    "max_steps",
+    "block_scans",
+    "seed",
+)
+"""What the sidecar's ``dataset`` entry keeps of the dataset's collection (where recorded)."""
+
+
+def export_pretrained(
+    run_dir: str | os.PathLike,
+    name: str,
+    folder: str | os.PathLike,
+    *,
+    command: str = "",
+    notes: str = "",
+) -> Path:
+    """Write a run's model as ``<name>.safetensors`` (float16) and ``<name>.json`` into
+    ``folder`` (e.g. ``pretrained/``); returns the sidecar's path."""
+    model, record, position = trained_model(run_dir)
+    rows = read_csv_rows(Path(run_dir) / "log.csv")
+    if not rows:
+        raise RunError(f"{run_dir} has no finished epoch to export")
+    details = {
+        "beta": record["training"]["beta"],
+        "dataset": _dataset_entry(record["dataset"]),
+        "training": _training_entry(record["training"], position),
+        "losses": {
+            "final_train": float(rows[-1]["train_loss"]),
+            "final_validation": float(rows[-1]["validation_loss"]),
+            "final_validation_reconstruction": float(rows[-1]["validation_reconstruction"]),
+            "final_validation_kl": float(rows[-1]["validation_kl"]),
+            "unit": "nats per scan (negative ELBO)",
+        },
+        "command": command,
+        "notes": notes,
+    }
+    return pretrained.save(model, name, folder, details=details)
+
+
+def _dataset_entry(dataset: dict[str, Any]) -> dict[str, Any]:
+    """The sidecar's ``dataset``: the collection's settings, sizes, splits and sensor."""
+    collection = dataset["collection"]
+    return {
+        **{key: collection.get(key) for key in COLLECTION_ENTRIES if key in collection},
+        "num_scans": dataset["num_scans"],
+        "split_rooms": dataset["splits"],
+        "lidar": dataset["lidar"],
+    }
+
+
+def _training_entry(training: dict[str, Any], position: dict[str, Any]) -> dict[str, Any]:
+    """The sidecar's ``training``: the budget spent, the settings and the machine."""
+    import torch
+
+    return {
+        "images_seen": int(position["images_seen"]),
+        "epochs_completed": int(position["epoch"]),
+        "batch_size": training["batch_size"],
+        "learning_rate": training["learning_rate"],
+        "precision": resolve_precision(training["precision"]),
+        "seed": training["seed"],
+        "init_from": training.get("init_from"),
+        "small_object_weight": training.get("small_object_weight", 1.0),
+        "base_rate_bias": training.get("base_rate_bias", False),
+        "machine": f"{platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}",
+    }
