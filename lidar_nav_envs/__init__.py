@@ -1,7 +1,8 @@
 """Gymnasium environments for 2D-lidar robot navigation.
 
-``import lidar_nav_envs`` registers ``SimpleRoom-v0`` and ``ClutteredRoom-v0`` (also as
-``LidarNav/...``) and imports neither torch nor pybullet; both load when first needed.
+``import lidar_nav_envs`` registers ``SimpleRoom-v0``, ``ClutteredRoom-v0`` and
+``RealScanReplay-v0`` (also as ``LidarNav/...``) and imports neither torch nor pybullet; both
+load when first needed.
 """
 
 from __future__ import annotations

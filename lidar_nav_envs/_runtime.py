@@ -1,4 +1,4 @@
-"""Process settings that make torch training fast on the CPU (see FACTS in the README).
+"""Process settings that make torch training fast on the CPU (measured: README, Speed).
 
 - ``THP_MEM_ALLOC_ENABLE=1``: torch's CPU allocator asks for transparent huge pages (must be set
   before torch is imported).

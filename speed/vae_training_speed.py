@@ -45,7 +45,7 @@ def use_stock_layers(model) -> None:
     """
     from torch import nn
 
-    from lidar_nav_envs.models.vae import ConvTranspose2dSummedBiasGrad
+    from lidar_nav_envs.models.layers import ConvTranspose2dSummedBiasGrad
 
     for module in model.modules():
         if isinstance(module, ConvTranspose2dSummedBiasGrad):

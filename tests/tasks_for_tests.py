@@ -95,10 +95,10 @@ def experiment_task_killed_once(task: experiment.Task) -> TaskOutput:
     marker = storage / KILL_MARKER
     if not marker.exists():
         half = replace(task.config, total_steps=task.config.total_steps // 2)
-        experiment._run_task(replace(task, config=half))
+        experiment.run_task(replace(task, config=half))
         for folder in task.seed_dirs:
             seed_folder = storage.parent / Path(folder).name
             (seed_folder / KILL_MARKER).write_bytes((seed_folder / "evaluations.csv").read_bytes())
         marker.write_text("killed")
         os.kill(os.getpid(), signal.SIGKILL)
-    return experiment._run_task(task)
+    return experiment.run_task(task)

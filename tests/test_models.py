@@ -32,12 +32,9 @@ from lidar_nav_envs.models import (  # noqa: E402
     build_model,
     negative_elbo,
 )
-from lidar_nav_envs.models.vae import (  # noqa: E402
-    ConvTranspose2dSummedBiasGrad,
-    fill_invalid_ranges_torch,
-    gaussian_kl,
-    soft_occupancy,
-)
+from lidar_nav_envs.models.layers import ConvTranspose2dSummedBiasGrad  # noqa: E402
+from lidar_nav_envs.models.losses import gaussian_kl, soft_occupancy  # noqa: E402
+from lidar_nav_envs.models.range_vae import fill_invalid_ranges_torch  # noqa: E402
 from lidar_nav_envs.preprocessing import (  # noqa: E402
     OccupancyImageConfig,
     fill_invalid_ranges,
@@ -179,7 +176,7 @@ def test_image_vae_parameter_count_by_hand():
     assert n_params(model.encoder) == encoder
     assert n_params(model.decoder) == decoder
     assert n_params(model) == 2_200_003
-    # FACTS.md's 2,200,257 has the norms after each conv (32, 32, 64, 128, 128 channels).
+    # 2,200,257 (the usual count) has the norms after each conv (32, 32, 64, 128, 128 channels).
     after = batch_norm(32) + batch_norm(32) + batch_norm(64) + batch_norm(128) + batch_norm(128)
     assert n_params(model) - norms + after == 2_200_257
 

@@ -159,7 +159,8 @@ def vae_reconstructor(request: ReconstructionRequest) -> tuple[Reconstructor, st
         return None
     import torch
 
-    from lidar_nav_envs.models.vae import ImageVAE, RangeVAE
+    from lidar_nav_envs.models.image_vae import ImageVAE
+    from lidar_nav_envs.models.range_vae import RangeVAE
 
     if not isinstance(module, (ImageVAE, RangeVAE)):
         return None

@@ -11,15 +11,12 @@ except ImportError as error:  # pragma: no cover - depends on the installation
         "lidar_nav_envs.models needs torch: pip install torch, then 'lidar-nav-envs[torch]'"
     ) from error
 
+from lidar_nav_envs.models.architectures import build_model
+from lidar_nav_envs.models.image_vae import ImageVAE
+from lidar_nav_envs.models.losses import ELBOParts, negative_elbo
+from lidar_nav_envs.models.range_vae import RangeVAE
 from lidar_nav_envs.models.torch_encoder import TorchEncoder
-from lidar_nav_envs.models.vae import (
-    ELBOParts,
-    ImageVAE,
-    RangeVAE,
-    VAEOutput,
-    build_model,
-    negative_elbo,
-)
+from lidar_nav_envs.models.vae import VAEOutput
 
 __all__ = [
     "ELBOParts",

@@ -104,7 +104,7 @@ def train_with_sb3(
             device=resolve_device(device),
             trust_pickle=trust_pickle,
         )
-        session = _TrainingSession(
+        session = _SB3Training(
             config=config,
             run_dir=run_dir,
             model=model,
@@ -145,7 +145,7 @@ def _load_or_build_agent(
 
 
 @dataclass
-class _TrainingSession:
+class _SB3Training:
     """One session of a run: learn, evaluate at every epoch end, save, plot (mutable state)."""
 
     config: AgentConfig

@@ -48,13 +48,13 @@ class Inputs:
 
     def target(self, images, soft_target_px: float):
         """The likelihood's target for an input batch: ``None`` (the input itself) at 0, else
-        its :func:`~lidar_nav_envs.models.vae.soft_occupancy`."""
+        its :func:`~lidar_nav_envs.models.losses.soft_occupancy`."""
         return None if soft_target_px == 0.0 else self._soft(images, soft_target_px)
 
     def _soft(self, images, soft_target_px: float):
         import torch
 
-        from lidar_nav_envs.models.vae import soft_occupancy
+        from lidar_nav_envs.models.losses import soft_occupancy
 
         batch = soft_occupancy(images, soft_target_px)
         if self.channels_last:

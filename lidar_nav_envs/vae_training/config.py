@@ -58,7 +58,7 @@ class TrainingConfig:
             about 99 % free); the architecture and the loss are the paper's. Image VAE only,
             for a fresh initialisation (not with ``init_from``).
         soft_target_px: image VAE: the likelihood's target is
-            :func:`~lidar_nav_envs.models.vae.soft_occupancy` of the image with this sigma in
+            :func:`~lidar_nav_envs.models.losses.soft_occupancy` of the image with this sigma in
             pixels (1 on occupied pixels, ``exp(-d^2 / (2 sigma^2))`` at ``d`` pixels from the
             nearest one), so a drawing a few pixels off still earns likelihood; the small-object
             weights spread the same way (``1 + (w - 1) * soft``). The encoder sees the binary

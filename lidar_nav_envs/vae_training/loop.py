@@ -98,7 +98,7 @@ def train_vae(
     if config.init_from is not None:  # checked before the run folder is made
         load_initial_weights(model, config.init_from)
     run_dir = open_run(config, dataset, manifest, run_dir, resume=resume)
-    session = _TrainingSession.start(config, dataset, run_dir, model, resume=resume)
+    session = _VAETraining.start(config, dataset, run_dir, model, resume=resume)
     session.on_checkpoint = on_checkpoint
     session.stop = stop
     session.run(progress)
@@ -144,7 +144,7 @@ class _Position:
 
 
 @dataclass
-class _TrainingSession:
+class _VAETraining:
     """One session of a VAE run: epochs of batches, validation, checkpoints, the log."""
 
     config: TrainingConfig
@@ -171,7 +171,7 @@ class _TrainingSession:
         model,
         *,
         resume: bool,
-    ) -> _TrainingSession:
+    ) -> _VAETraining:
         """Load the splits, set up the optimiser, and restore the checkpoint when resuming."""
         import torch
 

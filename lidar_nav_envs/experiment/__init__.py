@@ -1,0 +1,85 @@
+"""The paper's reinforcement-learning experiment: several setups x seeds, one figure.
+
+Each setup is an :class:`~lidar_nav_envs.rl.AgentConfig` template; every (setup, seed) pair
+has its own run folder (``<out>/<setup>/seed-<k>``: config, evaluations, references, learning
+curve). On the fast engine the seeds of a setup train together as one task (a *stack*, whose
+engine state lives in ``<out>/<setup>/engine-seeds-<k1>-<k2>...``); on stable-baselines3 each
+seed is a task. An interrupted experiment resumes every task from its checkpoint; seeds added
+later form a new stack. Tasks run in this process, in parallel worker processes on one machine,
+or as Ray tasks when a Ray address is given (:func:`lidar_nav_envs.cluster.run_tasks`; the same
+task function either way).
+
+Where the runs train: in a storage (``storage``, a :class:`~lidar_nav_envs.storage.Storage`:
+a folder every node sees, or an object store URL), at the same places under it as in ``<out>``;
+by default the storage is ``<out>`` itself. Each task sends every seed's small files
+(:data:`SEED_FILES`, and a stack's ``engine.json``) back to the driver, which writes them into
+``<out>`` as tasks finish; the report reads ``<out>`` alone. Models, replay buffers and engine
+checkpoints stay in the storage. A re-run skips the tasks whose seeds ``<out>`` shows finished.
+
+Outputs in ``<out>``: ``curves.csv`` (setup, seed, epoch, steps, reward, success), ``curves.png``
+(mean reward per epoch with the min-max band across seeds, as the paper's figure, and the
+reference agents' levels), ``summary.md`` / ``summary.json`` (per setup: epochs until solved,
+final reward, forgetting drops after first solving), ``experiment.json`` (what was run).
+
+The modules, in the order a run uses them:
+
+- :mod:`~lidar_nav_envs.experiment.setups`: the named setups and how one overrides the base
+  agent config;
+- :mod:`~lidar_nav_envs.experiment.tasks`: the plan (:class:`Task`, stacks of seeds, which
+  tasks are finished);
+- :mod:`~lidar_nav_envs.experiment.training`: :func:`run_task`, training one task in a worker;
+- :mod:`~lidar_nav_envs.experiment.reporting`: per-setup summaries, ``curves.csv``,
+  ``curves.png``, ``summary.md`` / ``summary.json``;
+- :mod:`~lidar_nav_envs.experiment.run`: :func:`run_experiment`, the steps above in order.
+"""
+
+from __future__ import annotations
+
+from lidar_nav_envs.experiment.reporting import (
+    LATE_EPOCHS,
+    SOLVED_SUCCESS,
+    SuccessCurves,
+    against_control,
+    late_success_test,
+    report,
+    success_by_seed,
+    summarize_setup,
+)
+from lidar_nav_envs.experiment.run import run_experiment
+from lidar_nav_envs.experiment.setups import (
+    EXTRA_SETUPS,
+    LEARNED_CONTROL,
+    PAPER_SETUPS,
+    POLE_ENCODER,
+    RENAMED_SETUPS,
+    SETUPS,
+    setup_config,
+)
+from lidar_nav_envs.experiment.tasks import ENGINE_RECORD, Task, finished, plan, stack_folder
+from lidar_nav_envs.experiment.training import SEED_FILES, run_task
+
+__all__ = [
+    "ENGINE_RECORD",
+    "EXTRA_SETUPS",
+    "LATE_EPOCHS",
+    "LEARNED_CONTROL",
+    "PAPER_SETUPS",
+    "POLE_ENCODER",
+    "RENAMED_SETUPS",
+    "SEED_FILES",
+    "SETUPS",
+    "SOLVED_SUCCESS",
+    "SuccessCurves",
+    "Task",
+    "against_control",
+    "finished",
+    "late_success_test",
+    "plan",
+    "report",
+    "run_experiment",
+    "run_task",
+    "setup_config",
+    "stack_folder",
+    "success_by_seed",
+    "summarize_setup",
+]
