@@ -296,3 +296,17 @@ def test_resume_after_a_kill_continues_the_curve(tmp_path):
     assert killed["replay.observations"].shape[:2] == (2, 40)
     assert torch.equal(final["replay.observations"][:, :40], killed["replay.observations"])
     assert final["replay.observations"].shape[:2] == (2, 120)
+
+
+def test_dict_observations_train_through_the_vector_env(tmp_path):
+    """Scan and goal as a Dict: the vector env batches it per key; resets and autoresets
+    alike give the networks one row per env (regression: the reset batch reached the
+    batcher as a dict of arrays)."""
+    ranges_and_goal = functools.partial(
+        gym.make, "SimpleRoom-v0", observation="ranges", goal_in_observation=True
+    )
+    result = train_seeds(ranges_and_goal, tmp_path, seeds=[0, 1], td3=TINY, schedule=SHORT)
+    assert result.steps == SHORT.total_steps
+    for seed in (0, 1):
+        rows = read_csv_rows(seed_dir(tmp_path, seed) / "evaluations.csv")
+        assert [int(r["steps"]) for r in rows] == [40, 80, 120]

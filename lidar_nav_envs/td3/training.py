@@ -277,8 +277,9 @@ class _Trainer:
             for s in self.seeds
             for j in range(self.td3.num_envs)
         ]
-        observations, _ = self.envs.reset(seed=seeds)
-        return self._features(observations).reshape(len(self.seeds), self.td3.num_envs, -1)
+        batch, _ = self.envs.reset(seed=seeds)
+        features = self._features(_unbatched(batch, len(seeds)))
+        return features.reshape(len(self.seeds), self.td3.num_envs, -1)
 
     def _features(self, observations: list[Any]) -> np.ndarray:
         before = self.batcher.encode_seconds
