@@ -8,7 +8,7 @@ STAMP := $(VENV)/.installed-stamp
 # already satisfied (see README, "Installing").
 TORCH ?= torch==2.13.0
 
-.PHONY: setup demo test test-all bench lint clean
+.PHONY: setup demo test test-all bench docs lint clean
 
 setup: $(STAMP)
 
@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet "$(TORCH)"
-	$(BIN)/python -m pip install --quiet -e ".[all,ray,dev]"
+	$(BIN)/python -m pip install --quiet -e ".[all,ray,dev,docs]"
 	touch $(STAMP)
 
 # The main job: the paper's agent, TD3 on SimpleRoom-v0 observing the latent ALONE (no pole
@@ -38,8 +38,12 @@ test-all: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python speed/throughput.py
 
+# The documentation site from docs/ (mkdocs.yml) into site/; warnings are errors.
+docs: $(STAMP)
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict
+
 lint: $(STAMP)
 	$(BIN)/ruff check . && $(BIN)/ruff format --check .
 
 clean:
-	rm -rf $(VENV) build dist *.egg-info
+	rm -rf $(VENV) build dist site *.egg-info

@@ -8,7 +8,7 @@ scan downsampled to 120 beams; its reconstruction is deterministic (sample = exp
 Run from the repository root::
 
     .venv/bin/python examples/benchmark_new_encoder.py            # collects data/example-simple
-    .venv/bin/python examples/benchmark_new_encoder.py --data data/simple --max-scans 2000
+    .venv/bin/python examples/benchmark_new_encoder.py --dataset data/simple --max-scans 2000
 
 It writes ``results.md`` / ``.csv`` / ``.json``, ``reconstructions.png`` and ``errors.png`` into
 ``--out``. Bundled models that are not there yet (``lidar-nav export-vae`` adds them) are skipped
@@ -90,20 +90,20 @@ class PCARangeEncoder:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", default="data/example-simple", help="dataset folder")
+    parser.add_argument("--dataset", default="data/example-simple", help="dataset folder")
     parser.add_argument("--out", default="results/encoders/example")
     parser.add_argument("--max-scans", type=int, default=None, help="at most per split")
-    parser.add_argument("--latent", type=int, default=16)
+    parser.add_argument("--latent-dim", type=int, default=16)
     args = parser.parse_args()
 
-    data = Path(args.data)
+    data = Path(args.dataset)
     if not (data / "manifest.json").exists():
         print(f"collecting a small dataset into {data} (12 rooms) ...", flush=True)
         collect(preset("simple", rooms=12, trajectories_per_room=4, max_steps=20), data)
 
     train = load_split(data, "train")
     encoders: list[object] = [
-        PCARangeEncoder(train.lidar_config(), latent_dim=args.latent).fit(train.ranges)
+        PCARangeEncoder(train.lidar_config(), latent_dim=args.latent_dim).fit(train.ranges)
     ]
     for name in BUNDLED:
         try:

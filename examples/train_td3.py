@@ -3,7 +3,7 @@
     python examples/train_td3.py --steps 30000
 
 The paper's agent written out so that every piece is visible: one env, one update per step,
-batch 256 (``lidar-nav train --engine sb3 --envs 1 --gradient-steps 1 --batch-size 256`` trains
+batch 256 (``lidar-nav train --engine sb3 --num-envs 1 --gradient-steps 1 --batch-size 256`` trains
 the same). ``lidar-nav train`` adds vector envs with batched encoding, per-epoch evaluation
 beside the reference agents, resumable runs, a learning-curve plot and, by default, the fast
 batched engine (8 envs, batch 128, update-to-data ratio 0.5). The default encoder is the bundled

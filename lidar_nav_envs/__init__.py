@@ -7,13 +7,16 @@ load when first needed.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 
 from lidar_nav_envs.registration import ENV_IDS, NAMESPACE, register_envs
 
 __version__ = "0.1.0"
+
+if TYPE_CHECKING:
+    from lidar_nav_envs.rl.policy import load_agent
 
 register_envs()
 
@@ -28,4 +31,14 @@ def make(env_id: str, **kwargs: Any) -> gym.Env:
     return gym.make(env_id, **kwargs)
 
 
-__all__ = ["ENV_IDS", "NAMESPACE", "__version__", "make", "register_envs"]
+def __getattr__(name: str) -> Any:
+    """``lidar_nav_envs.load_agent``: :func:`lidar_nav_envs.rl.load_agent`, imported on first use
+    (so that ``import lidar_nav_envs`` loads neither the RL layer nor torch)."""
+    if name == "load_agent":
+        from lidar_nav_envs.rl.policy import load_agent
+
+        return load_agent
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+__all__ = ["ENV_IDS", "NAMESPACE", "__version__", "load_agent", "make", "register_envs"]

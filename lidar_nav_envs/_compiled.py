@@ -5,10 +5,18 @@
 - :func:`draw_pixels` mirrors the pixel step of
   :func:`lidar_nav_envs.preprocessing.occupancy_images`;
 - :func:`point_clearance` mirrors :func:`lidar_nav_envs.geometry.clearance` for one point;
+- :func:`inflate_into` mirrors :func:`lidar_nav_envs.geometry.inflate`;
+- :func:`flood_fill` mirrors :func:`lidar_nav_envs.geometry.connected_to` (as flat indices);
+- :func:`first_start_candidate` mirrors the candidate check of
+  :func:`lidar_nav_envs.task.sample_start_pose`;
 - :func:`mark_within` mirrors :func:`lidar_nav_envs.geometry.within_distance`;
 - :func:`mark_beams` samples beams into an occupancy grid for
   :func:`lidar_nav_envs.occupancy_map.build_map`;
-- :func:`fill_interpolate` mirrors :func:`lidar_nav_envs.preprocessing.fill_invalid_ranges`.
+- :func:`fill_interpolate` mirrors :func:`lidar_nav_envs.preprocessing.fill_invalid_ranges`;
+- :func:`move_robots`, :func:`cast_fans` and :func:`target_geometry` step many robots at once
+  for :class:`lidar_nav_envs.envs.LidarNavVectorEnv`, mirroring the single env bit for bit
+  (``LidarNavEnv._move`` with :func:`lidar_nav_envs.task.resolve_path`, its scan, and its
+  ``target_relative`` and ``target_gap`` info).
 
 Importing this module imports numba; callers import it lazily and fall back to numpy.
 """
@@ -197,6 +205,125 @@ def cast_fan(
 
 
 @numba.njit(cache=True, nogil=True)
+def move_robots(
+    poses, targets, moving, boxes, box_cos, box_sin, circles, counts, is_target, events
+):
+    """Move robot ``i`` (where ``moving[i]``) along the straight path to its target.
+
+    ``poses`` ``(N, 3)`` (x, y, yaw; world frame, metres, radians) is updated in place;
+    ``targets`` ``(N, 2)`` holds the clipped targets in the robot frame (metres). Robot ``i``'s
+    configuration space is ``boxes[i, :counts[i, 0]]`` and ``circles[i, :counts[i, 1]]`` (with
+    the boxes' yaw cosines and sines), ``is_target[i, j]`` flags its target pieces by primitive
+    index. ``events[i]`` gets 0 (none), 1 (reached) or 2 (collision), the order of
+    :data:`lidar_nav_envs.task.EVENTS`. The arithmetic is ``LidarNavEnv._move``'s, step for step.
+    """
+    ray = np.empty((1, 2))
+    hit_d = np.empty(1)
+    hit_i = np.empty(1, dtype=np.int64)
+    for i in range(poses.shape[0]):
+        if not moving[i]:
+            continue
+        x = poses[i, 0]
+        y = poses[i, 1]
+        yaw = poses[i, 2]
+        c = math.cos(yaw)
+        s = math.sin(yaw)
+        tx = targets[i, 0]
+        ty = targets[i, 1]
+        end_x = x + c * tx - s * ty
+        end_y = y + s * tx + c * ty
+        dx = end_x - x
+        dy = end_y - y
+        length = math.sqrt(dx * dx + dy * dy)
+        if length == 0.0:
+            ux, uy = 1.0, 0.0
+        else:
+            ux, uy = dx / length, dy / length
+        ray[0, 0] = ux
+        ray[0, 1] = uy
+        nb = counts[i, 0]
+        nc = counts[i, 1]
+        cast_rays(
+            x, y, ray, boxes[i, :nb], box_cos[i, :nb], box_sin[i, :nb], circles[i, :nc], length,
+            hit_d, hit_i,
+        )  # fmt: skip
+        heading = math.atan2(uy, ux) if length > 0.0 else yaw
+        piece = hit_i[0]
+        if piece < 0:
+            events[i] = 0
+            poses[i, 0] = end_x
+            poses[i, 1] = end_y
+        else:
+            events[i] = 1 if piece < nb + nc and is_target[i, piece] else 2
+            poses[i, 0] = x + ux * hit_d[0]
+            poses[i, 1] = y + uy * hit_d[0]
+        poses[i, 2] = heading
+
+
+@numba.njit(cache=True, nogil=True)
+def cast_fans(
+    origins,
+    yaws,
+    which,
+    beam_directions,
+    first_angle,
+    increment,
+    boxes,
+    box_cos,
+    box_sin,
+    circles,
+    counts,
+    max_range,
+    out_d,
+):
+    """:func:`cast_fan` for the robots ``which``: robot ``i`` scans from ``origins[i]`` with yaw
+    ``yaws[i]`` in its scene ``boxes[i, :counts[i, 0]]``, ``circles[i, :counts[i, 1]]``; the
+    distances go to ``out_d[i]`` (``inf`` = no hit)."""
+    indices = np.empty(beam_directions.shape[0], dtype=np.int64)
+    for i in which:
+        nb = counts[i, 0]
+        nc = counts[i, 1]
+        cast_fan(
+            origins[i, 0], origins[i, 1], yaws[i], beam_directions, first_angle, increment,
+            boxes[i, :nb], box_cos[i, :nb], box_sin[i, :nb], circles[i, :nc], max_range,
+            out_d[i], indices,
+        )  # fmt: skip
+
+
+@numba.njit(cache=True, nogil=True)
+def target_geometry(poses, target_is_box, target_shape, robot_radius, relative, gap):
+    """The target in each robot's frame and the gap between the robot's disc and its surface.
+
+    ``target_shape[i]`` is the target's box row ``(cx, cy, hx, hy, yaw)`` or, where
+    ``target_is_box[i]`` is false, its circle ``(cx, cy, radius, 0, 0)``. Writes ``relative``
+    ``(N, 2)`` (robot frame, metres) and ``gap`` ``(N,)`` (metres), mirroring
+    ``LidarNavEnv._target_relative`` and :func:`lidar_nav_envs.task.target_gap`.
+    """
+    for i in range(poses.shape[0]):
+        x = poses[i, 0]
+        y = poses[i, 1]
+        c = math.cos(poses[i, 2])
+        s = math.sin(poses[i, 2])
+        cx = target_shape[i, 0]
+        cy = target_shape[i, 1]
+        dx = cx - x
+        dy = cy - y
+        relative[i, 0] = c * dx + s * dy
+        relative[i, 1] = -s * dx + c * dy
+        if target_is_box[i]:
+            bc = math.cos(target_shape[i, 4])
+            bs = math.sin(target_shape[i, 4])
+            qx = abs((x - cx) * bc + (y - cy) * bs) - target_shape[i, 2]
+            qy = abs(-(x - cx) * bs + (y - cy) * bc) - target_shape[i, 3]
+            ox = max(qx, 0.0)
+            oy = max(qy, 0.0)
+            distance = math.sqrt(ox * ox + oy * oy) + min(max(qx, qy), 0.0)
+        else:
+            distance = math.sqrt((x - cx) * (x - cx) + (y - cy) * (y - cy)) - target_shape[i, 2]
+        gap[i] = distance - robot_radius
+
+
+@numba.njit(cache=True, nogil=True)
 def draw_pixels(scans, tables, params, out, value):
     """Set the pixel of every valid beam end point of ``scans`` ``(N, B)`` to ``value``.
 
@@ -367,6 +494,110 @@ def point_clearance(x, y, boxes, circles):
     return best
 
 
+@numba.njit(cache=True, nogil=True)
+def inflate_into(boxes, box_cos, box_sin, circles, margins, grown, out_boxes, out_circles, source):
+    """The pieces of :func:`lidar_nav_envs.geometry.inflate` (its ``_inflate_into``, number for
+    number): ``grown`` indexes the boxes with a positive margin, ``box_cos``/``box_sin`` are
+    numpy's cosines and sines of the box yaws."""
+    n_boxes = boxes.shape[0]
+    first_circle = n_boxes + grown.shape[0]
+    for j in range(n_boxes):
+        out_boxes[j, :] = boxes[j, :]
+        out_boxes[j, 2] += margins[j]
+        source[j] = j
+    for k in range(grown.shape[0]):
+        j = grown[k]
+        m = margins[j]
+        out_boxes[n_boxes + k, :] = boxes[j, :]
+        out_boxes[n_boxes + k, 3] += m
+        source[n_boxes + k] = j
+        c, s = box_cos[j], box_sin[j]
+        for corner in range(4):  # box_corners' order: (-x, -y), (+x, -y), (+x, +y), (-x, +y)
+            lx = (-1.0 if corner == 0 or corner == 3 else 1.0) * boxes[j, 2]
+            ly = (-1.0 if corner < 2 else 1.0) * boxes[j, 3]
+            row = 4 * k + corner
+            out_circles[row, 0] = boxes[j, 0] + c * lx - s * ly
+            out_circles[row, 1] = boxes[j, 1] + s * lx + c * ly
+            out_circles[row, 2] = m
+            source[first_circle + row] = j
+    n_corners = 4 * grown.shape[0]
+    for q in range(circles.shape[0]):
+        out_circles[n_corners + q, 0] = circles[q, 0]
+        out_circles[n_corners + q, 1] = circles[q, 1]
+        out_circles[n_corners + q, 2] = circles[q, 2] + margins[n_boxes + q]
+        source[first_circle + n_corners + q] = n_boxes + q
+
+
+@numba.njit(cache=True, nogil=True)
+def flood_fill(free, seeds, out):
+    """Write into ``out`` the row-major flat indices (ascending) of the cells of ``free``
+    ``(nx, ny)`` joined to a cell of ``seeds & free`` through 4-connected free cells; their
+    count. Mirrors :func:`lidar_nav_envs.geometry.connected_to`."""
+    nx, ny = free.shape
+    reached = np.zeros((nx, ny), dtype=np.bool_)
+    stack = np.empty(nx * ny, dtype=np.int64)
+    top = 0
+    for i in range(nx):
+        for j in range(ny):
+            if seeds[i, j] and free[i, j]:
+                reached[i, j] = True
+                stack[top] = i * ny + j
+                top += 1
+    while top > 0:
+        top -= 1
+        i, j = divmod(stack[top], ny)
+        for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+            a, b = i + di, j + dj
+            if 0 <= a < nx and 0 <= b < ny and free[a, b] and not reached[a, b]:
+                reached[a, b] = True
+                stack[top] = a * ny + b
+                top += 1
+    count = 0
+    for i in range(nx):
+        for j in range(ny):
+            if reached[i, j]:
+                out[count] = i * ny + j
+                count += 1
+    return count
+
+
+@numba.njit(cache=True, nogil=True)
+def first_start_candidate(
+    points, boxes, box_cos, box_sin, circles, target, robot_radius, needed, min_target_gap
+):
+    """Index of the first point ``(P, 2)`` at least ``needed`` from every primitive whose disc
+    of ``robot_radius`` is at least ``min_target_gap`` from primitive ``target``; -1 if none.
+
+    Mirrors the check of :func:`lidar_nav_envs.task.sample_start_pose` (``clearance`` and
+    ``target_clearance``, ``box_cos``/``box_sin`` numpy's cosines and sines of the box yaws).
+    """
+    n_boxes = boxes.shape[0]
+    for p in range(points.shape[0]):
+        x = points[p, 0]
+        y = points[p, 1]
+        nearest = math.inf
+        to_target = math.inf
+        for j in range(n_boxes):
+            c = box_cos[j]
+            s = box_sin[j]
+            rel_x = x - boxes[j, 0]
+            rel_y = y - boxes[j, 1]
+            qx = abs(rel_x * c + rel_y * s) - boxes[j, 2]
+            qy = abs(-rel_x * s + rel_y * c) - boxes[j, 3]
+            d = math.hypot(max(qx, 0.0), max(qy, 0.0)) + min(max(qx, qy), 0.0)
+            nearest = min(nearest, d)
+            if j == target:
+                to_target = d
+        for q in range(circles.shape[0]):
+            d = math.hypot(x - circles[q, 0], y - circles[q, 1]) - circles[q, 2]
+            nearest = min(nearest, d)
+            if n_boxes + q == target:
+                to_target = d
+        if nearest >= needed and to_target - robot_radius >= min_target_gap:
+            return p
+    return -1
+
+
 def warm_up() -> None:
     """Compile (or load from numba's on-disk cache) every kernel."""
     d = np.empty(4)
@@ -378,6 +609,31 @@ def warm_up() -> None:
     args = (boxes, np.ones(1), np.zeros(1), circles, 10.0, d, i)
     cast_rays(0.0, 0.0, directions, *args)
     cast_fan(0.0, 0.0, 0.1, directions, -math.pi, math.pi / 2, *args)
+    counts = np.ones((1, 2), dtype=np.int64)
+    poses = np.zeros((1, 3))
+    move_robots(
+        poses, np.ones((1, 2)), np.ones(1, dtype=np.bool_), boxes[None], np.ones((1, 1)),
+        np.zeros((1, 1)), circles[None], counts, np.zeros((1, 2), dtype=np.bool_),
+        np.zeros(1, dtype=np.int8),
+    )  # fmt: skip
+    cast_fans(
+        poses[:, :2], poses[:, 2], np.zeros(1, dtype=np.int64), directions, -math.pi,
+        math.pi / 2, boxes[None], np.ones((1, 1)), np.zeros((1, 1)), circles[None], counts, 10.0,
+        np.empty((1, 4)),
+    )  # fmt: skip
+    target_geometry(
+        poses, np.zeros(1, dtype=np.bool_), np.zeros((1, 5)), 0.1, np.empty((1, 2)), np.empty(1)
+    )
+    grown = np.zeros(1, dtype=np.int64)
+    inflate_into(
+        boxes, np.ones(1), np.zeros(1), circles, np.ones(2), grown, np.empty((2, 5)),
+        np.empty((5, 3)), np.empty(7, dtype=np.int64),
+    )  # fmt: skip
+    mask = np.ones((2, 2), dtype=np.bool_)
+    flood_fill(mask, mask, np.empty(4, dtype=np.int64))
+    first_start_candidate(
+        np.zeros((2, 2)), boxes, np.ones(1), np.zeros(1), circles, 1, 0.1, 0.2, 0.5
+    )
     fill_interpolate(
         np.ones((1, 4), dtype=np.float32),
         np.float32(10.0),

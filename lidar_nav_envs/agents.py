@@ -1,4 +1,5 @@
-"""Reference agents and the seeded evaluation every learned agent is compared with.
+"""The reference agents every learned agent is compared with (their evaluation:
+:mod:`lidar_nav_envs.episodes`).
 
 A success rate means little on its own: a pole-blind walker that only avoids walls already
 reaches the pole by chance fairly often. Every evaluation therefore reports, on the same seeded
@@ -18,8 +19,7 @@ reads ``env`` (through the documented :attr:`~lidar_nav_envs.envs.LidarNavEnv.wo
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
@@ -181,169 +181,6 @@ def make_reference_agent(name: str, env: gym.Env) -> Callable[..., np.ndarray]:
     if name == "scripted-oracle":
         return ScriptedOracle()
     raise ValueError(f"unknown reference agent {name!r}; choose one of {REFERENCE_AGENTS}")
-
-
-@dataclass(frozen=True)
-class Episode:
-    """One played episode: the seed its env was reset with, the summed reward, how it ended
-    (``"reached"``, ``"collision"`` or ``"timeout"``) and its number of targets (env steps)."""
-
-    seed: int
-    reward: float
-    outcome: str
-    targets: int
-
-
-def play_episodes(
-    act: Callable[[list[int], list[Any]], Any],
-    envs: Sequence[gym.Env],
-    seeds: Sequence[int],
-    *,
-    watch: Callable[[int, gym.Env], None] | None = None,
-) -> list[Episode]:
-    """The one episode loop: env ``i`` plays one episode from ``reset(seed=seeds[i])``, all
-    stepped together until each has ended.
-
-    ``act(indices, observations)`` returns the actions (a sequence or an array, in the order of
-    ``indices``) of the envs still playing, given their latest observations: one call per step
-    for all of them, so a batched policy encodes and acts on them in one batch.
-    ``watch(i, env)``, if given, is called after env ``i``'s reset and after each of its steps
-    (to render a frame, say).
-    """
-    if len(envs) != len(seeds):
-        raise ValueError(f"play_episodes needs one seed per env, got {len(seeds)} for {len(envs)}")
-    observations = []
-    for i, (env, seed) in enumerate(zip(envs, seeds, strict=True)):
-        observations.append(env.reset(seed=int(seed))[0])
-        if watch is not None:
-            watch(i, env)
-    rewards, targets = [0.0] * len(envs), [0] * len(envs)
-    outcomes = ["timeout"] * len(envs)
-    active = list(range(len(envs)))
-    while active:
-        actions = act(active, [observations[i] for i in active])
-        still = []
-        for i, action in zip(active, actions, strict=True):
-            obs, reward, terminated, truncated, info = envs[i].step(action)
-            rewards[i] += float(reward)
-            targets[i] += 1
-            if watch is not None:
-                watch(i, envs[i])
-            if terminated:
-                outcomes[i] = info["event"]
-            elif not truncated:
-                observations[i] = obs
-                still.append(i)
-        active = still
-    return [Episode(int(seed), rewards[i], outcomes[i], targets[i]) for i, seed in enumerate(seeds)]
-
-
-@dataclass(frozen=True)
-class Evaluation:
-    """Outcomes of seeded evaluation episodes.
-
-    Attributes:
-        agent: who played; episodes: how many; seed: episode ``i`` was reset with ``seed + i``.
-        mean_reward, success_rate: over the episodes; outcomes: per episode ``"reached"``,
-        ``"collision"`` or ``"timeout"``; max_targets: the episode limit used; targets: per
-        episode, the targets proposed (env steps).
-    """
-
-    agent: str
-    episodes: int
-    seed: int
-    mean_reward: float
-    success_rate: float
-    outcomes: tuple[str, ...] = field(default_factory=tuple)
-    max_targets: int = 0
-    targets: tuple[int, ...] = field(default_factory=tuple)
-
-    @property
-    def collision_rate(self) -> float:
-        return self.outcomes.count("collision") / max(len(self.outcomes), 1)
-
-    @classmethod
-    def of(cls, played: Sequence[Episode], *, agent: str, max_targets: int = 0) -> Evaluation:
-        """The evaluation of ``played`` (reset with consecutive seeds from the first)."""
-        outcomes = tuple(e.outcome for e in played)
-        return cls(
-            agent=agent,
-            episodes=len(played),
-            seed=played[0].seed if played else 0,
-            mean_reward=float(np.mean([e.reward for e in played])) if played else 0.0,
-            success_rate=outcomes.count("reached") / max(len(played), 1),
-            outcomes=outcomes,
-            max_targets=max_targets,
-            targets=tuple(e.targets for e in played),
-        )
-
-
-def evaluate(
-    agent: Callable[..., np.ndarray],
-    env: gym.Env,
-    *,
-    episodes: int = 20,
-    seed: int = 10_000,
-    name: str | None = None,
-    watch: Callable[[int, gym.Env], None] | None = None,
-) -> Evaluation:
-    """Play ``episodes`` episodes, episode ``i`` reset with ``seed + i``; agent ``reset`` too.
-
-    ``agent(observation, env)`` returns an action; an SB3 model works through
-    :func:`policy_agent`. The same ``seed`` gives every agent the same rooms and start poses.
-    ``watch(i, env)`` is called after episode ``i``'s reset and after each of its steps.
-    """
-    played = []
-    for episode in range(episodes):
-        if hasattr(agent, "reset"):
-            agent.reset(seed + episode)
-        played += play_episodes(
-            lambda _indices, observations: [agent(observations[0], env)],
-            [env],
-            [seed + episode],
-            watch=None if watch is None else (lambda _i, e, k=episode: watch(k, e)),
-        )
-    task = getattr(env.unwrapped, "task", None)
-    return Evaluation.of(
-        played,
-        agent=name or getattr(agent, "name", type(agent).__name__),
-        max_targets=int(getattr(task, "max_targets", 0)),
-    )
-
-
-EVALUATION_COLUMNS = (
-    "epoch",
-    "steps",
-    "mean_reward",
-    "success_rate",
-    "collision_rate",
-    "wall_seconds",
-    "steps_per_second",
-)
-"""The columns of every training run's ``evaluations.csv`` (both engines), one row per epoch."""
-
-
-def evaluation_row(
-    *,
-    epoch: int,
-    steps: int,
-    mean_reward: float,
-    success_rate: float,
-    collision_rate: float,
-    wall_seconds: float,
-    steps_per_second: float,
-) -> dict[str, Any]:
-    """One epoch's row of ``evaluations.csv``: after ``steps`` env steps, the evaluation's
-    figures (rates in [0, 1]) and the run's wall-clock time and speed so far."""
-    return {
-        "epoch": epoch,
-        "steps": steps,
-        "mean_reward": f"{mean_reward:.4f}",
-        "success_rate": f"{success_rate:.4f}",
-        "collision_rate": f"{collision_rate:.4f}",
-        "wall_seconds": f"{wall_seconds:.1f}",
-        "steps_per_second": f"{steps_per_second:.1f}",
-    }
 
 
 def policy_agent(model: Any, name: str = "agent") -> Callable[..., np.ndarray]:

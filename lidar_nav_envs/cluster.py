@@ -1,24 +1,25 @@
-"""Running a job's tasks: in this process, in local worker processes, or on a Ray cluster.
+"""Running a batch of jobs: in this process, in local worker processes, or on a Ray cluster.
 
-One executor for every job that splits into independent tasks (dataset collection, one task
-per room; the encoder sweep, one task per grid point; the RL experiment). A task is a picklable
+One executor for every command that splits into independent jobs (dataset collection, one job
+per room; the encoder sweep, one job per grid point; the RL experiment, one job per stack of
+seeds). A job is a picklable
 top-level function applied to a frozen dataclass with a ``key``; it returns a
-:class:`TaskOutput`: its summary and its small files, which :func:`run_tasks` hands to the
-driver in the order the tasks finish and writes (atomically) into the driver's folder. Nothing
+:class:`JobOutput`: its summary and its small files, which :func:`run_jobs` hands to the
+driver in the order the jobs finish and writes (atomically) into the driver's folder. Nothing
 the driver reports is read from a worker's disk, so the same job runs on one machine or on a
 cluster whose nodes share no file system.
 
 What is too large to send back (model weights, checkpoints, replay buffers) stays in a
 :class:`~lidar_nav_envs.storage.Storage` (a folder every node sees, or an object store), where
-a task works in its :meth:`~lidar_nav_envs.storage.Storage.workspace`.
+a job works in its :meth:`~lidar_nav_envs.storage.Storage.workspace`.
 
-Fault tolerance: on Ray a task whose worker dies (a killed process, a lost node) is run again,
+Fault tolerance: on Ray a job whose worker dies (a killed process, a lost node) is run again,
 up to ``retries`` times, and resumes from the checkpoint it left in storage; a local pool whose
-worker dies is restarted for the unfinished tasks, up to ``retries`` times. After a task raises,
-no further task starts (on Ray, running ones are interrupted), the results already finished are
-still handed over, and the task's own exception is raised in the driver, chained from a
-:class:`TaskFailure` that names the task and holds the worker's traceback. A re-run of the job
-skips what its folder shows to be finished.
+worker dies is restarted for the unfinished jobs, up to ``retries`` times. After a job raises,
+no further job starts (on Ray, running ones are interrupted), the results already finished are
+still handed over, and the job's own exception is raised in the driver, chained from a
+:class:`JobFailure` that names the job and holds the worker's traceback. A re-run of the
+command skips what its folder shows to be finished.
 
 Ray is optional (``pip install 'lidar-nav-envs[ray]'``) and imported only when an address is
 given; ``"auto"`` joins the cluster started on this machine with ``ray start``. Where this
@@ -42,40 +43,40 @@ from lidar_nav_envs.io import atomic_write
 from lidar_nav_envs.storage import relative_path
 
 DEFAULT_RETRIES = 3
-"""Times a task whose worker died is run again (Ray), or a broken local pool is restarted."""
+"""Times a job whose worker died is run again (Ray), or a broken local pool is restarted."""
 
 RAY_INSTALL_HINT = "pip install 'lidar-nav-envs[ray]'"
 
 
 class ClusterError(OSError):
-    """The cluster could not run the tasks: Ray unreachable, or a worker died too often."""
+    """The cluster could not run the jobs: Ray unreachable, or a worker died too often."""
 
 
-class TaskFailure(Exception):
-    """Which task failed, with the worker's traceback: the ``__cause__`` of the task's error."""
+class JobFailure(Exception):
+    """Which job failed, with the worker's traceback: the ``__cause__`` of the job's error."""
 
     def __init__(self, key: str, traceback_text: str) -> None:
-        super().__init__(f"task {key!r} failed in a worker:\n{traceback_text}")
+        super().__init__(f"job {key!r} failed in a worker:\n{traceback_text}")
         self.key = key
         self.traceback_text = traceback_text
 
 
-class Task(Protocol):
-    """What :func:`run_tasks` runs a function on: a picklable object with a unique ``key``."""
+class Job(Protocol):
+    """What :func:`run_jobs` runs a function on: a picklable object with a unique ``key``."""
 
     @property
     def key(self) -> str: ...
 
 
-T = TypeVar("T", bound=Task)
+T = TypeVar("T", bound=Job)
 
 
 @dataclass(frozen=True)
-class TaskOutput:
-    """What a task returns to the driver.
+class JobOutput:
+    """What a job returns to the driver.
 
     Attributes:
-        key: the task's ``key``.
+        key: the job's ``key``.
         summary: small JSON-serialisable figures (for progress lines and the job's report).
         files: ``{path: content}``, paths relative to the driver's output folder (``/``
             separated, inside it); written atomically there as the output arrives.
@@ -87,12 +88,12 @@ class TaskOutput:
 
     def __post_init__(self) -> None:
         if not isinstance(self.key, str) or not self.key:
-            raise ValueError(f"TaskOutput.key must be a non-empty string, got {self.key!r}")
+            raise ValueError(f"JobOutput.key must be a non-empty string, got {self.key!r}")
         for path, content in self.files.items():
-            relative_path("TaskOutput.files", path)
+            relative_path("JobOutput.files", path)
             if not isinstance(content, bytes):
                 raise TypeError(
-                    f"TaskOutput.files[{path!r}] must be bytes, got {type(content).__name__}"
+                    f"JobOutput.files[{path!r}] must be bytes, got {type(content).__name__}"
                 )
 
 
@@ -100,7 +101,7 @@ def folder_files(
     folder: str | os.PathLike, names: Sequence[str], *, under: str
 ) -> dict[str, bytes]:
     """``{"<under>/<name>": content}`` of those files ``names`` of ``folder`` that exist: a
-    task's small files for :attr:`TaskOutput.files`, to land in ``<out>/<under>/``."""
+    job's small files for :attr:`JobOutput.files`, to land in ``<out>/<under>/``."""
     return {
         f"{under}/{name}": Path(folder, name).read_bytes()
         for name in names
@@ -108,11 +109,11 @@ def folder_files(
     }
 
 
-def write_files(output: TaskOutput, folder: str | os.PathLike) -> list[Path]:
+def write_files(output: JobOutput, folder: str | os.PathLike) -> list[Path]:
     """Write ``output.files`` into ``folder`` (each file atomically); the paths written."""
     written = []
     for path, content in output.files.items():
-        target = Path(folder, *relative_path("TaskOutput.files", path).parts)
+        target = Path(folder, *relative_path("JobOutput.files", path).parts)
         with atomic_write(target) as handle:
             handle.write(content)
         written.append(target)
@@ -122,69 +123,69 @@ def write_files(output: TaskOutput, folder: str | os.PathLike) -> list[Path]:
 # -- the executor ---------------------------------------------------------------------------------
 
 
-def run_tasks(
-    function: Callable[[T], TaskOutput],
-    tasks: Sequence[T],
+def run_jobs(
+    function: Callable[[T], JobOutput],
+    jobs: Sequence[T],
     *,
     workers: int = 1,
     ray_address: str | None = None,
     retries: int = DEFAULT_RETRIES,
     out: str | os.PathLike | None = None,
-    gpus_per_task: float = 0.0,
-) -> Generator[TaskOutput, None, None]:
-    """Run ``function`` on every task; yield the outputs in the order the tasks finish.
+    gpus_per_job: float = 0.0,
+) -> Generator[JobOutput, None, None]:
+    """Run ``function`` on every job; yield the outputs in the order the jobs finish.
 
     Closing the generator early (``close()``, or leaving a loop over it by an exception) stops
-    the executor: queued tasks are cancelled.
+    the executor: queued jobs are cancelled.
 
     Args:
-        function: a top-level (picklable) function of one task returning a :class:`TaskOutput`.
-        tasks: objects with a unique ``key`` (frozen dataclasses).
+        function: a top-level (picklable) function of one job returning a :class:`JobOutput`.
+        jobs: objects with a unique ``key`` (frozen dataclasses).
         workers: processes on this machine (1: in this process, in order); ignored on Ray.
-        ray_address: run each task as a Ray task (one CPU each) on the cluster at this address
+        ray_address: run each job as a Ray task (one CPU each) on the cluster at this address
             (``"auto"``: the one started on this machine); ``None``: on this machine.
-        retries: times a task whose worker died is run again (on Ray), or a local pool whose
-            worker died is restarted; a task that raises is not retried.
+        retries: times a job whose worker died is run again (on Ray), or a local pool whose
+            worker died is restarted; a job that raises is not retried.
         out: the driver's folder: each output's ``files`` are written into it (atomically)
             before the output is yielded.
-        gpus_per_task: GPUs each Ray task asks for (fractions share one GPU); Ray hides the
-            GPUs from a task that asks for none. Ignored on this machine, where every task
+        gpus_per_job: GPUs each Ray task asks for (fractions share one GPU); Ray hides the
+            GPUs from a job that asks for none. Ignored on this machine, where every job
             sees the machine's GPUs.
 
     Raises:
         at the call: ValueError for bad arguments, ImportError for ``ray_address`` without Ray
         installed, ClusterError when nothing answers at ``ray_address``; while iterating: the
-        task's own exception (chained from a :class:`TaskFailure` naming the task; in this
+        job's own exception (chained from a :class:`JobFailure` naming the job; in this
         process, as it is), ClusterError when a worker died more than ``retries`` times.
     """
-    check_integer("run_tasks", "workers", workers, low=1)
-    check_integer("run_tasks", "retries", retries, low=0)
-    check_number("run_tasks", "gpus_per_task", gpus_per_task, low=0)
-    keys = [task.key for task in tasks]
+    check_integer("run_jobs", "workers", workers, low=1)
+    check_integer("run_jobs", "retries", retries, low=0)
+    check_number("run_jobs", "gpus_per_job", gpus_per_job, low=0)
+    keys = [job.key for job in jobs]
     repeated = sorted({key for key in keys if keys.count(key) > 1})
     if repeated:
-        raise ValueError(f"run_tasks: task keys must be unique, repeated: {repeated}")
+        raise ValueError(f"run_jobs: job keys must be unique, repeated: {repeated}")
     if ray_address:
         _check_cluster(ray_address)  # before the caller starts anything (a progress bar)
-        outputs = _ray_outputs(function, tasks, ray_address, retries, gpus_per_task)
-    elif workers > 1 and len(tasks) > 1:
-        outputs = _pool_outputs(function, tasks, min(workers, len(tasks)), retries)
+        outputs = _ray_outputs(function, jobs, ray_address, retries, gpus_per_job)
+    elif workers > 1 and len(jobs) > 1:
+        outputs = _pool_outputs(function, jobs, min(workers, len(jobs)), retries)
     else:
-        outputs = (function(task) for task in tasks)
+        outputs = (function(job) for job in jobs)
     return _delivered(function, outputs, out)
 
 
 def _delivered(
-    function: Callable[..., TaskOutput],
-    outputs: Iterator[TaskOutput],
+    function: Callable[..., JobOutput],
+    outputs: Iterator[JobOutput],
     out: str | os.PathLike | None,
-) -> Generator[TaskOutput, None, None]:
+) -> Generator[JobOutput, None, None]:
     """``outputs``, checked, with their files written into ``out`` before each is handed on."""
     for output in outputs:
-        if not isinstance(output, TaskOutput):
+        if not isinstance(output, JobOutput):
             raise TypeError(
                 f"{getattr(function, '__name__', function)} returned a "
-                f"{type(output).__name__}, not a TaskOutput"
+                f"{type(output).__name__}, not a JobOutput"
             )
         if out is not None:
             write_files(output, out)
@@ -192,14 +193,14 @@ def _delivered(
 
 
 def _pool_outputs(
-    function: Callable[[T], TaskOutput], tasks: Sequence[T], workers: int, retries: int
-) -> Iterator[TaskOutput]:
-    """Outputs from a local process pool, as tasks finish; a broken pool is restarted."""
-    unfinished = list(tasks)
+    function: Callable[[T], JobOutput], jobs: Sequence[T], workers: int, retries: int
+) -> Iterator[JobOutput]:
+    """Outputs from a local process pool, as jobs finish; a broken pool is restarted."""
+    unfinished = list(jobs)
     restarts = 0
     while unfinished:
         executor = ProcessPoolExecutor(max_workers=min(workers, len(unfinished)))
-        futures: dict[Future, T] = {executor.submit(function, task): task for task in unfinished}
+        futures: dict[Future, T] = {executor.submit(function, job): job for job in unfinished}
         failure: BaseException | None = None
         broken = False
         try:
@@ -207,7 +208,7 @@ def _pool_outputs(
             while pending:
                 done, pending = wait(pending, return_when=FIRST_COMPLETED)
                 for future in done:
-                    task = futures[future]
+                    job = futures[future]
                     if future.cancelled():
                         continue
                     error = future.exception()
@@ -215,11 +216,11 @@ def _pool_outputs(
                         broken = True
                     elif error is not None:
                         if failure is None:
-                            failure = _chained(error, task.key, str(error.__cause__ or ""))
-                            for other in pending:  # no new task starts; running ones finish
+                            failure = _chained(error, job.key, str(error.__cause__ or ""))
+                            for other in pending:  # no new job starts; running ones finish
                                 other.cancel()
                     else:
-                        unfinished.remove(task)
+                        unfinished.remove(job)
                         yield future.result()
         finally:
             executor.shutdown(wait=True, cancel_futures=True)
@@ -230,13 +231,13 @@ def _pool_outputs(
             if restarts > retries:
                 raise ClusterError(
                     f"a worker process died {restarts} times (killed, or out of memory); "
-                    f"{len(unfinished)} task(s) unfinished: run the job again to resume them"
+                    f"{len(unfinished)} job(s) unfinished: run the job again to resume them"
                 )
 
 
 def _chained(error: BaseException, key: str, traceback_text: str) -> BaseException:
-    """``error`` with a :class:`TaskFailure` naming the task as its cause."""
-    error.__cause__ = TaskFailure(key, traceback_text)
+    """``error`` with a :class:`JobFailure` naming the job as its cause."""
+    error.__cause__ = JobFailure(key, traceback_text)
     return error
 
 
@@ -311,19 +312,19 @@ def _check_reachable(address: str) -> None:
 
 
 def _ray_outputs(
-    function: Callable[[T], TaskOutput],
-    tasks: Sequence[T],
+    function: Callable[[T], JobOutput],
+    jobs: Sequence[T],
     address: str,
     retries: int,
-    gpus_per_task: float,
-) -> Iterator[TaskOutput]:
-    """Outputs of Ray tasks (one CPU, ``gpus_per_task`` GPUs each) as they finish; dead
-    workers' tasks are retried."""
+    gpus_per_job: float,
+) -> Iterator[JobOutput]:
+    """Outputs of Ray tasks (one CPU, ``gpus_per_job`` GPUs each) as they finish; dead
+    workers' jobs are retried."""
     with ray_connection(address) as ray:
         remote = ray.remote(function).options(
-            num_cpus=1, num_gpus=gpus_per_task, max_retries=retries, retry_exceptions=False
+            num_cpus=1, num_gpus=gpus_per_job, max_retries=retries, retry_exceptions=False
         )
-        pending = {remote.remote(task): task.key for task in tasks}
+        pending = {remote.remote(job): job.key for job in jobs}
         failure: BaseException | None = None
         try:
             while pending:
@@ -335,14 +336,14 @@ def _ray_outputs(
                     continue
                 except ray.exceptions.RayTaskError as error:
                     if failure is None:
-                        failure = _ray_task_error(error, key)
+                        failure = _ray_job_error(error, key)
                         for other in pending:
                             ray.cancel(other)
                     continue
                 except ray.exceptions.RayError as error:
                     if failure is None:
                         failure = ClusterError(
-                            f"task {key!r} was lost: {type(error).__name__} (its worker or node "
+                            f"job {key!r} was lost: {type(error).__name__} (its worker or node "
                             f"died {retries + 1} times); run the job again to resume it"
                         )
                         failure.__cause__ = error
@@ -357,24 +358,24 @@ def _ray_outputs(
             raise failure
 
 
-def _ray_task_error(error: Any, key: str) -> BaseException:
-    """The task's own exception out of Ray's wrapper, chained from a :class:`TaskFailure`."""
+def _ray_job_error(error: Any, key: str) -> BaseException:
+    """The job's own exception out of Ray's wrapper, chained from a :class:`JobFailure`."""
     traceback_text = getattr(error, "traceback_str", "") or str(error)
     cause = getattr(error, "cause", None)
     if isinstance(cause, BaseException) and not isinstance(cause, KeyboardInterrupt):
         return _chained(cause, key, traceback_text)
-    return TaskFailure(key, traceback_text)
+    return JobFailure(key, traceback_text)
 
 
 __all__ = [
     "DEFAULT_RETRIES",
     "RAY_INSTALL_HINT",
     "ClusterError",
-    "Task",
-    "TaskFailure",
-    "TaskOutput",
+    "Job",
+    "JobFailure",
+    "JobOutput",
     "folder_files",
     "ray_connection",
-    "run_tasks",
+    "run_jobs",
     "write_files",
 ]

@@ -56,7 +56,7 @@ def _readonly_float_array(values: ArrayLike, columns: int, name: str) -> FloatAr
         array = array.reshape(0, columns)
     if array.ndim != 2 or array.shape[1] != columns:
         raise ValueError(f"{name} must have shape (n, {columns}), got {array.shape}")
-    if not np.all(np.isfinite(array)):
+    if not np.isfinite(array).all():
         raise ValueError(f"{name} must be finite")
     array.setflags(write=False)
     return array
@@ -66,7 +66,8 @@ def _readonly_float_array(values: ArrayLike, columns: int, name: str) -> FloatAr
 class Primitives:
     """A set of solid boxes and circles in the world frame (see the module docstring).
 
-    Arrays are copied and made read-only on construction.
+    Arrays are copied, checked and made read-only on construction; what this module derives
+    from checked primitives (:meth:`subset`, :func:`inflate`) skips the copy and the checks.
     """
 
     boxes: FloatArray
@@ -75,12 +76,24 @@ class Primitives:
     def __post_init__(self) -> None:
         boxes = _readonly_float_array(self.boxes, BOX_COLUMNS, "boxes")
         circles = _readonly_float_array(self.circles, CIRCLE_COLUMNS, "circles")
-        if np.any(boxes[:, 2:4] <= 0):
+        if (boxes[:, 2:4] <= 0).any():
             raise ValueError("box half extents must be positive")
-        if np.any(circles[:, 2] <= 0):
+        if (circles[:, 2] <= 0).any():
             raise ValueError("circle radii must be positive")
         object.__setattr__(self, "boxes", boxes)
         object.__setattr__(self, "circles", circles)
+
+    @classmethod
+    def _derived(cls, boxes: FloatArray, circles: FloatArray) -> Primitives:
+        """Primitives from new float64 ``(N, 5)`` and ``(M, 3)`` arrays that this module
+        computed from checked primitives (finite, positive extents, referenced nowhere else):
+        made read-only, neither copied nor checked again."""
+        primitives = object.__new__(cls)
+        boxes.setflags(write=False)
+        circles.setflags(write=False)
+        object.__setattr__(primitives, "boxes", boxes)
+        object.__setattr__(primitives, "circles", circles)
+        return primitives
 
     @property
     def num_boxes(self) -> int:
@@ -104,7 +117,7 @@ class Primitives:
         indices = np.asarray(indices, dtype=np.int64).ravel()
         boxes = indices[indices < self.num_boxes]
         circles = indices[indices >= self.num_boxes] - self.num_boxes
-        return Primitives(self.boxes[boxes], self.circles[circles])
+        return Primitives._derived(self.boxes[boxes], self.circles[circles])
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Primitives):
@@ -213,16 +226,20 @@ def clearance_arrays(points: ArrayLike, boxes: FloatArray, circles: FloatArray) 
 
 
 def signed_distance_to(point: FloatArray, primitives: Primitives, index: int) -> float:
-    """Signed distance (metres) from one point ``(x, y)`` to one primitive's surface."""
+    """Signed distance (metres) from one point ``(x, y)`` to one primitive's surface.
+
+    Lengths are ``sqrt(a * a + b * b)`` (not ``math.hypot``), so that compiled code computes
+    the same bits (the vector env's info)."""
     x, y = float(point[0]), float(point[1])
     if index < primitives.num_boxes:
         cx, cy, hx, hy, yaw = primitives.boxes[index]
         cos, sin = math.cos(yaw), math.sin(yaw)
         qx = abs((x - cx) * cos + (y - cy) * sin) - hx
         qy = abs(-(x - cx) * sin + (y - cy) * cos) - hy
-        return math.hypot(max(qx, 0.0), max(qy, 0.0)) + min(max(qx, qy), 0.0)
+        ox, oy = max(qx, 0.0), max(qy, 0.0)
+        return math.sqrt(ox * ox + oy * oy) + min(max(qx, qy), 0.0)
     cx, cy, radius = primitives.circles[index - primitives.num_boxes]
-    return math.hypot(x - cx, y - cy) - radius
+    return math.sqrt((x - cx) * (x - cx) + (y - cy) * (y - cy)) - radius
 
 
 @dataclass(frozen=True)
@@ -253,8 +270,13 @@ class Grid:
         """Cell centres in row-major ``(i, j)`` order: all ``(nx * ny, 2)``, or those of the
         cells where the ``(nx, ny)`` ``mask`` is True."""
         if mask is None:
-            mask = np.ones((self.nx, self.ny), dtype=bool)
-        i, j = np.nonzero(mask)
+            return self.centres_at(np.arange(self.nx * self.ny))
+        return self.centres_at(np.flatnonzero(mask))
+
+    def centres_at(self, cells: IntArray) -> FloatArray:
+        """Centres ``(K, 2)`` of the cells with row-major flat indices ``cells``
+        (``i * ny + j``)."""
+        i, j = np.divmod(cells, self.ny)
         return np.column_stack(
             [self.x_min + (i + 0.5) * self.cell, self.y_min + (j + 0.5) * self.cell]
         )
@@ -311,6 +333,17 @@ def within_distance(grid: Grid, primitives: Primitives, distance: float) -> NDAr
         near = sd[:, 0] < distance
         mask[i0:i1, j0:j1] |= near.reshape(i1 - i0, j1 - j0)
     return mask
+
+
+def connected_cells(free: NDArray[np.bool_], seeds: NDArray[np.bool_]) -> IntArray:
+    """Row-major flat indices (ascending) of the cells of :func:`connected_to`: a flood fill
+    compiled with numba where installed (the same cells)."""
+    kernels = compiled_kernels()
+    if kernels is None:
+        return np.flatnonzero(connected_to(free, seeds))
+    out = np.empty(free.size, dtype=np.int64)
+    count = kernels.flood_fill(np.ascontiguousarray(free), np.ascontiguousarray(seeds), out)
+    return out[:count]
 
 
 def connected_to(free: NDArray[np.bool_], seeds: NDArray[np.bool_]) -> NDArray[np.bool_]:
@@ -431,31 +464,56 @@ def inflate(primitives: Primitives, margins: ArrayLike) -> InflatedPrimitives:
 
     A box with margin ``m > 0`` becomes a box lengthened by ``m`` at both ends, a box widened by
     ``m`` on both sides and four circles of radius ``m`` at its corners: their union is exactly
-    the rounded box. A circle's radius grows by ``m``.
+    the rounded box. A circle's radius grows by ``m``. The pieces come in this order: the
+    lengthened boxes, the widened ones, the corner circles (four per grown box, in
+    :func:`box_corners` order), the grown circles. Compiled with numba where installed (the
+    same numbers).
     """
-    margins = np.broadcast_to(np.asarray(margins, dtype=np.float64), (len(primitives),))
-    if np.any(margins < 0) or not np.all(np.isfinite(margins)):
+    n = len(primitives)
+    margins = np.asarray(margins, dtype=np.float64)
+    if margins.shape != (n,):
+        margins = np.broadcast_to(margins, (n,)).copy()
+    if not (np.isfinite(margins).all() and (margins >= 0).all()):
         raise ValueError("margins must be finite and non-negative")
-    n_boxes = primitives.num_boxes
-    box_margin, circle_margin = margins[:n_boxes], margins[n_boxes:]
-    boxes = primitives.boxes
+    boxes, circles = primitives.boxes, primitives.circles
+    grown = np.flatnonzero(margins[: len(boxes)] > 0)
+    out_boxes = np.empty((len(boxes) + len(grown), BOX_COLUMNS))
+    out_circles = np.empty((4 * len(grown) + len(circles), CIRCLE_COLUMNS))
+    source = np.empty(len(out_boxes) + len(out_circles), dtype=np.int64)
+    kernels = compiled_kernels()
+    if kernels is not None:
+        cos, sin = np.cos(boxes[:, 4]), np.sin(boxes[:, 4])
+        kernels.inflate_into(
+            boxes, cos, sin, circles, margins, grown, out_boxes, out_circles, source
+        )
+    else:
+        _inflate_into(boxes, circles, margins, grown, out_boxes, out_circles, source)
+    return InflatedPrimitives(primitives=Primitives._derived(out_boxes, out_circles), source=source)
 
-    lengthened = boxes.copy()
-    lengthened[:, 2] += box_margin
-    widened = boxes.copy()
-    widened[:, 3] += box_margin
-    grown = box_margin > 0
-    out_boxes = np.concatenate([lengthened, widened[grown]])
-    box_source = np.concatenate([np.arange(n_boxes), np.flatnonzero(grown)])
 
-    corners = box_corners(boxes[grown]).reshape(-1, 2)
-    corner_circles = np.column_stack([corners, np.repeat(box_margin[grown], 4)])
-    corner_source = np.repeat(np.flatnonzero(grown), 4)
-    grown_circles = primitives.circles.copy()
-    grown_circles[:, 2] += circle_margin
-    out_circles = np.concatenate([corner_circles, grown_circles])
-    circle_source = np.concatenate([corner_source, n_boxes + np.arange(primitives.num_circles)])
-    return InflatedPrimitives(
-        primitives=Primitives(out_boxes, out_circles),
-        source=np.concatenate([box_source, circle_source]).astype(np.int64),
-    )
+def _inflate_into(
+    boxes: FloatArray,
+    circles: FloatArray,
+    margins: FloatArray,
+    grown: IntArray,
+    out_boxes: FloatArray,
+    out_circles: FloatArray,
+    source: IntArray,
+) -> None:
+    """:func:`inflate`'s pieces written into the output arrays (the numpy reference of
+    ``_compiled.inflate_into``); ``grown`` indexes the boxes with a positive margin."""
+    n_boxes, n_corners = len(boxes), 4 * len(grown)
+    box_margin = margins[:n_boxes]
+    out_boxes[:n_boxes] = boxes
+    out_boxes[:n_boxes, 2] += box_margin
+    out_boxes[n_boxes:] = boxes[grown]
+    out_boxes[n_boxes:, 3] += box_margin[grown]
+    out_circles[:n_corners, :2] = box_corners(boxes[grown]).reshape(-1, 2)
+    out_circles[:n_corners, 2] = np.repeat(box_margin[grown], 4)
+    out_circles[n_corners:] = circles
+    out_circles[n_corners:, 2] += margins[n_boxes:]
+    first_circle = len(out_boxes)
+    source[:n_boxes] = np.arange(n_boxes)
+    source[n_boxes:first_circle] = grown
+    source[first_circle : first_circle + n_corners] = np.repeat(grown, 4)
+    source[first_circle + n_corners :] = n_boxes + np.arange(len(circles))

@@ -66,8 +66,16 @@ def write_json(path: str | os.PathLike, data: Any) -> Path:
     return write_text(path, json.dumps(data, indent=2, sort_keys=True) + "\n")
 
 
-def write_gif(path: str | os.PathLike, frames: Sequence[np.ndarray], fps: float = 5.0) -> Path:
-    """Write RGB frames ``(H, W, 3)`` uint8 as an animated GIF (needs Pillow: ``[plot]``)."""
+def write_gif(
+    path: str | os.PathLike,
+    frames: Sequence[np.ndarray],
+    fps: float = 5.0,
+    *,
+    repeats: Sequence[int] | None = None,
+) -> Path:
+    """Write RGB frames ``(H, W, 3)`` uint8 as an animated GIF (needs Pillow: ``[plot]``).
+
+    Each frame shows ``1 / fps`` seconds, times its entry of ``repeats`` where given."""
     try:
         from PIL import Image
     except ImportError as error:
@@ -85,7 +93,7 @@ def write_gif(path: str | os.PathLike, frames: Sequence[np.ndarray], fps: float 
         format="GIF",
         save_all=True,
         append_images=images[1:],
-        duration=int(1000 / fps),
+        duration=[int(1000 * r / fps) for r in repeats or [1] * len(images)],
         loop=0,
     )
     with atomic_write(path) as handle:

@@ -103,6 +103,14 @@ class OccupancyImageConfig:
         """Shape ``(size, size)`` of one image (rows, columns)."""
         return (self.size, self.size)
 
+    def pixel_of(self, points: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """Fractional ``(row, col)`` of robot-frame points ``(..., 2)`` (metres); their floor
+        is the pixel a point falls in (outside ``[0, size)``: off the image)."""
+        p = np.asarray(points, dtype=np.float64)
+        return self.size / 2 - p[..., 0] / self.resolution, self.size / 2 - p[
+            ..., 1
+        ] / self.resolution
+
 
 DEFAULT_IMAGE_CONFIG = OccupancyImageConfig()
 """The paper's image: 320 x 320 pixels over 20 m x 20 m, ranges up to 10 m."""

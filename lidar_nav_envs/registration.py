@@ -29,6 +29,13 @@ ENV_IDS: tuple[str, ...] = tuple(ENTRY_POINTS)
 SIMULATED_ENV_IDS: tuple[str, ...] = ("SimpleRoom-v0", "ClutteredRoom-v0")
 """The ids whose worlds are simulated (they take ``backend=``); the rest replay recordings."""
 
+VECTOR_ENTRY_POINTS: dict[str, str] = {
+    "SimpleRoom-v0": "lidar_nav_envs.registration:simple_room_vector",
+    "ClutteredRoom-v0": "lidar_nav_envs.registration:cluttered_room_vector",
+}
+"""Env id -> the entry point of its native vector env (``gymnasium.make_vec(id, num_envs=N,
+vectorization_mode="vector_entry_point")``; see :class:`lidar_nav_envs.envs.LidarNavVectorEnv`)."""
+
 
 class EnvFactory:
     """An entry point: ``factory(observation=..., encoder=..., **env_kwargs)`` -> env.
@@ -43,20 +50,44 @@ class EnvFactory:
         self.env_class = env_class
 
     def __call__(self, *, observation: str = "scan", encoder: Any = None, **env_kwargs: Any):
+        return self._build((), env_kwargs, observation, encoder)
+
+    def _build(self, args: tuple, env_kwargs: dict[str, Any], observation: str, encoder: Any):
+        """The env class called with ``args`` and ``env_kwargs``, observation-wrapped."""
         module_name, class_name = self.env_class.split(":")
         env_cls = getattr(importlib.import_module(module_name), class_name)
         _check_keywords(env_cls, env_kwargs)
-        env = env_cls(**env_kwargs)
-        from lidar_nav_envs.wrappers import wrap_observation
+        env = env_cls(*args, **env_kwargs)
+        from lidar_nav_envs.wrappers import wrap_observation, wrap_vector_observation
 
+        wrap = wrap_vector_observation if args else wrap_observation
         try:
-            return wrap_observation(env, observation, encoder=encoder)
+            return wrap(env, observation, encoder=encoder)
         except Exception:
             env.close()
             raise
 
     def __repr__(self) -> str:
-        return f"EnvFactory({self.env_class!r})"
+        return f"{type(self).__name__}({self.env_class!r})"
+
+
+class VectorEnvFactory(EnvFactory):
+    """A vector entry point: ``factory(num_envs=N, observation=..., encoder=..., **env_kwargs)``
+    -> a native vector env with the batched form of the observation wrapper.
+
+    Args:
+        env_class: ``module:ClassName`` of the vector env, imported on first use.
+    """
+
+    def __call__(  # type: ignore[override]
+        self,
+        *,
+        num_envs: int = 1,
+        observation: str = "scan",
+        encoder: Any = None,
+        **env_kwargs: Any,
+    ):
+        return self._build((num_envs,), env_kwargs, observation, encoder)
 
 
 def _check_keywords(env_cls: type, env_kwargs: dict[str, Any]) -> None:
@@ -76,6 +107,10 @@ def _check_keywords(env_cls: type, env_kwargs: dict[str, Any]) -> None:
 simple_room = EnvFactory("lidar_nav_envs.envs.simple_room:SimpleRoomEnv")
 cluttered_room = EnvFactory("lidar_nav_envs.envs.cluttered_room:ClutteredRoomEnv")
 real_scan_replay = EnvFactory("lidar_nav_envs.envs.real_scan_replay:RealScanReplayEnv")
+simple_room_vector = VectorEnvFactory("lidar_nav_envs.envs.simple_room:SimpleRoomVectorEnv")
+cluttered_room_vector = VectorEnvFactory(
+    "lidar_nav_envs.envs.cluttered_room:ClutteredRoomVectorEnv"
+)
 
 
 def register_envs() -> None:
@@ -83,4 +118,9 @@ def register_envs() -> None:
     for env_id, entry_point in ENTRY_POINTS.items():
         for name in (env_id, f"{NAMESPACE}/{env_id}"):
             if name not in gym.registry:
-                gym.register(id=name, entry_point=entry_point, disable_env_checker=False)
+                gym.register(
+                    id=name,
+                    entry_point=entry_point,
+                    vector_entry_point=VECTOR_ENTRY_POINTS.get(env_id),
+                    disable_env_checker=False,
+                )

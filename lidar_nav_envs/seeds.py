@@ -59,6 +59,18 @@ TD3_ENVS = 0x7D3F
 """``[seed, TD3_ENVS, env, epoch]``: the reset seed of its training env ``env`` when training
 starts or resumes after ``epoch`` evaluations."""
 
+VECTOR_SENSOR_NOISE = 0x5E45
+"""``[seed, VECTOR_SENSOR_NOISE]``: the lidar noise of all sub-envs of a native vector env
+(:class:`lidar_nav_envs.envs.LidarNavVectorEnv`), seeded by its ``reset(seed=...)``."""
+
+EVALUATION_BOOTSTRAP = 0xB007
+"""``[seed, EVALUATION_BOOTSTRAP]``: the resamples of an evaluation's bootstrap interval of the
+mean targets per episode (``seed``: the evaluation's first episode seed)."""
+
+VIDEO_SAMPLES = 0x71DE0
+"""``[seed, VIDEO_SAMPLES]``: the generative model's samples drawn when a video decodes an
+encoder's latent (the video shows the decoder's expectation, never these samples)."""
+
 
 def stream(seed: int, name: int, *parts: int) -> np.random.Generator:
     """The generator of stream ``name`` (one of this module's constants) for ``seed``."""
@@ -73,6 +85,7 @@ __all__ = [
     "BENCHMARK_SAMPLES",
     "BENCHMARK_SUBSET",
     "COLLECTION_ROOMS",
+    "EVALUATION_BOOTSTRAP",
     "LATENT_SAMPLES",
     "SPLIT_ROOMS",
     "TD3_ENVS",
@@ -80,5 +93,7 @@ __all__ = [
     "TD3_NETWORKS",
     "TD3_REPLAY",
     "VALIDATION_SUBSET",
+    "VECTOR_SENSOR_NOISE",
+    "VIDEO_SAMPLES",
     "stream",
 ]

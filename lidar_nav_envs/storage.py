@@ -1,9 +1,9 @@
-"""Where tasks keep what is too large to send back to the driver: a shared folder, an object store.
+"""Where jobs keep what is too large to send back to the driver: a shared folder, an object store.
 
 A :class:`Storage` is a folder every node sees (a plain path or ``file://``), or an object store
 URL read through fsspec (``s3://bucket/prefix`` with s3fs installed, ``gs://`` with gcsfs, ...).
-A task works in :meth:`Storage.workspace`: the storage folder itself on a shared file system,
-or a local copy on its node, downloaded when the task starts and uploaded at its checkpoints
+A job works in :meth:`Storage.workspace`: the storage folder itself on a shared file system,
+or a local copy on its node, downloaded when the job starts and uploaded at its checkpoints
 (:meth:`Workspace.save`) and at its end. fsspec is imported only for an object store.
 """
 
@@ -40,7 +40,7 @@ def relative_path(owner: str, path: str) -> PurePosixPath:
 
 @dataclass(frozen=True)
 class Storage:
-    """Where tasks keep their large artefacts (run folders, checkpoints, weights).
+    """Where jobs keep their large artefacts (run folders, checkpoints, weights).
 
     Attributes:
         uri: a folder every node sees (a plain path, or ``file:///...``; kept as an absolute
@@ -74,13 +74,13 @@ class Storage:
 
     @contextlib.contextmanager
     def workspace(self, key: str, *, parts: Sequence[str] = ()) -> Iterator[Workspace]:
-        """The folder a task works in for ``key``, with what an earlier attempt left there.
+        """The folder a job works in for ``key``, with what an earlier attempt left there.
 
-        On a shared file system: the storage folder itself (whatever the task writes atomically
+        On a shared file system: the storage folder itself (whatever the job writes atomically
         is safe at once). On an object store: a local scratch copy, downloaded here, uploaded by
-        :meth:`Workspace.save` (call it at the task's checkpoints) and when the block ends,
+        :meth:`Workspace.save` (call it at the job's checkpoints) and when the block ends,
         also after an error, then removed. ``parts``: only these sub-folders of ``key`` are
-        the task's (downloaded; default: all of it), where tasks share a folder.
+        the job's (downloaded; default: all of it), where jobs share a folder.
         """
         shared = self.shared_path
         if shared is not None:
@@ -118,10 +118,10 @@ def _filesystem(url: str) -> tuple[Any, str]:
 
 @dataclass
 class Workspace:
-    """A task's working folder and, for an object store, where it is kept.
+    """A job's working folder and, for an object store, where it is kept.
 
     Attributes:
-        folder: where the task reads and writes (a local path).
+        folder: where the job reads and writes (a local path).
         filesystem, remote: the fsspec file system and folder it is uploaded to (``None`` for a
             shared file system, where ``folder`` is the storage itself).
     """
@@ -136,7 +136,7 @@ class Workspace:
         return status.st_size, status.st_mtime_ns
 
     def download(self, parts: Sequence[str] = ()) -> None:
-        """Copy what the storage holds for this task (in ``parts``, where given) into
+        """Copy what the storage holds for this job (in ``parts``, where given) into
         ``folder``."""
         if self.filesystem is None or not self.filesystem.exists(self.remote):
             return

@@ -18,14 +18,16 @@ from typing import Literal
 
 import numpy as np
 
+from lidar_nav_envs._optional import compiled_kernels
 from lidar_nav_envs._validation import check_integer, check_number
 from lidar_nav_envs.geometry import (
     NO_HIT,
     FloatArray,
     Grid,
+    IntArray,
     Primitives,
     clearance,
-    connected_to,
+    connected_cells,
     inflate,
     signed_distance_to,
     signed_distances,
@@ -83,6 +85,15 @@ class TaskConfig:
         check_number(name, "start_clearance", self.start_clearance, low=0.0, high=10.0)
         check_number(name, "min_start_distance", self.min_start_distance, low=0.0, high=100.0)
         check_integer(name, "max_start_attempts", self.max_start_attempts, low=1, high=10**7)
+
+    @property
+    def event_rewards(self) -> tuple[float, float, float]:
+        """The reward of each event, in the order of :data:`EVENTS`."""
+        return (float(self.step_reward), float(self.reach_reward), float(self.collision_reward))
+
+    def reward(self, event: Event) -> float:
+        """The reward of a step that ended with ``event``."""
+        return self.event_rewards[EVENTS.index(event)]
 
 
 @dataclass(frozen=True, eq=False)
@@ -162,8 +173,9 @@ REACHABILITY_CELL = 0.1
 """Grid cell size (metres) of the reachability search used where free space may be split."""
 
 
-def _reachable_cells(world: World, task: TaskConfig) -> tuple[FloatArray, float]:
-    """Cell centres from which a collision-free path to the target's reach zone is certified.
+def _reachable_cells(world: World, task: TaskConfig) -> tuple[Grid, IntArray]:
+    """The cells (row-major flat indices into the grid) from whose centres a collision-free
+    path to the target's reach zone is certified.
 
     A cell is free when its centre has at least ``robot_radius + cell / 2`` clearance, so the
     straight moves between neighbouring free centres are collision-free; free cells from which
@@ -176,8 +188,7 @@ def _reachable_cells(world: World, task: TaskConfig) -> tuple[FloatArray, float]
     seeds = free & within_distance(
         grid, target_only, task.robot_radius + task.reach_distance + h / 2
     )
-    reachable = connected_to(free, seeds)
-    return grid.centres(reachable), h
+    return grid, connected_cells(free, seeds)
 
 
 def sample_start_pose(world: World, task: TaskConfig, rng: np.random.Generator) -> FloatArray:
@@ -188,34 +199,52 @@ def sample_start_pose(world: World, task: TaskConfig, rng: np.random.Generator) 
     free space, the position also lies in the region certified to reach the target. Raises
     :class:`WorldGenerationError` after ``max_start_attempts`` candidates.
     """
-    r = task.robot_radius
-    needed = r + task.start_clearance
+    needed = task.robot_radius + task.start_clearance
     x_min, y_min, x_max, y_max = world.bounds
-    cells, cell = (None, 0.0) if world.free_space_connected else _reachable_cells(world, task)
+    grid, cells = (None, None) if world.free_space_connected else _reachable_cells(world, task)
     if cells is not None and len(cells) == 0:
         raise WorldGenerationError("no start position in this room can reach the target pole")
     batch = 64
     for first in range(0, task.max_start_attempts, batch):
         count = min(batch, task.max_start_attempts - first)
-        if cells is None:
+        if grid is None or cells is None:
             points = rng.uniform(
                 (x_min + needed, y_min + needed), (x_max - needed, y_max - needed), size=(count, 2)
             )
         else:
-            chosen = cells[rng.integers(len(cells), size=count)]
+            chosen = grid.centres_at(cells[rng.integers(len(cells), size=count)])
             # Within a disc of radius cell/2 around a certified centre, so the short move to it
             # is collision-free too.
-            points = chosen + rng.uniform(-0.35 * cell, 0.35 * cell, size=(count, 2))
-        ok = (clearance(points, world.obstacles) >= needed) & (
-            target_clearance(world, points, r) >= task.min_start_distance
-        )
-        if ok.any():
-            x, y = points[np.argmax(ok)]
+            points = chosen + rng.uniform(-0.35 * grid.cell, 0.35 * grid.cell, size=(count, 2))
+        found = _first_start_candidate(world, task, points)
+        if found >= 0:
+            x, y = points[found]
             return np.array([x, y, rng.uniform(-math.pi, math.pi)])
     raise WorldGenerationError(
         f"no collision-free start pose at least {task.min_start_distance} m from the target "
         f"found in {task.max_start_attempts} attempts"
     )
+
+
+def _first_start_candidate(world: World, task: TaskConfig, points: FloatArray) -> int:
+    """Index of the first point ``(P, 2)`` that is a valid start position (``start_clearance``
+    from every obstacle, ``min_start_distance`` from the target: gaps to the robot's disc), -1
+    if none; compiled with numba where installed (the same answer)."""
+    r = task.robot_radius
+    needed = r + task.start_clearance
+    kernels = compiled_kernels()
+    if kernels is not None:
+        boxes = world.obstacles.boxes
+        return int(
+            kernels.first_start_candidate(
+                points, boxes, np.cos(boxes[:, 4]), np.sin(boxes[:, 4]), world.obstacles.circles,
+                world.target, r, needed, task.min_start_distance,
+            )
+        )  # fmt: skip
+    ok = (clearance(points, world.obstacles) >= needed) & (
+        target_clearance(world, points, r) >= task.min_start_distance
+    )
+    return int(np.argmax(ok)) if ok.any() else -1
 
 
 def check_pose(world: World, task: TaskConfig, pose: FloatArray) -> FloatArray:

@@ -1,9 +1,9 @@
 """A sweep of VAE trainings: every grid point trains, exports and benchmarks one VAE.
 
 A grid point is a :class:`~lidar_nav_envs.vae_training.TrainingConfig` (a latent size and a
-beta on one base configuration). Its task (:func:`sweep_point`, run by
-:func:`lidar_nav_envs.cluster.run_tasks` in this process, local workers or on a Ray cluster)
-trains the VAE in its storage workspace (resumable: a retried or re-run task continues from
+beta on one base configuration). Its job (:func:`sweep_point`, run by
+:func:`lidar_nav_envs.cluster.run_jobs` in this process, local workers or on a Ray cluster)
+trains the VAE in its storage workspace (resumable: a retried or re-run job continues from
 its checkpoint), exports it (:func:`~lidar_nav_envs.vae_training.export_pretrained`) and scores
 the exported model with the encoder benchmark
 (:func:`~lidar_nav_envs.encoder_eval.bench_encoders`: reconstruction, probes, pole metrics).
@@ -18,7 +18,7 @@ Where things land:
 - the storage (``<storage>/<name>/``): ``run/`` (the training run folder with its checkpoint),
   ``model/`` (``<name>.safetensors`` and its sidecar) and ``benchmark/``.
 
-The dataset folder must be readable on every node that runs a task (a shared path). A re-run
+The dataset folder must be readable on every node that runs a job (a shared path). A re-run
 skips points whose ``point.json`` in ``<out>`` records the same configuration.
 """
 
@@ -34,9 +34,9 @@ from typing import Any
 
 from lidar_nav_envs.cluster import (
     DEFAULT_RETRIES,
-    TaskOutput,
+    JobOutput,
     folder_files,
-    run_tasks,
+    run_jobs,
 )
 from lidar_nav_envs.io import write_json, write_text
 from lidar_nav_envs.storage import Storage
@@ -65,7 +65,7 @@ class SweepPoint:
         storage: where the run, the exported weights and the benchmark stay (a
             :class:`~lidar_nav_envs.storage.Storage` URI).
         bench_max_scans: at most this many scans per split in the benchmark (``None``: all).
-        threads: torch threads of the task (``None``: torch's choice).
+        threads: torch threads of the job (``None``: torch's choice).
     """
 
     training: TrainingConfig
@@ -123,7 +123,7 @@ def plan_sweep(
     return points
 
 
-def sweep_point(point: SweepPoint) -> TaskOutput:
+def sweep_point(point: SweepPoint) -> JobOutput:
     """Train (or resume), export and benchmark one point; returns its files for the driver."""
     import torch
 
@@ -166,7 +166,7 @@ def sweep_point(point: SweepPoint) -> TaskOutput:
             **folder_files(bench_dir, BENCHMARK_FILES, under=f"{prefix}/benchmark"),
             f"{prefix}/{POINT_FILE}": _json_bytes({"point": point.record(), "row": summary}),
         }
-    return TaskOutput(key=name, summary=summary, files=files)
+    return JobOutput(key=name, summary=summary, files=files)
 
 
 def _json_bytes(data: Any) -> bytes:
@@ -255,7 +255,7 @@ def run_sweep(
         write_text(out / "sweep.md", sweep_markdown(done))
 
     write_table()
-    for output in run_tasks(
+    for output in run_jobs(
         sweep_point, todo, workers=workers, ray_address=ray_address, retries=retries, out=out
     ):
         rows[output.key] = dict(output.summary)

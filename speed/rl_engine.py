@@ -5,6 +5,7 @@ Usage::
     python speed/rl_engine.py                  # writes results/rl_engine.{md,json}
     python speed/rl_engine.py --quick          # short, prints only
     python speed/rl_engine.py --parts throughput --setups oracle,range-vae
+    python speed/rl_engine.py --parts throughput --engines engine-fast --vector-envs sync,native
 
 In one process, one torch thread, fp32 (bf16 is emulated, hence slow, on CPUs without AMX):
 
@@ -12,7 +13,9 @@ In one process, one torch thread, fp32 (bf16 is emulated, hence slow, on CPUs wi
   ``learning_starts`` steps of warm-up, of stable-baselines3's TD3 as ``lidar-nav train``
   builds it (``rl.build_agent`` on ``rl.make_vec_env``: 4 envs, batch 256, update-to-data
   ratio 1) and of the engine with the seeds stacked in one process, per seed and aggregated,
-  with the engine's time split per env step (env, encoding, update, rest);
+  with the engine's time split per env step (env, encoding, update, rest), its training envs
+  a ``SyncVectorEnv`` (``sync``) or the native vector env (``native``, as ``lidar-nav train``
+  steps them where the setup has one; the oracle has none);
 - *solved*: wall-clock seconds until the deterministic policy succeeds in >= 0.9 of the 20
   evaluation episodes (every 2,000 env steps, as ``lidar-nav train``), per seed, on the oracle
   observation: today's path (``rl.train_agent``, one seed after the other) against the engine
@@ -29,8 +32,6 @@ import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
-import gymnasium as gym
-
 import lidar_nav_envs  # noqa: F401
 
 from _record import command_line, machine, write_results
@@ -43,10 +44,11 @@ SETUPS = {  # lidar-nav experiment's setups the engine trains (frozen encoders, 
     "image-vae": {"observation": "latent", "encoder": "image-vae-simple-k16"},
 }
 SOLVED_SUCCESS = 0.9
+VECTOR_ENVS = ("sync", "native")
 
 
 def todays_path() -> dict:
-    """stable-baselines3 as ``lidar-nav train`` ran before the fast engine (4 envs, batch 256,
+    """stable-baselines3 as ``lidar-nav train`` ran before the batched engine (4 envs, batch 256,
     update-to-data ratio 1): the baseline of every speed-up here, as AgentConfig fields."""
     from lidar_nav_envs.td3 import SB3_SETTINGS
 
@@ -64,6 +66,7 @@ def engine_configs():
 class Throughput:
     setup: str
     engine: str
+    vector_env: str
     seeds: int
     utd_ratio: float
     batch_size: int
@@ -95,11 +98,18 @@ def agent_config(setup: str, **fields):
 
 
 def make_env_factory(setup: str):
-    observation = "oracle" if SETUPS[setup]["observation"] == "oracle" else "scan"
-    kwargs = {"backend": "analytic", "observation": observation}
-    if observation != "oracle":
-        kwargs["goal_in_observation"] = True
-    return functools.partial(gym.make, "SimpleRoom-v0", **kwargs)
+    """One env of ``setup`` as the engine steps it (latents encoded by the engine)."""
+    from lidar_nav_envs.rl.envs import scan_env
+
+    return functools.partial(scan_env, agent_config(setup))
+
+
+def vector_env_factory(setup: str, vector_env: str):
+    """The engine's training envs of ``setup``: ``None`` (its default ``SyncVectorEnv``) or the
+    native vector env; ``None`` too where ``setup`` has no native env."""
+    from lidar_nav_envs.rl.envs import native_vector_env
+
+    return native_vector_env(agent_config(setup)) if vector_env == "native" else None
 
 
 def sb3_throughput(setup: str, warmup: int, steps: int) -> Throughput:
@@ -114,13 +124,16 @@ def sb3_throughput(setup: str, warmup: int, steps: int) -> Throughput:
     rate = steps / (time.perf_counter() - start)
     venv.close()
     nan = float("nan")
-    return Throughput(setup, "stable-baselines3", 1, 1.0, 256, rate, rate, nan, nan, nan, nan)
+    return Throughput(setup, "stable-baselines3", "", 1, 1.0, 256, rate, rate, nan, nan, nan, nan)
 
 
-def engine_throughput(setup: str, name: str, td3, seeds: int, warmup: int, steps: int):
+def engine_throughput(
+    setup: str, name: str, td3, seeds: int, warmup: int, steps: int, vector_env: str = "sync"
+):
     from lidar_nav_envs.td3 import Schedule, train_seeds
 
     td3 = replace(td3, learning_starts=warmup)
+    make_vector_env = vector_env_factory(setup, vector_env)
     with tempfile.TemporaryDirectory() as tmp:
         # One evaluation, at the end (excluded below); the warm-up rate is measured apart.
         fill = train_seeds(
@@ -130,6 +143,7 @@ def engine_throughput(setup: str, name: str, td3, seeds: int, warmup: int, steps
             td3=td3,
             schedule=Schedule(total_steps=warmup, epoch_steps=10**9, eval_episodes=1),
             encoder=SETUPS[setup]["encoder"],
+            make_vector_env=make_vector_env,
         )
         full = train_seeds(
             make_env_factory(setup),
@@ -138,6 +152,7 @@ def engine_throughput(setup: str, name: str, td3, seeds: int, warmup: int, steps
             td3=td3,
             schedule=Schedule(total_steps=warmup + steps, epoch_steps=10**9, eval_episodes=1),
             encoder=SETUPS[setup]["encoder"],
+            make_vector_env=make_vector_env,
         )
     split = {
         k: getattr(full.time_split, k) - getattr(fill.time_split, k)
@@ -149,6 +164,7 @@ def engine_throughput(setup: str, name: str, td3, seeds: int, warmup: int, steps
     return Throughput(
         setup,
         name,
+        vector_env,
         seeds,
         td3.utd_ratio,
         td3.batch_size,
@@ -245,23 +261,26 @@ def markdown(throughputs: list[Throughput], solved: list[Solved], command: str, 
         lines += [
             "## Throughput while training",
             "",
-            "| setup | engine | seeds | UTD | batch | env steps/s per seed | aggregated | "
-            "x SB3 (aggregated) | env ms | encoding ms | update ms | rest ms |",
-            "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+            "| setup | engine | training envs | seeds | UTD | batch | env steps/s per seed | "
+            "aggregated | x SB3 (aggregated) | env ms | encoding ms | update ms | rest ms | "
+            "env share |",
+            "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
         ]
         base = {t.setup: t.aggregate_steps_per_second for t in throughputs if t.seeds == 1}
         for t in throughputs:
+            total_ms = t.env_ms + t.encoding_ms + t.update_ms + t.rest_ms
             ms = (
-                "| | | | "
+                "| | | | | "
                 if t.engine == "stable-baselines3"
                 else f"| {t.env_ms:.3f} | {t.encoding_ms:.3f} | {t.update_ms:.3f} "
-                f"| {t.rest_ms:.3f} "
+                f"| {t.rest_ms:.3f} | {t.env_ms / total_ms:.0%} "
             )
             ratio = (
                 t.aggregate_steps_per_second / base[t.setup] if t.setup in base else float("nan")
             )
             lines.append(
-                f"| {t.setup} | {t.engine} | {t.seeds} | {t.utd_ratio:g} | {t.batch_size} | "
+                f"| {t.setup} | {t.engine} | {t.vector_env} | {t.seeds} | {t.utd_ratio:g} | "
+                f"{t.batch_size} | "
                 f"{t.steps_per_second:,.0f} | {t.aggregate_steps_per_second:,.0f} | "
                 f"{ratio:.1f} {ms}|"
             )
@@ -269,7 +288,9 @@ def markdown(throughputs: list[Throughput], solved: list[Solved], command: str, 
             "",
             "ms columns: the engine's wall time per env step (of one seed) in its envs, the "
             "frozen encoder, replay sampling plus gradient updates, and the rest (policy "
-            "calls, noise, replay writes).",
+            "calls, noise, replay writes); env share: env ms of their sum. Training envs: "
+            "`sync` a `SyncVectorEnv` of single envs, `native` the native vector env "
+            "(`lidar-nav train`'s where the setup has one; the oracle has none).",
             "",
         ]
     if solved:
@@ -313,17 +334,31 @@ def main() -> int:
     parser.add_argument("--max-steps", type=int, default=20_000, help="solved: cap per seed")
     parser.add_argument("--rounds", type=int, default=2, help="throughput: median of rounds")
     parser.add_argument(
+        "--engines",
+        default=",".join(engine_configs()),
+        help="throughput: the engine settings timed (comma-separated)",
+    )
+    parser.add_argument(
+        "--vector-envs",
+        default="sync",
+        help="throughput: the engine's training envs, sync and/or native (comma-separated; "
+        "native is skipped for setups without a native env)",
+    )
+    parser.add_argument(
         "--solved-engines",
         default="engine-fast,engine-sb3-settings",
         help="solved: the engine settings timed (comma-separated)",
     )
-    parser.add_argument("--output", default=str(ROOT / "results" / "rl_engine"))
+    parser.add_argument("--out", default=str(ROOT / "results" / "rl_engine"))
     args = parser.parse_args()
     parts = {p.strip() for p in args.parts.split(",")}
     setups = [s.strip() for s in args.setups.split(",")]
     engines = [e.strip() for e in args.solved_engines.split(",")]
+    timed = [e.strip() for e in args.engines.split(",")]
+    vector_envs = [v.strip() for v in args.vector_envs.split(",")]
     unknown = [s for s in setups if s not in SETUPS] + sorted(parts - {"throughput", "solved"})
-    unknown += [e for e in engines if e not in engine_configs()]
+    unknown += [e for e in engines + timed if e not in engine_configs()]
+    unknown += [v for v in vector_envs if v not in VECTOR_ENVS]
     if unknown:
         parser.error(f"unknown setup(s), part(s) or engine(s) {unknown}")
     warmup, steps = (200, 200) if args.quick else (1000, 1000)
@@ -333,19 +368,24 @@ def main() -> int:
         for setup in setups:
             # Rounds interleave the engines, so that load from others hits all of them alike.
             rounds: dict[str, list[Throughput]] = {}
+            modes = [v for v in vector_envs if v == "sync" or vector_env_factory(setup, v)]
             for _ in range(args.rounds):
                 rounds.setdefault("sb3", []).append(sb3_throughput(setup, warmup, steps))
-                for name, td3 in configs.items():
-                    rounds.setdefault(name, []).append(
-                        engine_throughput(setup, name, td3, args.seeds, warmup, steps)
-                    )
+                for name in timed:
+                    for mode in modes:
+                        rounds.setdefault(f"{name} {mode}", []).append(
+                            engine_throughput(
+                                setup, name, configs[name], args.seeds, warmup, steps, mode
+                            )
+                        )
             for measured in rounds.values():
                 t = sorted(measured, key=lambda m: m.aggregate_steps_per_second)[
                     (len(measured) - 1) // 2
                 ]
                 throughputs.append(t)
                 print(
-                    f"{t.setup:10s} {t.engine:22s} {t.steps_per_second:8.1f} steps/s per seed, "
+                    f"{t.setup:10s} {t.engine:20s} {t.vector_env:6s} "
+                    f"{t.steps_per_second:8.1f} steps/s per seed, "
                     f"{t.aggregate_steps_per_second:8.1f} aggregated",
                     flush=True,
                 )
@@ -360,7 +400,7 @@ def main() -> int:
     print("\n" + table)
     if not args.quick:
         write_results(
-            args.output,
+            args.out,
             table,
             command,
             throughput=[asdict(t) for t in throughputs],

@@ -2,10 +2,10 @@
 
 Usage::
 
-    python speed/rl_engine_agreement.py --fast runs/experiment-latent --sb3 runs/experiment-sb3 \
+    python speed/rl_engine_agreement.py --batched runs/experiment-latent --sb3 runs/experiment-sb3 \
         --setups oracle-observation,range-vae-small-objects
 
-Reads each folder's ``curves.csv`` (written by ``lidar-nav experiment``; one made with the fast
+Reads each folder's ``curves.csv`` (written by ``lidar-nav experiment``; one made with the batched
 engine, one with ``--engine sb3``, same settings otherwise) and compares each setup over the env
 steps both reached: per seed the epochs until solved (success >= 0.9) and the *late success*
 (the mean success of the last 5 common epochs), and Welch's t-test of the late successes across
@@ -47,10 +47,10 @@ def read_curves(folder: Path, setup: str) -> SuccessCurves:
     return curves
 
 
-def compare(fast: SuccessCurves, sb3: SuccessCurves) -> dict:
+def compare(batched: SuccessCurves, sb3: SuccessCurves) -> dict:
     """The figures of one setup over the env steps that every seed of both engines reached."""
-    steps = sorted(set.intersection(*(set(c) for c in [*fast.values(), *sb3.values()])))
-    test = late_success_test(fast, sb3, steps[-LATE_EPOCHS:])
+    steps = sorted(set.intersection(*(set(c) for c in [*batched.values(), *sb3.values()])))
+    test = late_success_test(batched, sb3, steps[-LATE_EPOCHS:])
 
     def figures(curves: SuccessCurves, late: list[float]) -> dict:
         return {
@@ -64,7 +64,7 @@ def compare(fast: SuccessCurves, sb3: SuccessCurves) -> dict:
 
     return {
         "steps": steps,
-        "fast": figures(fast, test["a_late_success"]),
+        "batched": figures(batched, test["a_late_success"]),
         "sb3": figures(sb3, test["b_late_success"]),
         "difference": test["difference"],
         "welch_p": test["welch_p"],
@@ -79,7 +79,7 @@ def plot(results: dict, curves: dict, path: Path) -> None:
     )
     for axis, (setup, figures) in zip(axes[0], results.items(), strict=True):
         steps = figures["steps"]
-        for engine, label in (("fast", "fast engine"), ("sb3", "stable-baselines3")):
+        for engine, label in (("batched", "batched engine"), ("sb3", "stable-baselines3")):
             values = np.array([[c[n] for n in steps] for c in curves[setup][engine].values()])
             line = axis.plot(steps, values.mean(axis=0), label=f"{label} ({len(values)} seeds)")
             axis.fill_between(
@@ -106,15 +106,15 @@ def markdown(results: dict, command: str) -> str:
         f"evaluation with success >= {SOLVED_SUCCESS}.",
         "",
         "| setup | steps compared | engine | steps until solved (per seed) | late success "
-        "(per seed) | fast - sb3 | Welch p |",
+        "(per seed) | batched - sb3 | Welch p |",
         "|---|---:|---|---|---|---:|---:|",
     ]
     for setup, r in results.items():
-        for engine in ("fast", "sb3"):
+        for engine in ("batched", "sb3"):
             f = r[engine]
             solved = ", ".join("-" if s is None else f"{s:,}" for s in f["steps_until_solved"])
             late = ", ".join(f"{x:.2f}" for x in f["late_success"])
-            tail = f"{r['difference']:+.2f} | {r['welch_p']:.2g}" if engine == "fast" else " | "
+            tail = f"{r['difference']:+.2f} | {r['welch_p']:.2g}" if engine == "batched" else " | "
             lines.append(
                 f"| {setup} | {r['steps'][-1]:,} | {engine} | {solved} | "
                 f"{np.mean(f['late_success']):.2f} ({late}) | {tail} |"
@@ -124,7 +124,9 @@ def markdown(results: dict, command: str) -> str:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--fast", type=Path, required=True, help="experiment folder, fast engine")
+    parser.add_argument(
+        "--batched", type=Path, required=True, help="experiment folder, batched engine"
+    )
     parser.add_argument("--sb3", type=Path, required=True, help="experiment folder, --engine sb3")
     parser.add_argument(
         "--setups", default="oracle-observation,range-vae-small-objects", help="comma-separated"
@@ -135,8 +137,11 @@ def main() -> int:
     args = parser.parse_args()
     curves, results = {}, {}
     for setup in args.setups.split(","):
-        curves[setup] = {"fast": read_curves(args.fast, setup), "sb3": read_curves(args.sb3, setup)}
-        results[setup] = compare(curves[setup]["fast"], curves[setup]["sb3"])
+        curves[setup] = {
+            "batched": read_curves(args.batched, setup),
+            "sb3": read_curves(args.sb3, setup),
+        }
+        results[setup] = compare(curves[setup]["batched"], curves[setup]["sb3"])
     command = command_line(__file__)
     table = markdown(results, command)
     print(table)

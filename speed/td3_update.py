@@ -1,4 +1,4 @@
-"""One stacked TD3 update of the fast engine, timed in variants: how its update was chosen.
+"""One stacked TD3 update of the batched engine, timed in variants: how its update was chosen.
 
 Usage::
 
@@ -109,7 +109,7 @@ def main() -> int:
     parser.add_argument("--rounds", type=int, default=5, help="median of this many rounds")
     parser.add_argument("--calls", type=int, default=25, help="train() calls per round")
     parser.add_argument("--compile", action="store_true", help="also time torch.compile")
-    parser.add_argument("--output", default=str(ROOT / "results" / "td3_update"))
+    parser.add_argument("--out", default=str(ROOT / "results" / "td3_update"))
     args = parser.parse_args()
     for name in ("seeds", "batch_size", "rounds", "calls"):
         if getattr(args, name) < 1:
@@ -148,7 +148,7 @@ def main() -> int:
         lines += ["", f"torch.compile's first call (compilation): {first_call_s:.1f} s."]
     table = "\n".join(lines) + "\n"
     print(table)
-    write_results(args.output, table, command, ms_per_update=ms, compile_first_call_s=first_call_s)
+    write_results(args.out, table, command, ms_per_update=ms, compile_first_call_s=first_call_s)
     return 0
 
 

@@ -219,7 +219,7 @@ def main() -> int:
         default=3,
         help="interleaved rounds per case; the best is kept (the machine is noisy)",
     )
-    parser.add_argument("--output", default=str(ROOT / "results" / "throughput"))
+    parser.add_argument("--out", default=str(ROOT / "results" / "throughput"))
     args = parser.parse_args()
     enable_huge_pages()  # before torch is imported (the latent case)
     all_cores = set(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
@@ -310,7 +310,7 @@ def main() -> int:
     print("\n" + table)
     if not args.quick:
         write_results(
-            args.output,
+            args.out,
             table,
             command,
             rounds=rounds,

@@ -128,7 +128,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="short run, print only")
     parser.add_argument("--setups", help="comma-separated subset of: " + ", ".join(SETUPS))
-    parser.add_argument("--output", default=str(ROOT / "results" / "training_speed"))
+    parser.add_argument("--out", default=str(ROOT / "results" / "training_speed"))
     args = parser.parse_args()
     names = [s.strip() for s in args.setups.split(",")] if args.setups else list(SETUPS)
     unknown = [n for n in names if n not in SETUPS]
@@ -148,7 +148,7 @@ def main() -> int:
     table = markdown(results, command)
     print("\n" + table)
     if not args.quick:
-        write_results(args.output, table, command, results=[asdict(r) for r in results])
+        write_results(args.out, table, command, results=[asdict(r) for r in results])
     return 0
 
 

@@ -54,3 +54,14 @@ def _quiet_box_warning():
         # Checking a wrapped env on purpose (the wrappers are what is under test).
         warnings.filterwarnings("ignore", message=".*different from the unwrapped version.*")
         yield
+
+
+@pytest.fixture(scope="session")
+def tiny_agent_run(tmp_path_factory):
+    """The folder of a tiny trained TD3 run (``agents_for_tests.train_tiny_agent``), trained
+    once per test session."""
+    pytest.importorskip("torch")
+    pytest.importorskip("safetensors")
+    from agents_for_tests import train_tiny_agent
+
+    return train_tiny_agent(tmp_path_factory.mktemp("tiny-agent") / "run")

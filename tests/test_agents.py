@@ -12,12 +12,8 @@ from conftest import env_in, room_world
 from lidar_nav_envs.wrappers import OracleObservation
 
 import lidar_nav_envs  # noqa: F401
-from lidar_nav_envs.agents import (
-    PoleBlindWalker,
-    ScriptedOracle,
-    evaluate,
-    make_reference_agent,
-)
+from lidar_nav_envs.agents import PoleBlindWalker, ScriptedOracle, make_reference_agent
+from lidar_nav_envs.episodes import evaluate
 
 
 def test_scripted_oracle_reaches_the_pole_in_at_least_95_percent():
@@ -115,7 +111,7 @@ def test_cli_rollout_plays_a_reference_agent(tmp_path, capsys):
 
     out = tmp_path / "oracle.gif"
     args = ["rollout", "--agent", "scripted-oracle", "--backend", "analytic", "--episodes", "3"]
-    assert main([*args, "--output", str(out)]) == 0
+    assert main([*args, "--out", str(out)]) == 0
     printed = capsys.readouterr().out
     assert "scripted-oracle agent on SimpleRoom-v0 (analytic), 3 episodes: reached 100%" in printed
     assert out.exists()

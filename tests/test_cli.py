@@ -59,8 +59,20 @@ def a_file(tmp_path):
 CASES = {
     "rollout": {
         "unknown name": ["--env", "NoSuchRoom-v0"],
-        "missing path": ["--backend", "analytic", "--episodes", "1", "--output", "{file}/x.gif"],
+        "missing path": ["--backend", "analytic", "--episodes", "1", "--out", "{file}/x.gif"],
         "bad value": ["--episodes", "0"],
+        "unknown suffix": ["--episodes", "1", "--out", "{tmp}/x.avi"],
+    },
+    "export-policy": {
+        "missing path": ["--run-dir", "{tmp}/missing-run", "--out", "{tmp}/p.onnx"],
+        "bad value": ["--run-dir", "{tmp}", "--out", "{tmp}/p.onnx", "--check-scans", "0"],
+        "run folder without a run": ["--run-dir", "{tmp}", "--out", "{tmp}/p.onnx"],
+    },
+    "evaluate": {
+        "unknown name": ["--agent", "no-such-agent"],
+        "missing path": ["--agent", "{tmp}/missing-run"],
+        "bad value": ["--agent", "random", "--episodes", "0"],
+        "run folder without a run": ["--agent", "{tmp}", "--episodes", "1"],
     },
     "collect": {
         "unknown name": ["--preset", "no-such-preset", "--out", "{tmp}/d"],
@@ -77,11 +89,11 @@ CASES = {
     },
     "train-vae": {
         "unknown name": [
-            "--data", "{data}", "--run-dir", "{tmp}/run", "--init-from", "no-such-model",
+            "--dataset", "{data}", "--run-dir", "{tmp}/run", "--init-from", "no-such-model",
             "--no-fast-cpu",
         ],
-        "missing path": ["--data", "{tmp}/missing", "--run-dir", "{tmp}/run"],
-        "bad value": ["--data", "{data}", "--run-dir", "{tmp}/run", "--lr", "0"],
+        "missing path": ["--dataset", "{tmp}/missing", "--run-dir", "{tmp}/run"],
+        "bad value": ["--dataset", "{data}", "--run-dir", "{tmp}/run", "--lr", "0"],
     },
     "export-vae": {
         "missing path": ["--run-dir", "{tmp}/missing", "--name", "my-vae"],
@@ -91,20 +103,28 @@ CASES = {
         "unknown name": ["--encoder", "nonexistent-model"],
         "missing path": ["--obs", "oracle", "--resume", "--run-dir", "{tmp}/missing"],
         "bad value": ["--steps", "0"],
-        "engine without end-to-end encoders": ["--obs", "range-encoder", "--engine", "fast"],
+        "engine without end-to-end encoders": ["--obs", "range-encoder", "--engine", "batched"],
         "not a device": ["--obs", "oracle", "--device", "gpu", "--run-dir", "{tmp}/run"],
     },
     "experiment": {
         "unknown name": ["--setups", "no-such-setup"],
         "missing path": ["--out", "{file}/experiment", "--setups", "oracle-observation"],
         "bad value": ["--setup-steps", "image-vae=lots"],
-        "negative gpus": ["--gpus-per-task", "-1", "--setups", "oracle-observation"],
+        "negative gpus": ["--gpus-per-job", "-1", "--setups", "oracle-observation"],
         "gpus without a cluster": [
-            "--gpus-per-task", "1", "--setups", "oracle-observation", "--out", "{tmp}/e"
+            "--gpus-per-job", "1", "--setups", "oracle-observation", "--out", "{tmp}/e"
         ],
         "unreachable cluster": [
             "--setups", "oracle-observation", "--out", "{tmp}/e", "--ray-address",
             "127.0.0.1:{closed_port}",
+        ],
+        "setup name taken": [
+            "--setup", "range-vae=range-vae-simple-k16", "--setups", "oracle-observation",
+            "--out", "{tmp}/e",
+        ],
+        "setup encoder that does not resolve": [
+            "--setup", "mine=no_such_module:Encoder", "--setups", "oracle-observation",
+            "--out", "{tmp}/e",
         ],
     },
     "bench-encoders": {
@@ -118,11 +138,11 @@ CASES = {
         ],
     },
     "sweep-vae": {
-        "unknown name": ["--data", "{data}", "--out", "{tmp}/o", "--model", "no-such-model"],
-        "missing path": ["--data", "{tmp}/missing", "--out", "{tmp}/o"],
-        "bad value": ["--data", "{data}", "--out", "{tmp}/o", "--latent", "16,many"],
+        "unknown name": ["--dataset", "{data}", "--out", "{tmp}/o", "--model", "no-such-model"],
+        "missing path": ["--dataset", "{tmp}/missing", "--out", "{tmp}/o"],
+        "bad value": ["--dataset", "{data}", "--out", "{tmp}/o", "--latent-dim", "16,many"],
         "unreachable cluster": [
-            "--data", "{data}", "--out", "{tmp}/o", "--ray-address", "127.0.0.1:{closed_port}"
+            "--dataset", "{data}", "--out", "{tmp}/o", "--ray-address", "127.0.0.1:{closed_port}"
         ],
     },
     "pole-curve": {
@@ -224,7 +244,7 @@ def test_top_level_help_says_what_the_tool_is_for_and_version_comes_from_metadat
 def test_the_engine_flags_make_the_agent_config():
     from lidar_nav_envs.rl import AgentConfig
 
-    argv = ["train", "--engine", "sb3", "--envs", "4", "--batch-size", "256"]
+    argv = ["train", "--engine", "sb3", "--num-envs", "4", "--batch-size", "256"]
     args = build_parser().parse_args([*argv, "--gradient-steps", "4", "--obs", "oracle"])
     config = _agent_config(args, observation="oracle", encoder=None)
     assert (config.engine, config.num_envs, config.batch_size, config.utd_ratio) == (
@@ -235,7 +255,7 @@ def test_the_engine_flags_make_the_agent_config():
     )
     default = _agent_config(build_parser().parse_args(["train"]))
     assert default == AgentConfig()  # the flags' defaults are the config's
-    assert default.engine == "fast"
+    assert default.engine == "batched"
 
 
 class Restarted(BaseException):
@@ -266,7 +286,7 @@ TORCH_COMMANDS = ("train-vae", "train", "experiment", "bench-encoders", "sweep-v
 def test_torch_commands_restart_the_process_with_its_own_arguments(
     tmp_path, monkeypatch, execve_calls
 ):
-    argv = ["train-vae", "--data", str(tmp_path), "--run-dir", str(tmp_path / "run")]
+    argv = ["train-vae", "--dataset", str(tmp_path), "--run-dir", str(tmp_path / "run")]
     monkeypatch.setattr(sys, "argv", ["lidar-nav", *argv])
     with pytest.raises(Restarted):
         main()

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 from budgets_for_tests import TINY_TD3
-from tasks_for_tests import (
+from jobs_for_tests import (
     KILL_MARKER,
     Step,
     experiment_task_killed_once,
@@ -29,10 +29,10 @@ from lidar_nav_envs import experiment
 from lidar_nav_envs.cluster import (
     RAY_INSTALL_HINT,
     ClusterError,
-    TaskFailure,
-    TaskOutput,
+    JobFailure,
+    JobOutput,
     folder_files,
-    run_tasks,
+    run_jobs,
     write_files,
 )
 from lidar_nav_envs.datasets import collect, preset, read_manifest
@@ -71,12 +71,12 @@ def sweep(dataset: Path, storage: Path | str, latent_dims=(4,), betas=(1.0, 3.0)
 
 
 def test_the_pool_hands_outputs_over_in_completion_order(tmp_path):
-    # The first task finishes only after the driver has received the second one's output, so
+    # The first job finishes only after the driver has received the second one's output, so
     # an executor that hands outputs over in submission order would wait forever (and fail).
     received = tmp_path / "second-received"
-    tasks = [Step("first", wait_for=str(received)), Step("second")]
+    jobs = [Step("first", wait_for=str(received)), Step("second")]
     order = []
-    for output in run_tasks(step, tasks, workers=2, out=tmp_path / "out"):
+    for output in run_jobs(step, jobs, workers=2, out=tmp_path / "out"):
         order.append(output.key)
         if output.key == "second":
             received.touch()
@@ -86,18 +86,18 @@ def test_the_pool_hands_outputs_over_in_completion_order(tmp_path):
 
 
 def test_in_this_process_the_tasks_run_in_order(tmp_path):
-    outputs = list(run_tasks(step, [Step("b"), Step("a")], out=tmp_path))
+    outputs = list(run_jobs(step, [Step("b"), Step("a")], out=tmp_path))
     assert [output.key for output in outputs] == ["b", "a"]
     assert {output.summary["pid"] for output in outputs} == {os.getpid()}
 
 
 def test_a_task_error_is_the_task_own_exception_and_finished_outputs_still_arrive(tmp_path):
-    tasks = [Step("broken", error="room 3 is broken"), Step("fine")]
+    jobs = [Step("broken", error="room 3 is broken"), Step("fine")]
     received = []
     with pytest.raises(ValueError, match=r"^room 3 is broken$") as caught:
-        for output in run_tasks(step, tasks, workers=2, out=tmp_path):
+        for output in run_jobs(step, jobs, workers=2, out=tmp_path):
             received.append(output.key)
-    assert isinstance(caught.value.__cause__, TaskFailure)
+    assert isinstance(caught.value.__cause__, JobFailure)
     assert caught.value.__cause__.key == "broken"
     assert "room 3 is broken" in caught.value.__cause__.traceback_text
     assert received == ["fine"] and (tmp_path / "steps/fine.txt").exists()
@@ -105,35 +105,35 @@ def test_a_task_error_is_the_task_own_exception_and_finished_outputs_still_arriv
 
 def test_a_pool_whose_worker_was_killed_is_restarted_for_the_unfinished_tasks(tmp_path):
     marker = tmp_path / "killed"
-    tasks = [Step("dies-once", kill_once=str(marker)), Step("other")]
-    outputs = list(run_tasks(step, tasks, workers=2, out=tmp_path / "out"))
+    jobs = [Step("dies-once", kill_once=str(marker)), Step("other")]
+    outputs = list(run_jobs(step, jobs, workers=2, out=tmp_path / "out"))
     assert marker.exists()  # the first attempt did die
     assert sorted(output.key for output in outputs) == ["dies-once", "other"]
     assert (tmp_path / "out/steps/dies-once.txt").exists()
     marker.unlink()
     with pytest.raises(ClusterError, match="died 1 times"):
-        list(run_tasks(step, tasks, workers=2, retries=0))
+        list(run_jobs(step, jobs, workers=2, retries=0))
 
 
 def test_task_keys_and_outputs_are_checked():
     with pytest.raises(ValueError, match="repeated"):
-        list(run_tasks(step, [Step("a"), Step("a")]))
+        list(run_jobs(step, [Step("a"), Step("a")]))
     for path in ("/etc/passwd", "../outside.txt", "a/../../b", "", "a//b"):
         with pytest.raises(ValueError, match="relative path inside"):
-            TaskOutput("k", files={path: b""})
+            JobOutput("k", files={path: b""})
     with pytest.raises(TypeError, match="bytes"):
-        TaskOutput("k", files={"a.txt": "text"})
+        JobOutput("k", files={"a.txt": "text"})
 
 
 def test_the_driver_writes_files_atomically(tmp_path, monkeypatch):
-    write_files(TaskOutput("k", files={"a/b.json": b"old"}), tmp_path)
+    write_files(JobOutput("k", files={"a/b.json": b"old"}), tmp_path)
 
     def failing_replace(source, target):
         raise OSError("disk full")
 
     monkeypatch.setattr(os, "replace", failing_replace)
     with pytest.raises(OSError, match="disk full"):
-        write_files(TaskOutput("k", files={"a/b.json": b"new"}), tmp_path)
+        write_files(JobOutput("k", files={"a/b.json": b"new"}), tmp_path)
     assert (tmp_path / "a/b.json").read_bytes() == b"old"
     assert os.listdir(tmp_path / "a") == ["b.json"]  # no temporary file left behind
 
@@ -143,14 +143,14 @@ def test_a_task_small_files_are_named_under_the_driver_folder(tmp_path):
     (tmp_path / "run/log.csv").write_text("epoch\n0\n")
     files = folder_files(tmp_path / "run", ["log.csv", "not-written.png"], under="a/seed-1")
     assert files == {"a/seed-1/log.csv": b"epoch\n0\n"}
-    write_files(TaskOutput("a/seed-1", files=files), tmp_path / "out")
+    write_files(JobOutput("a/seed-1", files=files), tmp_path / "out")
     assert (tmp_path / "out/a/seed-1/log.csv").read_text() == "epoch\n0\n"
 
 
 def test_without_ray_an_address_names_the_extra_to_install(monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)
     with pytest.raises(ImportError, match=re.escape(RAY_INSTALL_HINT)):
-        list(run_tasks(step, [Step("a")], ray_address="auto"))
+        list(run_jobs(step, [Step("a")], ray_address="auto"))
 
 
 def test_an_unreachable_ray_address_is_one_clear_error():
@@ -160,7 +160,7 @@ def test_an_unreachable_ray_address_is_one_clear_error():
         probe.bind(("127.0.0.1", 0))
         port = probe.getsockname()[1]
     with pytest.raises(ClusterError, match=rf"127.0.0.1:{port}.*ray start --head") as caught:
-        list(run_tasks(step, [Step("a")], ray_address=f"127.0.0.1:{port}"))
+        list(run_jobs(step, [Step("a")], ray_address=f"127.0.0.1:{port}"))
     assert "\n" not in str(caught.value)
 
 
@@ -235,8 +235,8 @@ def test_sweep_command_trains_exports_and_benchmarks_and_a_rerun_skips_finished_
     from lidar_nav_envs.cli import main
 
     argv = [
-        "sweep-vae", "--data", str(dataset), "--out", str(tmp_path / "sweep"), "--model",
-        "range", "--latent", "4", "--beta", "1", "--epochs", "1", "--precision", "fp32",
+        "sweep-vae", "--dataset", str(dataset), "--out", str(tmp_path / "sweep"), "--model",
+        "range", "--latent-dim", "4", "--beta", "1", "--epochs", "1", "--precision", "fp32",
         "--bench-max-scans", "50", "--threads", "1",
     ]  # fmt: skip
     assert main(argv) == 0
@@ -258,7 +258,7 @@ def test_sweep_command_trains_exports_and_benchmarks_and_a_rerun_skips_finished_
 ORACLE = {"observation": "oracle", "encoder": None}
 SETUPS = {"oracle": ORACLE, "oracle-blind": {**ORACLE, "target_in_scan": False}}
 AGENT = AgentConfig(**{**TINY_TD3, "total_steps": 200})
-"""Two fast-engine setups (two tasks), two seeds each, two epochs."""
+"""Two batched-engine setups (two jobs), two seeds each, two epochs."""
 
 
 def curves(folder: Path) -> list[dict[str, str]]:
@@ -285,7 +285,7 @@ def test_experiment_trains_in_storage_and_its_folder_holds_every_result(tmp_path
     assert not list(out.rglob("checkpoint.*"))  # large artefacts stay in the storage
     assert len(curves(out)) == 2 * 2 * 2  # setups x seeds x epochs
 
-    shutil.rmtree(storage)  # a re-run finds every task finished in the driver's folder
+    shutil.rmtree(storage)  # a re-run finds every job finished in the driver's folder
     again = experiment.run_experiment(out, storage=str(storage), **run)
     assert not storage.exists() and again == summary
 
@@ -301,11 +301,11 @@ def test_experiment_trains_in_storage_and_its_folder_holds_every_result(tmp_path
 @pytest.fixture(scope="module")
 def ray_cluster():
     pytest.importorskip("ray")
+    import jobs_for_tests
     import ray
-    import tasks_for_tests
     from ray.cluster_utils import Cluster
 
-    ray.cloudpickle.register_pickle_by_value(tasks_for_tests)  # test tasks travel with the call
+    ray.cloudpickle.register_pickle_by_value(jobs_for_tests)  # test jobs travel with the call
     cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 1})
     cluster.add_node(num_cpus=1, num_gpus=1)  # a GPU only declared: Ray schedules by count
     try:
@@ -317,14 +317,14 @@ def ray_cluster():
 @pytest.mark.slow
 def test_ray_tasks_see_a_gpu_only_when_they_ask_for_one(ray_cluster):
     def gpus(**options):
-        (output,) = run_tasks(visible_gpus, [Step("a")], ray_address=ray_cluster.address, **options)
+        (output,) = run_jobs(visible_gpus, [Step("a")], ray_address=ray_cluster.address, **options)
         return output.summary["gpus"]
 
-    assert gpus(gpus_per_task=1) == "0"
-    # A task that asks for none sees none: Ray empties the variable on a node with GPUs.
+    assert gpus(gpus_per_job=1) == "0"
+    # A job that asks for none sees none: Ray empties the variable on a node with GPUs.
     assert gpus() in (None, "")
-    with pytest.raises(ValueError, match="gpus_per_task"):
-        gpus(gpus_per_task=-1)
+    with pytest.raises(ValueError, match="gpus_per_job"):
+        gpus(gpus_per_job=-1)
 
 
 @pytest.mark.slow
@@ -346,7 +346,7 @@ def test_sweep_on_ray_with_a_killed_worker_equals_the_local_pool(ray_cluster, da
     points = sweep(dataset, storage)
     finished = [
         output.key
-        for output in run_tasks(
+        for output in run_jobs(
             sweep_point_killed_once, points, ray_address=ray_cluster.address, out=tmp_path / "ray"
         )
     ]
@@ -392,11 +392,11 @@ def test_experiment_on_ray_equals_the_local_pool_and_a_killed_task_continues_its
 
     storage = tmp_path / "killed-storage"  # the driver never reads it
     out = tmp_path / "killed"
-    tasks = experiment.plan(SETUPS, (0, 1), run["base"], out, storage=str(storage))
+    jobs = experiment.plan(SETUPS, (0, 1), run["base"], out, storage=str(storage))
     finished = list(
-        run_tasks(experiment_task_killed_once, tasks, ray_address=ray_cluster.address, out=out)
+        run_jobs(experiment_task_killed_once, jobs, ray_address=ray_cluster.address, out=out)
     )
-    assert sorted(output.key for output in finished) == sorted(task.key for task in tasks)
+    assert sorted(output.key for output in finished) == sorted(job.key for job in jobs)
     killed = {
         (setup, seed): read_csv_rows(storage / setup / f"seed-{seed}" / KILL_MARKER)
         for setup in SETUPS
@@ -404,7 +404,7 @@ def test_experiment_on_ray_equals_the_local_pool_and_a_killed_task_continues_its
     }
     shutil.rmtree(storage)
     experiment.run_experiment(out, ray_address=ray_cluster.address, storage=str(storage), **run)
-    assert not storage.exists()  # every task was finished: nothing ran again
+    assert not storage.exists()  # every job was finished: nothing ran again
     for (setup, seed), rows in killed.items():
         log = read_csv_rows(out / setup / f"seed-{seed}" / "evaluations.csv")
         # The curve continues where the killed attempt's checkpoint was: its first half is the

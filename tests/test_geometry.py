@@ -197,3 +197,43 @@ def test_point_clearance_matches_the_array_form():
             clearance_arrays(point, boxes, circles)[0], abs=1e-12
         )
     assert point_clearance(np.zeros(2), np.zeros((0, 5)), np.zeros((0, 3))) == np.inf
+
+
+def test_compiled_inflation_and_flood_fill_match_the_numpy_references(monkeypatch):
+    """The configuration space and the reachable cells of a reset are the same numbers with
+    and without numba."""
+    from lidar_nav_envs import geometry
+    from lidar_nav_envs._optional import compiled_kernels
+    from lidar_nav_envs.geometry import connected_cells
+    from lidar_nav_envs.worlds import ClutteredRoomConfig
+
+    if compiled_kernels() is None:
+        pytest.skip("numba not installed or disabled")
+    worlds = [ClutteredRoomConfig().generate(np.random.default_rng(seed)) for seed in range(30)]
+    margins = [
+        np.random.default_rng(seed).uniform(0.0, 0.3, len(w.obstacles))
+        for seed, w in enumerate(worlds)
+    ]
+    for margin in margins:
+        margin[::3] = 0.0  # boxes and circles without a margin too
+    grid = Grid.covering((0.0, 0.0, 10.0, 10.0), 0.1)
+    masks = [~within_distance(grid, w.obstacles, 0.23) for w in worlds]
+    seeds = [
+        free & within_distance(grid, w.obstacles.subset([w.target]), 0.33)
+        for free, w in zip(masks, worlds, strict=True)
+    ]
+
+    def run():
+        inflated = [inflate(w.obstacles, m) for w, m in zip(worlds, margins, strict=True)]
+        cells = [connected_cells(f, s) for f, s in zip(masks, seeds, strict=True)]
+        return inflated, cells
+
+    compiled = run()
+    monkeypatch.setattr(geometry, "compiled_kernels", lambda: None)
+    reference = run()
+    for a, b in zip(compiled[0], reference[0], strict=True):
+        assert a.primitives == b.primitives
+        np.testing.assert_array_equal(a.source, b.source)
+    for a, b in zip(compiled[1], reference[1], strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert any(len(c) for c in reference[1])

@@ -11,7 +11,6 @@ with).
 from __future__ import annotations
 
 import os
-import re
 import shlex
 import subprocess
 import sys
@@ -20,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from doc_snippets import python_blocks
 from recordings_for_tests import flaser_log
 
 pytestmark = pytest.mark.wheel
@@ -87,22 +87,28 @@ def test_it_imports_from_the_venv_and_its_versions_agree(venv, user):
     assert run([venv / "lidar-nav", "--version"], cwd=user).stdout.split() == ["lidar-nav", package]
 
 
-TINY_TD3 = "--steps 200 --epoch-steps 100 --eval-episodes 2 --envs 2"
+TINY_TD3 = "--steps 200 --epoch-steps 100 --eval-episodes 2 --num-envs 2"
 COMMANDS = [  # in order: later commands use what earlier ones made in the user's folder
     "models",
     "collect --rooms 4 --trajectories 2 --max-steps 6 --out data",
-    "train-vae --model range --data data --run-dir vae --latent 4 --max-images 16 --batch-size 4"
-    " --snapshot-every 8 --threads 1",
+    "train-vae --model range --dataset data --run-dir vae --latent-dim 4 --max-images 16"
+    " --batch-size 4 --snapshot-every 8 --threads 1",
     "export-vae --run-dir vae --name my-range-vae --out my-models",
     "pole-curve --run-dir vae --dataset data --out curve --max-scans 8",
     "bench-encoders --dataset data --encoders range-vae-simple-k16 --out bench --max-scans 8",
-    "sweep-vae --data data --out sweep --model range --latent 4 --max-images 8 --batch-size 4"
-    " --bench-max-scans 8 --threads 1",
-    f"train --obs latent --encoder range-vae-simple-k16 --run-dir fast {TINY_TD3}",
+    "sweep-vae --dataset data --out sweep --model range --latent-dim 4 --max-images 8"
+    " --batch-size 4 --bench-max-scans 8 --threads 1",
+    f"train --obs latent --encoder range-vae-simple-k16 --run-dir agent {TINY_TD3}",
     f"train --obs oracle --engine sb3 --run-dir sb3 {TINY_TD3}",
+    "evaluate --agent agent --episodes 2 --out evaluation.json",
+    "evaluate --agent agent --env ClutteredRoom-v0 --episodes 2",
+    "rollout --agent agent --episodes 1 --out agent.mp4",
+    "export-policy --run-dir agent --out policy.onnx --check-scans 16",
     f"experiment --setups oracle-observation --seeds 1 --workers 1 --out experiment {TINY_TD3}",
+    "experiment --setups oracle-observation --setup mine=my-models/my-range-vae --seeds 1"
+    f" --workers 1 --out experiment-mine {TINY_TD3}",
     "import-scans --source log.clf --out real --block-scans 10",
-    "rollout --episodes 1 --output rollout.gif",
+    "rollout --episodes 1 --out rollout.gif",
 ]
 
 
@@ -116,8 +122,21 @@ def test_every_command_runs_from_the_installed_wheel(command, venv, user):
     run([venv / "lidar-nav", *argv], cwd=user)
 
 
+def test_a_trained_agent_loads_and_acts_from_the_installed_wheel(venv, user):
+    if not (user / "agent" / "config.json").exists():
+        run([venv / "lidar-nav", "train", "--obs", "latent", "--encoder", "range-vae-simple-k16",
+             "--run-dir", "agent", *TINY_TD3.split()], cwd=user)  # fmt: skip
+    code = (
+        "import lidar_nav_envs, numpy as np; policy = lidar_nav_envs.load_agent('agent'); "
+        "env = policy.make_env(); obs, _ = env.reset(seed=0); action = policy(obs); "
+        "assert env.action_space.contains(action), action; print(action)"
+    )
+    run([venv / "python", "-c", code], cwd=user)
+
+
 def readme_snippets() -> list[str]:
-    return re.findall(r"^```python\n(.*?)^```", (ROOT / "README.md").read_text(), re.M | re.S)
+    """README.md's python blocks, but those marked ``<!-- norun -->`` or ``<!-- slow -->``."""
+    return python_blocks((ROOT / "README.md").read_text())
 
 
 def test_the_readme_python_snippets_run(venv, user):

@@ -698,3 +698,27 @@ def test_a_soft_target_changes_the_likelihood_not_the_encoder_input():
     generator = torch.Generator().manual_seed(0)
     soft, _ = negative_elbo(model, images, generator=generator, target=soft_occupancy(images, 2.0))
     assert torch.equal(plain, same) and not torch.isclose(plain, soft)
+
+
+def test_the_focal_factor_scales_each_pixel_by_the_probability_missed():
+    model = ImageVAE(latent_dim=4, image_config=OccupancyImageConfig(size=64))
+    logits = torch.linspace(-6.0, 6.0, 4096).reshape(1, 1, 64, 64)
+    target = (torch.arange(4096).reshape(1, 1, 64, 64) % 3 == 0).float()
+    gamma = 2.0
+    got = model.reconstruction_log_likelihood((logits,), target, focal_gamma=gamma)
+    p = torch.sigmoid(logits)
+    p_target = torch.where(target == 1, p, 1 - p)
+    bce = -(target * torch.log(p) + (1 - target) * torch.log(1 - p))
+    expected = -((1 - p_target) ** gamma * bce).sum(dim=(1, 2, 3))
+    torch.testing.assert_close(got, expected, rtol=1e-5, atol=1e-5)
+    plain = model.reconstruction_log_likelihood((logits,), target)
+    assert torch.equal(
+        model.reconstruction_log_likelihood((logits,), target, focal_gamma=0.0), plain
+    )
+    assert float(got) > float(plain)  # every factor is below 1: less negative log-likelihood
+
+
+def test_the_focal_factor_is_for_the_image_vae():
+    model = RangeVAE(latent_dim=4, num_beams=32, max_range=5.0)
+    with pytest.raises(ValueError, match="focal_gamma is for the image VAE"):
+        negative_elbo(model, torch.rand(2, 32) * 5.0, focal_gamma=2.0)

@@ -24,7 +24,7 @@ from lidar_nav_envs.encoders import resolve_encoder  # noqa: E402
 from lidar_nav_envs.vae_training import RunError, load_checkpoint  # noqa: E402
 
 TRAIN = ["train", "--engine", "sb3", "--obs", "range-encoder", "--steps", "100"]
-TRAIN_VAE = ["train-vae", "--model", "range", "--data", "{data}", "--batch-size", "2"]
+TRAIN_VAE = ["train-vae", "--model", "range", "--dataset", "{data}", "--batch-size", "2"]
 
 
 class Trap:

@@ -315,7 +315,7 @@ def test_killed_rl_training_resumes_its_curve(tmp_path):
         "200",
         "--eval-episodes",
         "2",
-        "--envs",
+        "--num-envs",
         "2",
         "--run-dir",
         str(run),

@@ -7,7 +7,7 @@ import importlib
 import pytest
 
 from lidar_nav_envs import pretrained, rl, wrappers
-from lidar_nav_envs.cli import main
+from lidar_nav_envs.cli import RENAMED_FLAGS, main
 from lidar_nav_envs.experiment import RENAMED_SETUPS, plan
 from lidar_nav_envs.rl import AgentConfig
 from lidar_nav_envs.vae_training import TrainingConfig
@@ -46,7 +46,7 @@ def test_old_model_kinds_setups_and_wrappers_are_refused_by_name(tmp_path):
         (["train", "--obs", "raw"], "range-encoder"),
         (["train", "--obs", "image"], "image-encoder"),
         (["train", "--encoder", "raw-vae-simple-k16"], "range-vae-simple-k16"),
-        (["train-vae", "--model", "raw", "--data", ".", "--run-dir", "r"], "range"),
+        (["train-vae", "--model", "raw", "--dataset", ".", "--run-dir", "r"], "range"),
         (["experiment", "--setups", "raw-vae,image-vae"], "range-vae"),
         (["experiment", "--setup-steps", "raw-vae=100"], "range-vae"),
     ],
@@ -57,3 +57,30 @@ def test_an_old_name_on_the_command_line_is_one_line_naming_the_new_one(argv, ne
     assert stopped.value.code == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and f"now called {new}" in err, err
+
+
+@pytest.mark.parametrize(
+    ("argv", "new"),
+    [
+        (["train-vae", "--data", ".", "--run-dir", "r"], "--dataset"),
+        (["sweep-vae", "--data=.", "--out", "s"], "--dataset"),
+        (["train-vae", "--dataset", ".", "--run-dir", "r", "--latent", "8"], "--latent-dim"),
+        (["rollout", "--output", "x.gif"], "--out"),
+        (["train", "--envs", "4"], "--num-envs"),
+        (["experiment", "--gpus-per-task", "1"], "--gpus-per-job"),
+    ],
+)
+def test_an_old_flag_is_one_line_naming_the_new_one(argv, new, capsys):
+    assert set(RENAMED_FLAGS.values()) >= {new}
+    with pytest.raises(SystemExit) as stopped:
+        main(argv)
+    assert stopped.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and f"is now called {new}" in err, err
+
+
+def test_a_prefix_of_a_flag_is_not_taken_for_the_flag(capsys):
+    with pytest.raises(SystemExit) as stopped:
+        main(["train-vae", "--dataset", ".", "--run-dir", "r", "--latent-d", "8"])
+    assert stopped.value.code == 2
+    assert "unrecognized arguments: --latent-d 8" in capsys.readouterr().err

@@ -35,11 +35,11 @@ END_TO_END = dict(TINY, total_steps=150, epoch_steps=50, learning_starts=120, ba
 @pytest.mark.parametrize(
     ("observation", "encoder", "budget", "engine"),
     [
-        ("latent", ENCODER, TINY, "fast"),
+        ("latent", ENCODER, TINY, "batched"),
         ("latent", ENCODER, TINY, "sb3"),
         ("range-encoder", None, END_TO_END, "sb3"),
-        ("oracle", None, TINY, "fast"),
-        ("ranges", None, TINY, "fast"),
+        ("oracle", None, TINY, "batched"),
+        ("ranges", None, TINY, "batched"),
     ],
 )
 def test_each_setup_trains_and_evaluates_at_epoch_ends(
@@ -47,7 +47,7 @@ def test_each_setup_trains_and_evaluates_at_epoch_ends(
 ):
     config = AgentConfig(observation=observation, encoder=encoder, engine=engine, **budget)
     result = train_agent(config, tmp_path / "run", progress=False)
-    saved = {"fast": "checkpoint.safetensors", "sb3": "model.zip"}[engine]
+    saved = {"batched": "checkpoint.safetensors", "sb3": "model.zip"}[engine]
     assert (tmp_path / "run" / saved).exists()
     assert json.loads((tmp_path / "run" / "config.json").read_text())["engine"] == engine
     logged = rows(tmp_path / "run")
@@ -68,7 +68,7 @@ def test_image_setup_trains(tmp_path):
     assert len(rows(tmp_path / "run")) == 2
 
 
-@pytest.mark.parametrize("engine", ["fast", "sb3"])
+@pytest.mark.parametrize("engine", ["batched", "sb3"])
 def test_resume_continues_the_curve(engine, tmp_path, monkeypatch):
     config = AgentConfig(
         observation="oracle", encoder=None, engine=engine, **{**TINY, "total_steps": 400}
@@ -93,7 +93,7 @@ def test_resume_continues_the_curve(engine, tmp_path, monkeypatch):
     assert [int(r["epoch"]) for r in logged] == [1, 2, 3, 4]
 
 
-@pytest.mark.parametrize("engine", ["fast", "sb3"])
+@pytest.mark.parametrize("engine", ["batched", "sb3"])
 def test_a_resumed_run_trains_on_to_a_new_budget_and_nothing_else_may_change(engine, tmp_path):
     config = AgentConfig(
         observation="oracle", encoder=None, engine=engine, **{**TINY, "total_steps": 200}
@@ -291,11 +291,11 @@ def test_importing_rl_imports_neither_torch_nor_stable_baselines3():
 
 
 def test_the_engine_is_resolved_and_recorded():
-    assert AgentConfig(observation="oracle", encoder=None).engine == "fast"
+    assert AgentConfig(observation="oracle", encoder=None).engine == "batched"
     assert AgentConfig(observation="range-encoder", encoder=None).engine == "sb3"
     assert AgentConfig(observation="oracle", encoder=None, engine="sb3").engine == "sb3"
     with pytest.raises(ValueError, match="end to end: use engine='sb3'"):
-        AgentConfig(observation="range-encoder", encoder=None, engine="fast")
+        AgentConfig(observation="range-encoder", encoder=None, engine="batched")
     with pytest.raises(ValueError, match="engine must be one of"):
         AgentConfig(engine="jax")
     assert AgentConfig(num_envs=8, gradient_steps=4).utd_ratio == 0.5
@@ -309,7 +309,7 @@ def test_a_run_recorded_before_the_engines_is_a_stable_baselines3_run(tmp_path):
     del old["engine"], old["gradient_steps"]  # what config.json held before the engines
     (tmp_path / "config.json").write_text(json.dumps(old))
     assert rl.holds_this_run(config, tmp_path)
-    assert not rl.holds_this_run(replace(config, engine="fast"), tmp_path)
+    assert not rl.holds_this_run(replace(config, engine="batched"), tmp_path)
     assert not rl.holds_this_run(replace(config, gradient_steps=2), tmp_path)
 
 
@@ -356,3 +356,25 @@ def test_a_seed_starts_the_same_alone_and_in_a_stack(tmp_path):
         recorded = json.loads((tmp_path / "stack" / f"seed-{k}" / "config.json").read_text())
         assert recorded["seed"] == k
         assert (tmp_path / "stack" / f"seed-{k}" / "learning_curve.png").exists()
+
+
+def test_the_image_encoder_reads_the_occupancy_image_as_0_and_1(monkeypatch):
+    import torch
+
+    from lidar_nav_envs.rl.envs import make_vec_env
+    from lidar_nav_envs.rl.sb3 import build_agent
+
+    config = AgentConfig(observation="image-encoder", encoder=None, **{**TINY, "num_envs": 1})
+    venv = make_vec_env(config)
+    agent = build_agent(config, venv, device="cpu")
+    seen = []
+    extractor = agent.actor.features_extractor
+    monkeypatch.setattr(
+        extractor.vae, "encode", lambda x: (seen.append(x), (x.flatten(1)[:, :16],) * 2)[1]
+    )
+    observation = venv.reset()
+    tensor, _ = agent.policy.obs_to_tensor(observation)
+    agent.actor.extract_features(tensor, extractor)
+    images = seen[0]
+    assert images.max() == 1.0 and set(torch.unique(images).tolist()) <= {0.0, 1.0}
+    venv.close()

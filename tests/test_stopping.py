@@ -68,7 +68,14 @@ def test_train_vae_on_sigterm_checkpoints_and_exits_143(tmp_path):
 
     collect(preset("simple", rooms=3, trajectories_per_room=1, max_steps=4, seed=0), tmp_path / "d")
     command = [sys.executable, "-m", "lidar_nav_envs.cli", "train-vae", "--model", "range"]
-    command += ["--data", str(tmp_path / "d"), "--run-dir", str(tmp_path / "run"), "--latent", "4"]
+    command += [
+        "--dataset",
+        str(tmp_path / "d"),
+        "--run-dir",
+        str(tmp_path / "run"),
+        "--latent-dim",
+        "4",
+    ]
     command += ["--epochs", "100000", "--batch-size", "4", "--threads", "1", "--no-fast-cpu"]
     log = tmp_path / "stderr.txt"
     with open(log, "w") as stderr:

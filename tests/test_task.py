@@ -134,3 +134,28 @@ def test_clipped_action_is_reported(backend):
     assert info["action_clipped"]
     assert info["robot_pose"][0] == pytest.approx(4.0)
     env.close()
+
+
+def test_compiled_start_pose_check_matches_the_numpy_reference(monkeypatch):
+    """The start poses of a reset are the same with and without numba (the candidate check)."""
+    from lidar_nav_envs import task as task_module
+    from lidar_nav_envs._optional import compiled_kernels
+    from lidar_nav_envs.task import TaskConfig, _first_start_candidate
+    from lidar_nav_envs.worlds import ClutteredRoomConfig
+
+    if compiled_kernels() is None:
+        pytest.skip("numba not installed or disabled")
+    config = TaskConfig()
+    rng = np.random.default_rng(0)
+    cases = []
+    for seed in range(40):
+        world = ClutteredRoomConfig().generate(np.random.default_rng(seed))
+        x_min, y_min, x_max, y_max = world.bounds
+        for _ in range(5):
+            points = rng.uniform((x_min, y_min), (x_max, y_max), size=(int(rng.integers(1, 9)), 2))
+            cases.append((world, points))
+    compiled = [_first_start_candidate(w, config, p) for w, p in cases]
+    monkeypatch.setattr(task_module, "compiled_kernels", lambda: None)
+    reference = [_first_start_candidate(w, config, p) for w, p in cases]
+    assert compiled == reference
+    assert -1 in reference and max(reference) > 0

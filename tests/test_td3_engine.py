@@ -17,7 +17,7 @@ torch = pytest.importorskip("torch")
 pytest.importorskip("stable_baselines3")
 pytest.importorskip("safetensors")
 
-from lidar_nav_envs.agents import EVALUATION_COLUMNS, evaluate  # noqa: E402
+from lidar_nav_envs.episodes import EVALUATION_COLUMNS, evaluate  # noqa: E402
 from lidar_nav_envs.io import read_csv_rows  # noqa: E402
 from lidar_nav_envs.rl import (  # noqa: E402
     AgentConfig,
@@ -310,3 +310,65 @@ def test_dict_observations_train_through_the_vector_env(tmp_path):
     for seed in (0, 1):
         rows = read_csv_rows(seed_dir(tmp_path, seed) / "evaluations.csv")
         assert [int(r["steps"]) for r in rows] == [40, 80, 120]
+
+
+def _native(**kwargs):
+    """One seed's training envs as the native vector env, SAME_STEP autoreset."""
+
+    def make(num_envs):
+        return gym.make_vec(
+            "SimpleRoom-v0",
+            num_envs=num_envs,
+            vectorization_mode="vector_entry_point",
+            autoreset_mode=gym.vector.AutoresetMode.SAME_STEP,
+            **kwargs,
+        )
+
+    return make
+
+
+def _same_run(a: Path, b: Path) -> bool:
+    ta, tb = _checkpoint_tensors(a), _checkpoint_tensors(b)
+    same = ta.keys() == tb.keys() and all(torch.equal(ta[k], tb[k]) for k in ta)
+    return same and all(_curve(a, s) == _curve(b, s) for s in (0, 1))
+
+
+def test_the_native_vector_env_trains_as_sync_vector_envs_without_noise(tmp_path):
+    """Noise off: the same run (checkpoint, curves) on the native vector env as on the default
+    SyncVectorEnv, Dict observations through the batched ranges wrapper (final observations
+    included). Noise on: another run, reproducible."""
+    from conftest import NOISELESS
+
+    kwargs = {"observation": "ranges", "goal_in_observation": True}
+    for lidar, name in ((NOISELESS, "noiseless"), (None, "noisy")):
+        env_kwargs = {**kwargs, "lidar": lidar}
+        make_env = functools.partial(gym.make, "SimpleRoom-v0", backend="analytic", **env_kwargs)
+        for run in ("sync", "native", "native-again"):
+            train_seeds(
+                make_env,
+                tmp_path / name / run,
+                seeds=[0, 1],
+                td3=TINY,
+                schedule=SHORT,
+                make_vector_env=None if run == "sync" else _native(**env_kwargs),
+            )
+    runs = tmp_path / "noiseless"
+    assert _same_run(runs / "sync", runs / "native")
+    assert float(_checkpoint_tensors(runs / "sync")["replay.dones"].sum()) > 0  # episodes ended
+    runs = tmp_path / "noisy"
+    assert _same_run(runs / "native", runs / "native-again")
+    assert not _same_run(runs / "sync", runs / "native")
+
+
+def test_the_rl_layer_hands_the_engine_the_native_env_where_the_setup_has_one():
+    from lidar_nav_envs.rl.envs import native_vector_env
+
+    latent = AgentConfig(observation="latent", goal_in_observation=True)
+    envs = native_vector_env(latent)(3)
+    assert (
+        envs.num_envs == 3 and envs.metadata["autoreset_mode"] is gym.vector.AutoresetMode.SAME_STEP
+    )
+    envs.close()
+    assert native_vector_env(replace(latent, observation="ranges", encoder=None)) is not None
+    assert native_vector_env(replace(latent, observation="oracle", encoder=None)) is None
+    assert native_vector_env(replace(latent, backend="pybullet")) is None

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -375,11 +377,20 @@ def test_a_stop_request_checkpoints_after_the_batch_and_the_resumed_run_is_the_s
         assert torch.equal(a, b), name
 
 
-def test_a_soft_target_is_for_the_image_vae_and_trains_resumably(dataset, tmp_path):
-    with pytest.raises(ValueError, match="soft_target_px softens the image VAE"):
-        TrainingConfig(model="range", soft_target_px=2.0)
-    with pytest.raises(ValueError, match="soft_target_px"):
-        TrainingConfig(soft_target_px=-1.0)
+@pytest.mark.parametrize(
+    ("option", "value", "refusal"),
+    [
+        ("soft_target_px", 2.0, "soft_target_px softens the image VAE"),
+        ("focal_gamma", 2.0, "focal_gamma reweights the image VAE"),
+    ],
+)
+def test_an_image_loss_option_is_for_the_image_vae_and_reaches_the_sidecar(
+    option, value, refusal, dataset, tmp_path
+):
+    with pytest.raises(ValueError, match=refusal):
+        TrainingConfig(model="range", **{option: value})
+    with pytest.raises(ValueError, match=option):
+        TrainingConfig(**{option: -1.0})
     config = TrainingConfig(
         model="image",
         latent_dim=4,
@@ -388,7 +399,20 @@ def test_a_soft_target_is_for_the_image_vae_and_trains_resumably(dataset, tmp_pa
         batch_size=2,
         precision="fp32",
         small_object_weight=5.0,
-        soft_target_px=2.0,
+        kl_warmup_images=8,
+        **{option: value},
     )
     result = train_vae(config, dataset, tmp_path / "run")
     assert result.images_seen == 4 and np.isfinite(result.final_train_loss)
+    sidecar = json.loads(export_pretrained(tmp_path / "run", "m", tmp_path / "m").read_text())
+    assert sidecar["training"][option] == value and sidecar["training"]["kl_warmup_images"] == 8
+
+
+def test_the_kl_weight_ramps_up_over_the_warmup_then_stays_at_beta():
+    from lidar_nav_envs.vae_training.config import kl_weight
+
+    config = TrainingConfig(beta=2.0, kl_warmup_images=100)
+    assert [kl_weight(config, n) for n in (0, 25, 100, 1000)] == [0.0, 0.5, 2.0, 2.0]
+    assert kl_weight(TrainingConfig(beta=2.0), 0) == 2.0
+    with pytest.raises(ValueError, match="kl_warmup_images"):
+        TrainingConfig(kl_warmup_images=-1)

@@ -103,6 +103,8 @@ def test_every_wrapper_records_its_constructor_arguments():
     assert {c.__name__ for c in classes} == {
         *WRAPPERS,
         "LatentVectorObservation",
+        "OccupancyImageVectorObservation",
+        "RangesVectorObservation",
         "ReportDeadWorkers",
     }, "a wrapper is missing from WRAPPERS (or from this list of vector wrappers)"
     for cls in classes:

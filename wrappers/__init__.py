@@ -13,9 +13,12 @@ Every wrapper takes the env's own scan (or ``Dict(scan, goal)``) observation and
 constructor arguments (``gymnasium.utils.RecordConstructorArgs``), so ``env.spec.make()`` rebuilds
 a hand-wrapped env; an encoder given as an object is the one argument a spec cannot record.
 
-Vector envs: :class:`LatentVectorObservation` encodes all sub-envs of a gymnasium vector env in
-one batch (:class:`BatchedLatentObservation`, which the stable-baselines3 adapter
-``lidar_nav_envs.sb3_adapters.VecLatentObservation`` shares).
+Vector envs: :class:`RangesVectorObservation`, :class:`OccupancyImageVectorObservation` and
+:class:`LatentVectorObservation` transform all sub-envs of a gymnasium vector env in one batch
+(any autoreset mode), with the single-env wrapper's own transform
+(:class:`BatchedLatentObservation` for latents, which the stable-baselines3 adapter
+``lidar_nav_envs.sb3_adapters.VecLatentObservation`` shares); :func:`wrap_vector_observation`
+picks one by name, as ``gymnasium.make_vec(id, observation=...)`` does.
 """
 
 from __future__ import annotations
@@ -29,12 +32,18 @@ from lidar_nav_envs.wrappers.latent import (
     LatentPipeline,
     LatentVectorObservation,
 )
-from lidar_nav_envs.wrappers.occupancy_image import OccupancyImageObservation
+from lidar_nav_envs.wrappers.occupancy_image import (
+    OccupancyImageObservation,
+    OccupancyImageVectorObservation,
+)
 from lidar_nav_envs.wrappers.oracle import OracleObservation
-from lidar_nav_envs.wrappers.ranges import RangesObservation
+from lidar_nav_envs.wrappers.ranges import RangesObservation, RangesVectorObservation
 from lidar_nav_envs.wrappers.vector import ReportDeadWorkers, WorkerDiedError
 
 OBSERVATIONS = ("scan", "ranges", "image", "latent", "oracle")
+
+VECTOR_OBSERVATIONS = ("scan", "ranges", "image", "latent")
+"""The observations with a batched vector form (``"oracle"`` reads one env's world: none)."""
 
 
 def wrap_observation(env: gym.Env, observation: str = "scan", *, encoder: Any = None) -> gym.Env:
@@ -42,23 +51,48 @@ def wrap_observation(env: gym.Env, observation: str = "scan", *, encoder: Any = 
 
     ``encoder`` is required for (and only used with) ``"latent"``.
     """
-    if observation not in OBSERVATIONS:
-        raise ValueError(f"unknown observation {observation!r}; choose one of {OBSERVATIONS}")
+    _check_encoder(observation, encoder)
     if observation == "latent":
-        if encoder is None:
-            raise ValueError(
-                "observation='latent' needs encoder=: a bundled name "
-                "(lidar_nav_envs.pretrained.list_models()), 'module:attribute' or an object"
-            )
         return LatentObservation(env, encoder=encoder)
-    if encoder is not None:
-        raise ValueError(f"encoder= is only used with observation='latent', not {observation!r}")
     if observation == "ranges":
         return RangesObservation(env)
     if observation == "image":
         return OccupancyImageObservation(env)
     if observation == "oracle":
         return OracleObservation(env)
+    return env
+
+
+def _check_encoder(observation: str, encoder: Any) -> None:
+    if observation not in OBSERVATIONS:
+        raise ValueError(f"unknown observation {observation!r}; choose one of {OBSERVATIONS}")
+    if observation == "latent" and encoder is None:
+        raise ValueError(
+            "observation='latent' needs encoder=: a bundled name "
+            "(lidar_nav_envs.pretrained.list_models()), 'module:attribute' or an object"
+        )
+    if observation != "latent" and encoder is not None:
+        raise ValueError(f"encoder= is only used with observation='latent', not {observation!r}")
+
+
+def wrap_vector_observation(
+    env: gym.vector.VectorEnv, observation: str = "scan", *, encoder: Any = None
+) -> gym.vector.VectorEnv:
+    """Wrap a vector env of scans to observe ``observation`` (one of
+    :data:`VECTOR_OBSERVATIONS`; for ``"oracle"``, which reads one env's world, use
+    ``vectorization_mode="sync"``)."""
+    _check_encoder(observation, encoder)
+    if observation == "latent":
+        return LatentVectorObservation(env, encoder=encoder)
+    if observation == "ranges":
+        return RangesVectorObservation(env)
+    if observation == "image":
+        return OccupancyImageVectorObservation(env)
+    if observation not in VECTOR_OBSERVATIONS:
+        raise ValueError(
+            f"observation={observation!r} has no vector form: use "
+            f"gymnasium.make_vec(..., vectorization_mode='sync', observation={observation!r})"
+        )
     return env
 
 
@@ -74,14 +108,18 @@ def __getattr__(name: str) -> Any:
 
 __all__ = [
     "OBSERVATIONS",
+    "VECTOR_OBSERVATIONS",
     "BatchedLatentObservation",
     "LatentObservation",
     "LatentPipeline",
     "LatentVectorObservation",
     "OccupancyImageObservation",
+    "OccupancyImageVectorObservation",
     "OracleObservation",
     "RangesObservation",
+    "RangesVectorObservation",
     "ReportDeadWorkers",
     "WorkerDiedError",
     "wrap_observation",
+    "wrap_vector_observation",
 ]

@@ -15,7 +15,13 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from gymnasium.vector.utils import batch_space
-from lidar_nav_envs.wrappers._scan import ScanObservationWrapper, env_lidar, split_scan_space
+from lidar_nav_envs.wrappers._scan import (
+    BatchObservationWrapper,
+    ScanObservationWrapper,
+    env_lidar,
+    split_scan_space,
+    vector_env_lidar,
+)
 
 from lidar_nav_envs.encoders import encode_checked, resolve_encoder
 from lidar_nav_envs.preprocessing import OccupancyImageConfig, occupancy_images
@@ -244,15 +250,7 @@ class BatchedLatentObservation:
         return list(self(np.stack(observations)))
 
 
-def vector_env_lidar(env: Any, wrapper: str) -> LidarConfig:
-    """The sub-envs' ``lidar`` of a gymnasium or stable-baselines3 vector env."""
-    try:
-        return env.get_attr("lidar")[0]
-    except AttributeError as error:
-        raise TypeError(f"{wrapper}: the sub-envs have no `lidar`; pass lidar=") from error
-
-
-class LatentVectorObservation(gym.vector.VectorObservationWrapper, gym.utils.RecordConstructorArgs):
+class LatentVectorObservation(BatchObservationWrapper, gym.utils.RecordConstructorArgs):
     """:class:`LatentObservation` for a gymnasium vector env: one encoder call per step.
 
     Args:

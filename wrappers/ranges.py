@@ -2,35 +2,27 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-from lidar_nav_envs.wrappers._scan import ScanObservationWrapper, env_lidar
+from lidar_nav_envs.wrappers._scan import (
+    ScanObservationWrapper,
+    ScanTransform,
+    ScanVectorObservationWrapper,
+)
 
 from lidar_nav_envs.preprocessing import INVALID_FILLS, fill_invalid_ranges
 from lidar_nav_envs.sensor import LidarConfig
 
 
-class RangesObservation(ScanObservationWrapper, gym.utils.RecordConstructorArgs):
-    """Ranges normalised to ``[0, 1]`` (or in metres) with invalid beams filled.
-
-    Args:
-        env: an env whose observation is a scan (``Box``) or ``Dict(scan=..., ...)``.
-        normalize: divide by the sensor's ``max_range`` (default) or keep metres.
-        invalid: how beams without a valid return (``0.0``) are filled: ``"interpolate"`` (the
-            average of the nearest valid beam on either side, around the circle for a 360 degree
-            scan; the paper's range-VAE baseline), ``"max_range"`` (as if nothing were there)
-            or ``"zero"`` (left at 0). A scan without any valid beam becomes ``max_range``
-            everywhere (``"zero"``: stays 0).
-        lidar: the sensor (default: the env's ``lidar`` attribute).
-
-    Observation: ``Box(0, 1 or max_range, (num_beams,), float32)``; in a ``Dict`` the key stays
-    ``"scan"``.
-    """
+class _Ranges(ScanTransform):
+    """The ranges transform, for :class:`RangesObservation` and :class:`RangesVectorObservation`."""
 
     def __init__(
         self,
-        env: gym.Env,
+        env: Any,
         *,
         normalize: bool = True,
         invalid: str = "interpolate",
@@ -44,7 +36,7 @@ class RangesObservation(ScanObservationWrapper, gym.utils.RecordConstructorArgs)
             raise ValueError(f"invalid must be one of {INVALID_FILLS}, got {invalid!r}")
         if not isinstance(normalize, bool):
             raise TypeError(f"normalize must be a bool, got {normalize!r}")
-        self.lidar = lidar or env_lidar(env, type(self).__name__)
+        self.lidar = lidar or self._lidar_of(env)
         if self.scan_space_in.shape[0] != self.lidar.num_beams:
             raise ValueError(
                 f"the scan has {self.scan_space_in.shape[0]} beams but the lidar has "
@@ -62,3 +54,28 @@ class RangesObservation(ScanObservationWrapper, gym.utils.RecordConstructorArgs)
         if self.normalize:
             filled = filled * np.float32(1.0 / self.lidar.max_range)
         return filled.astype(np.float32, copy=False)
+
+
+class RangesObservation(_Ranges, ScanObservationWrapper, gym.utils.RecordConstructorArgs):
+    """Ranges normalised to ``[0, 1]`` (or in metres) with invalid beams filled.
+
+    Args:
+        env: an env whose observation is a scan (``Box``) or ``Dict(scan=..., ...)``.
+        normalize: divide by the sensor's ``max_range`` (default) or keep metres.
+        invalid: how beams without a valid return (``0.0``) are filled: ``"interpolate"`` (the
+            average of the nearest valid beam on either side, around the circle for a 360 degree
+            scan; the paper's range-VAE baseline), ``"max_range"`` (as if nothing were there)
+            or ``"zero"`` (left at 0). A scan without any valid beam becomes ``max_range``
+            everywhere (``"zero"``: stays 0).
+        lidar: the sensor (default: the env's ``lidar`` attribute).
+
+    Observation: ``Box(0, 1 or max_range, (num_beams,), float32)``; in a ``Dict`` the key stays
+    ``"scan"``. For vector envs use :class:`RangesVectorObservation`.
+    """
+
+
+class RangesVectorObservation(
+    _Ranges, ScanVectorObservationWrapper, gym.utils.RecordConstructorArgs
+):
+    """:class:`RangesObservation` for a vector env (any autoreset mode),
+    all sub-envs' scans in one batch; same arguments (``lidar`` defaults to the sub-envs')."""

@@ -6,9 +6,10 @@ and ends in a traceback with a request to report it (exit code 1).
 
 One module per family of commands holds each command's flags beside its body: :mod:`.data`
 (collect, import-scans), :mod:`.vae` (train-vae, export-vae, sweep-vae), :mod:`.encoders`
-(models, bench-encoders, pole-curve) and :mod:`.agents` (rollout, train, experiment);
-:mod:`._common` holds what several of them share. This module builds the parser and runs a
-command: the fast-CPU restart, the recorded command line and the one error path.
+(models, bench-encoders, pole-curve), :mod:`.agents` (train, experiment) and :mod:`.watch`
+(evaluate, rollout); :mod:`._common` holds what several of them share. This module builds the
+parser and runs a command: the fast-CPU restart, the recorded command line and the one error
+path.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from collections.abc import Iterable
 from gymnasium.error import DependencyNotInstalled
 
 import lidar_nav_envs
-from lidar_nav_envs.cli import agents, data, encoders, vae
+from lidar_nav_envs.cli import agents, data, encoders, policy, vae, watch
 from lidar_nav_envs.cli._common import CliError
 from lidar_nav_envs.stopping import Stopped
 
@@ -39,7 +40,7 @@ EPILOG = """\
 a session from scans to agents:
   lidar-nav rollout --agent scripted-oracle          # watch a reference agent
   lidar-nav collect --preset simple --out data/simple
-  lidar-nav train-vae --model image --data data/simple --run-dir runs/image-vae
+  lidar-nav train-vae --model image --dataset data/simple --run-dir runs/image-vae
   lidar-nav train --obs latent --encoder image-vae-simple-k16
   lidar-nav experiment --seeds 3
 
@@ -49,7 +50,9 @@ COMMANDS: dict[str, tuple[str, str]] = {
     **agents.COMMANDS,
     **data.COMMANDS,
     **encoders.COMMANDS,
+    **policy.COMMANDS,
     **vae.COMMANDS,
+    **watch.COMMANDS,
 }
 """Each command's description and example, as its ``--help`` shows them (each family's
 module holds its own)."""
@@ -65,11 +68,34 @@ USER_ERRORS: tuple[type[BaseException], ...] = (
 """What a command raises for bad input or a bad environment, rather than for a bug."""
 
 
+RENAMED_FLAGS: dict[str, str] = {
+    "--data": "--dataset",
+    "--latent": "--latent-dim",
+    "--output": "--out",
+    "--envs": "--num-envs",
+    "--gpus-per-task": "--gpus-per-job",
+}
+"""Flags that were renamed to the project's one word per idea (``docs/design.md``'s
+vocabulary): an old one is refused in one line naming the new one, never aliased."""
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse, with a usage error as one line on stderr (exit code 2)."""
+    """argparse, with a usage error as one line on stderr (exit code 2), renamed flags refused
+    by their new name, and no abbreviated flags (a prefix is not silently taken for a flag)."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str):  # type: ignore[override]
         self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+    def parse_known_args(self, args=None, namespace=None):  # type: ignore[override]
+        for word in args or ():
+            flag = word.partition("=")[0]
+            if flag in RENAMED_FLAGS:
+                self.error(f"{flag} is now called {RENAMED_FLAGS[flag]}; use that name")
+        return super().parse_known_args(args, namespace)
 
 
 class _HelpFormatter(argparse.RawDescriptionHelpFormatter):
@@ -105,17 +131,19 @@ def build_parser() -> argparse.ArgumentParser:
         help="show the version",
     )
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    agents.add_rollout(commands)
+    watch.add_rollout(commands)
     data.add_collect(commands)
     encoders.add_models(commands)
     data.add_import_scans(commands)
     vae.add_train_vae(commands)
     agents.add_train(commands)
     agents.add_experiment(commands)
+    watch.add_evaluate(commands)
     encoders.add_bench_encoders(commands)
     vae.add_sweep_vae(commands)
     encoders.add_pole_curve(commands)
     vae.add_export_vae(commands)
+    policy.add_export_policy(commands)
     _describe(commands)
     return parser
 

@@ -84,6 +84,17 @@ def bundled_name(text: str) -> str:
     return text
 
 
+def known_env_id(text: str) -> str:
+    """A registered env id (``SimpleRoom-v0``, ...)."""
+    from lidar_nav_envs.registration import ENV_IDS
+
+    if text not in ENV_IDS:
+        raise argparse.ArgumentTypeError(
+            f"unknown env id {text!r}; choose one of {', '.join(ENV_IDS)}"
+        )
+    return text
+
+
 def existing_folder(text: str) -> str:
     """An existing folder."""
     if not Path(text).is_dir():

@@ -1,5 +1,5 @@
-"""``lidar-nav rollout``, ``train`` and ``experiment``: play a reference agent, train a TD3
-agent on one observation, and run the paper's RL experiment (setups x seeds).
+"""``lidar-nav train`` and ``experiment``: train a TD3 agent on one observation, and run the
+paper's RL experiment (setups x seeds). Playing, scoring and filming agents: :mod:`.watch`.
 
 ``train`` and ``experiment`` share the agent flags (:func:`_add_agent_arguments`), which one
 function turns into an :class:`~lidar_nav_envs.rl.AgentConfig` (:func:`_agent_config`)."""
@@ -7,12 +7,10 @@ function turns into an :class:`~lidar_nav_envs.rl.AgentConfig` (:func:`_agent_co
 from __future__ import annotations
 
 import argparse
+import os
 import re
-from collections import Counter
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from lidar_nav_envs.cli._common import (
     NON_NEGATIVE,
@@ -22,107 +20,28 @@ from lidar_nav_envs.cli._common import (
     add_fast_cpu_option,
     add_ray_address,
     bundled_name,
+    known_env_id,
     renamed,
     set_torch_threads,
 )
-from lidar_nav_envs.io import write_gif
 
 COMMANDS: dict[str, tuple[str, str]] = {
-    "rollout": (
-        "Play a reference agent (random, pole-blind or the scripted oracle) for some episodes, "
-        "print every episode's outcome and render the first episode as a GIF.",
-        "lidar-nav rollout --env ClutteredRoom-v0 --agent pole-blind --episodes 10",
-    ),
     "train": (
         "Train a TD3 agent (the paper's RL setup) on one observation: a frozen encoder's latent, "
         "an untrained encoder trained end to end, normalised ranges or the privileged oracle "
         "state; evaluated on seeded episodes after every epoch, beside the reference agents. "
-        "Runs on the fast batched engine (stable-baselines3 with --engine sb3).",
+        "Runs on the batched engine (stable-baselines3 with --engine sb3).",
         "lidar-nav train --obs latent --encoder range-vae-simple-k16 --steps 30000 --seed 1",
     ),
     "experiment": (
         "The paper's RL experiment: setups x seeds, each seed with its own run folder "
-        "(resumable; the fast engine trains a setup's seeds together), in parallel workers or on "
-        "a Ray cluster; writes curves, a figure and a summary.",
+        "(resumable; the batched engine trains a setup's seeds together), in parallel workers or "
+        "on a Ray cluster; writes curves, a figure and a summary. --setup NAME=ENCODER adds a "
+        "setup of any encoder spec, with its own learned pole-blind control NAME-pole-blind.",
         "lidar-nav experiment --setups range-vae,image-vae --seeds 3 --out runs/experiment",
     ),
 }
 """Each command's description and example, as its ``--help`` shows them."""
-
-
-def _env_id(text: str) -> str:
-    from lidar_nav_envs.registration import ENV_IDS
-
-    if text not in ENV_IDS:
-        raise argparse.ArgumentTypeError(
-            f"unknown env id {text!r}; choose one of {', '.join(ENV_IDS)}"
-        )
-    return text
-
-
-# -- rollout ----------------------------------------------------------------------------------
-
-
-def add_rollout(commands) -> None:
-    rollout = commands.add_parser(
-        "rollout", help="play a reference agent's episodes, print their outcomes, render the first"
-    )
-    rollout.add_argument("--env", type=_env_id, default="SimpleRoom-v0", help="the env id")
-    rollout.add_argument(
-        "--backend", default="pybullet", choices=["pybullet", "analytic"], help="lidar backend"
-    )
-    rollout.add_argument(
-        "--agent",
-        default="random",
-        choices=["random", "pole-blind", "scripted-oracle"],
-        help="a reference agent (lidar_nav_envs.agents)",
-    )
-    rollout.add_argument("--episodes", type=POSITIVE, default=20, help="episodes to play")
-    rollout.add_argument(
-        "--seed", type=NON_NEGATIVE, default=0, help="episode i is reset with seed + i"
-    )
-    rollout.add_argument(
-        "--output", default="outputs/rollout.gif", help="the GIF of the first episode"
-    )
-    rollout.set_defaults(run=_rollout)
-
-
-def _rollout(args: argparse.Namespace) -> int:
-    import gymnasium as gym
-
-    import lidar_nav_envs  # noqa: F401  (registers the ids)
-    from lidar_nav_envs.agents import evaluate, make_reference_agent
-
-    env = gym.make(args.env, backend=args.backend, render_mode="rgb_array")
-    frames: list[np.ndarray] = []
-    rooms: dict[int, tuple[float, float]] = {}
-
-    def watch(episode: int, env: gym.Env) -> None:
-        rooms.setdefault(episode, tuple(env.unwrapped.world.size))
-        if episode == 0:
-            frames.append(env.render())
-
-    try:
-        agent = make_reference_agent(args.agent, env)
-        result = evaluate(
-            agent, env, episodes=args.episodes, seed=args.seed, name=args.agent, watch=watch
-        )
-    finally:
-        env.close()
-    for episode, (outcome, targets) in enumerate(zip(result.outcomes, result.targets, strict=True)):
-        width, height = rooms[episode]
-        print(
-            f"episode {episode:3d}: {outcome:9s} after {targets:2d} targets "
-            f"(room {width:.1f} m x {height:.1f} m)"
-        )
-    events = Counter(result.outcomes)
-    print(
-        f"\n{args.agent} agent on {args.env} ({args.backend}), {result.episodes} episodes: "
-        + ", ".join(f"{k} {v / result.episodes:.0%}" for k, v in sorted(events.items()))
-    )
-    path = write_gif(Path(args.output), frames, fps=2)
-    print(f"first episode rendered to {path}")
-    return 0
 
 
 # -- the agent flags train and experiment share -----------------------------------------------
@@ -138,10 +57,10 @@ def _device(text: str) -> str:
 
 def _add_agent_arguments(parser: argparse.ArgumentParser) -> None:
     """The flags ``train`` and ``experiment`` share (one :func:`_agent_config` reads them)."""
-    from lidar_nav_envs.rl import ENGINES, AgentConfig
+    from lidar_nav_envs.rl import ENGINES, RENAMED_ENGINES, AgentConfig
 
     parser.add_argument(
-        "--env", type=_env_id, default="SimpleRoom-v0", help="the env id to train in"
+        "--env", type=known_env_id, default="SimpleRoom-v0", help="the env id to train in"
     )
     parser.add_argument(
         "--steps", type=POSITIVE, default=30_000, help="environment steps per training run"
@@ -161,13 +80,14 @@ def _add_agent_arguments(parser: argparse.ArgumentParser) -> None:
     defaults = AgentConfig()
     parser.add_argument(
         "--engine",
+        type=renamed("--engine", RENAMED_ENGINES),
         choices=ENGINES,
-        help="fast: the batched TD3 engine (lidar_nav_envs.td3); sb3: stable-baselines3's TD3 "
-        "(default: fast, except for the end-to-end encoders --obs range-encoder/image-encoder, "
-        "which only sb3 trains)",
+        help="batched: the package's TD3 (lidar_nav_envs.td3), seeds and envs in batches; sb3: "
+        "stable-baselines3's TD3 (default: batched, except for the end-to-end encoders --obs "
+        "range-encoder/image-encoder, which only sb3 trains)",
     )
     parser.add_argument(
-        "--envs",
+        "--num-envs",
         type=POSITIVE,
         default=defaults.num_envs,
         help="vector envs stepped (and encoded) together",
@@ -179,7 +99,7 @@ def _add_agent_arguments(parser: argparse.ArgumentParser) -> None:
         "--gradient-steps",
         type=NON_NEGATIVE,
         default=defaults.gradient_steps,
-        help="gradient updates per vector step; the update-to-data ratio is this / --envs",
+        help="gradient updates per vector step; the update-to-data ratio is this / --num-envs",
     )
     parser.add_argument(
         "--device",
@@ -220,7 +140,7 @@ def _agent_config(args: argparse.Namespace, **fields: Any):
         total_steps=args.steps,
         epoch_steps=args.epoch_steps,
         eval_episodes=args.eval_episodes,
-        num_envs=args.envs,
+        num_envs=args.num_envs,
         batch_size=args.batch_size,
         gradient_steps=args.gradient_steps,
         goal_in_observation=args.goal,
@@ -244,8 +164,8 @@ def _usable_device(device: str) -> str:
 
 
 def _engine_words(config) -> str:
-    """``fast engine, 8 envs, batch 128, update-to-data ratio 0.5``."""
-    engine = "fast engine" if config.engine == "fast" else "stable-baselines3"
+    """``batched engine, 8 envs, batch 128, update-to-data ratio 0.5``."""
+    engine = "batched engine" if config.engine == "batched" else "stable-baselines3"
     return (
         f"{engine}, {config.num_envs} envs, batch {config.batch_size}, update-to-data ratio "
         f"{config.utd_ratio:g}"
@@ -256,13 +176,16 @@ def _engine_words(config) -> str:
 
 
 def _encoder_spec(text: str) -> str:
-    """A bundled model's name or ``package.module:attribute`` (imported when training starts)."""
+    """An encoder spec: a bundled model's name, ``package.module:attribute`` or a model exported
+    by ``export-vae`` (``FOLDER/NAME``); the last two are resolved when training starts."""
     if ":" in text:
         module, _, attribute = text.partition(":")
         if not module or not attribute:
             raise argparse.ArgumentTypeError(
-                f"expected package.module:attribute or a bundled name, got {text!r}"
+                f"expected package.module:attribute, FOLDER/NAME or a bundled name, got {text!r}"
             )
+        return text
+    if "/" in text or os.sep in text:
         return text
     return bundled_name(text)
 
@@ -285,8 +208,8 @@ def add_train(commands) -> None:
         "--encoder",
         type=_encoder_spec,
         default="range-vae-simple-k16-small-objects-x20",
-        help="with --obs latent: a bundled model name (lidar-nav models) or "
-        "package.module:attribute",
+        help="with --obs latent: a bundled model name (lidar-nav models), "
+        "package.module:attribute or a model exported by export-vae (FOLDER/NAME)",
     )
     train.add_argument(
         "--seed", type=NON_NEGATIVE, default=0, help="the agent's and the training envs' seed"
@@ -365,10 +288,27 @@ def _setup_names(text: str) -> list[str]:
 
 
 def _setup_steps(text: str) -> tuple[str, int]:
+    """``SETUP=STEPS``: a bundled setup or an ``--setup`` NAME (checked against the chosen ones
+    in :func:`_experiment`); an old setup name is refused with its new one."""
+    from lidar_nav_envs.experiment import RENAMED_SETUPS
+
     setup, _, steps = text.partition("=")
-    if not steps.isdigit() or int(steps) < 1:
+    if not setup or not steps.isdigit() or int(steps) < 1:
         raise argparse.ArgumentTypeError(f"expected SETUP=STEPS (STEPS >= 1), got {text!r}")
-    return _setup(setup), int(steps)
+    if setup in RENAMED_SETUPS:
+        raise argparse.ArgumentTypeError(f"the setup {setup} is now called {RENAMED_SETUPS[setup]}")
+    return setup, int(steps)
+
+
+def _encoder_setup(text: str) -> tuple[str, str]:
+    """``NAME=ENCODER`` (both non-empty); the library checks the name and resolves the spec."""
+    name, _, encoder = text.partition("=")
+    if not name or not encoder:
+        raise argparse.ArgumentTypeError(
+            f"expected NAME=ENCODER (ENCODER: a bundled model, package.module:attribute or an "
+            f"exported FOLDER/NAME), got {text!r}"
+        )
+    return name, encoder
 
 
 def add_experiment(commands) -> None:
@@ -387,19 +327,31 @@ def add_experiment(commands) -> None:
         "range-vae-small-objects (an encoder that carries the pole), learned-pole-blind (the "
         "same agent with the pole left out of the scans) (default: the paper's five)",
     )
+    experiment.add_argument(
+        "--setup",
+        type=_encoder_setup,
+        action="append",
+        default=[],
+        dest="encoder_setups",
+        metavar="NAME=ENCODER",
+        help="also train a setup NAME on the latent of ENCODER (any encoder spec: a bundled "
+        "model, package.module:attribute, an exported FOLDER/NAME) beside --setups, with its "
+        "own learned pole-blind control NAME-pole-blind (the same encoder, the pole left out "
+        "of the scans) (repeatable; default: none)",
+    )
     experiment.add_argument("--seeds", type=POSITIVE, default=3, help="seeds 0..N-1 per setup")
     experiment.add_argument(
         "--workers", type=POSITIVE, default=2, help="runs trained at the same time"
     )
     add_ray_address(
-        experiment, "run each task (a setup's stack of seeds, or one seed) on this Ray cluster"
+        experiment, "run each job (a setup's stack of seeds, or one seed) on this Ray cluster"
     )
     experiment.add_argument(
-        "--gpus-per-task",
+        "--gpus-per-job",
         type=NON_NEGATIVE_NUMBER,
         metavar="GPUS",
-        help="with --ray-address: GPUs each task asks Ray for (fractions share a GPU; "
-        "default: 1 with --device cuda, else 0, and Ray hides GPUs from tasks that ask for none)",
+        help="with --ray-address: GPUs each job asks Ray for (fractions share a GPU; "
+        "default: 1 with --device cuda, else 0, and Ray hides GPUs from jobs that ask for none)",
     )
     experiment.add_argument(
         "--storage",
@@ -412,7 +364,8 @@ def add_experiment(commands) -> None:
         action="append",
         default=[],
         metavar="SETUP=STEPS",
-        help="another budget for one setup (repeatable; default: --steps for every setup)",
+        help="another budget for one setup, a --setup NAME's also for its control "
+        "(repeatable; default: --steps for every setup)",
     )
     _add_trust_pickle_option(experiment)
     add_fast_cpu_option(experiment)
@@ -424,7 +377,7 @@ def _plural(count: int, noun: str) -> str:
 
 
 def _print_task_result(summary: dict) -> None:
-    """One line per finished experiment task: its setup, seeds and final success rates."""
+    """One line per finished experiment job: its setup, seeds and final success rates."""
     finals = ", ".join(
         f"seed {seed} {rate:.2f}"
         for seed, rate in zip(summary["seeds"], summary["final_success_rates"], strict=True)
@@ -433,47 +386,69 @@ def _print_task_result(summary: dict) -> None:
 
 
 def _experiment(args: argparse.Namespace) -> int:
-    from lidar_nav_envs.experiment import PAPER_SETUPS, SETUPS, run_experiment
+    from lidar_nav_envs.experiment import (
+        PAPER_SETUPS,
+        SETUPS,
+        EncoderSetup,
+        run_experiment,
+        with_encoder_setups,
+    )
 
-    names = args.setups or list(PAPER_SETUPS)
-    setups = {name: dict(SETUPS[name]) for name in names}
-    for setup, steps in args.setup_steps:
-        if setup not in setups:
+    setups = {name: dict(SETUPS[name]) for name in args.setups or list(PAPER_SETUPS)}
+    given = dict(args.setup_steps)
+    encoder_setups = [
+        EncoderSetup(name, encoder, total_steps=given.get(name))
+        for name, encoder in args.encoder_setups
+    ]
+    controls = {setup.control: setup.name for setup in encoder_setups}
+    for setup, steps in given.items():
+        if setup in controls:
+            raise CliError(
+                f"--setup-steps names the control {setup!r}, which trains as long as its setup: "
+                f"give --setup-steps {controls[setup]}={steps}"
+            )
+        if setup not in setups and setup not in controls.values():
             raise CliError(
                 f"--setup-steps names {setup!r}, which is not among the chosen setups "
-                f"({', '.join(setups)}); add it to --setups"
+                f"({', '.join([*setups, *controls.values()])}); add it to --setups or --setup"
             )
-        setups[setup]["total_steps"] = steps
-    if args.gpus_per_task is not None and not args.ray_address:
+        if setup in setups:
+            setups[setup]["total_steps"] = steps
+    # every setup with its budget; refuses clashing names and encoders that do not resolve
+    budgets = {
+        name: overrides.get("total_steps", args.steps)
+        for name, overrides in with_encoder_setups(setups, encoder_setups).items()
+    }
+    if args.gpus_per_job is not None and not args.ray_address:
         raise CliError(
-            "--gpus-per-task is what each Ray task asks for: give it with --ray-address "
-            "(on this machine every task sees its GPUs; choose one with --device)"
+            "--gpus-per-job is what each Ray task asks for: give it with --ray-address "
+            "(on this machine every job sees its GPUs; choose one with --device)"
         )
     base = _agent_config(args)
     seeds = list(range(args.seeds))
-    budgets = {name: setups[name].get("total_steps", args.steps) for name in names}
     steps = (
-        f"{args.steps} steps each"
+        f"{next(iter(budgets.values()))} steps each"
         if len(set(budgets.values())) == 1
         else "steps " + ", ".join(f"{name} {budget}" for name, budget in budgets.items())
     )
     where = "on Ray" if args.ray_address else _plural(args.workers, "worker")
     print(
-        f"{_plural(len(names), 'setup')} x {_plural(len(seeds), 'seed')}, {steps}, {where}; "
+        f"{_plural(len(budgets), 'setup')} x {_plural(len(seeds), 'seed')}, {steps}, {where}; "
         f"results in {args.out}",
         flush=True,
     )
     summary = run_experiment(
         args.out,
         setups=setups,
+        encoder_setups=encoder_setups,
         seeds=seeds,
         base=base,
         workers=args.workers,
         ray_address=args.ray_address,
         storage=args.storage,
-        # On Ray the tasks' nodes, not this one, must have the GPU.
+        # On Ray the jobs' nodes, not this one, must have the GPU.
         device=args.device if args.ray_address else _usable_device(args.device),
-        gpus_per_task=args.gpus_per_task,
+        gpus_per_job=args.gpus_per_job,
         on_result=_print_task_result,
         trust_pickle=args.trust_pickle,
     )

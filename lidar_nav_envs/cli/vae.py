@@ -26,7 +26,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "Train an occupancy-image VAE or a range VAE on a collected dataset (seeded and "
         "resumable; bf16 where the CPU computes it natively, else fp32). Export the run with "
         "'lidar-nav export-vae'.",
-        "lidar-nav train-vae --model range --data data/simple --run-dir runs/range-vae --latent 16",
+        "lidar-nav train-vae --model range --dataset data/simple --run-dir runs/range-vae "
+        "--latent-dim 16",
     ),
     "export-vae": (
         "Write a VAE training run as a bundled model: float16 safetensors weights and a JSON "
@@ -37,8 +38,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "A grid of VAE trainings (latent sizes x betas): each point trains (resumable, in "
         "--storage), is exported and benchmarked; in parallel workers or on a Ray cluster. "
         "Writes a sweep table (sweep.md, sweep.json) and each point's benchmark.",
-        "lidar-nav sweep-vae --data data/simple --out runs/sweep --model range --latent 8,16 "
-        "--beta 1,3",
+        "lidar-nav sweep-vae --dataset data/simple --out runs/sweep --model range "
+        "--latent-dim 8,16 --beta 1,3",
     ),
 }
 """Each command's description and example, as its ``--help`` shows them."""
@@ -92,12 +93,12 @@ def add_train_vae(commands) -> None:
         help="image: the occupancy-image VAE; range: the range VAE on the scan itself",
     )
     train_vae.add_argument(
-        "--data", required=True, type=existing_folder, help="a folder made by lidar-nav collect"
+        "--dataset", required=True, type=existing_folder, help="a folder made by lidar-nav collect"
     )
     train_vae.add_argument(
         "--run-dir", required=True, help="the run folder (new or empty, or the run to --resume)"
     )
-    train_vae.add_argument("--latent", type=POSITIVE, default=16, help="latent size k")
+    train_vae.add_argument("--latent-dim", type=POSITIVE, default=16, help="latent size k")
     train_vae.add_argument(
         "--beta", type=NON_NEGATIVE_NUMBER, default=1.0, help="KL weight (1: a plain VAE)"
     )
@@ -138,6 +139,20 @@ def add_train_vae(commands) -> None:
         "the nearest occupied pixel, with this sigma in pixels (0: the paper's binary target)",
     )
     train_vae.add_argument(
+        "--focal-gamma",
+        type=float,
+        default=0.0,
+        help="image VAE: a focal factor (1 - p_t)^gamma on each pixel's likelihood term, so "
+        "pixels already drawn well count less (0: the paper's ELBO)",
+    )
+    train_vae.add_argument(
+        "--kl-warmup-images",
+        type=NON_NEGATIVE,
+        default=0,
+        help="the KL weight rises linearly from 0 to --beta over this many training images "
+        "(0: --beta from the start, the paper)",
+    )
+    train_vae.add_argument(
         "--snapshot-every",
         type=POSITIVE,
         help="keep the weights every this many images in <run-dir>/snapshots/ (default: none)",
@@ -154,7 +169,7 @@ def _train_vae(args: argparse.Namespace) -> int:
     set_torch_threads(args.threads)
     config = TrainingConfig(
         model=args.model,
-        latent_dim=args.latent,
+        latent_dim=args.latent_dim,
         beta=args.beta,
         seed=args.seed,
         **_vae_budget(args),
@@ -162,12 +177,14 @@ def _train_vae(args: argparse.Namespace) -> int:
         small_object_weight=args.small_object_weight,
         base_rate_bias=args.base_rate_bias,
         soft_target_px=args.soft_target_px,
+        focal_gamma=args.focal_gamma,
+        kl_warmup_images=args.kl_warmup_images,
         snapshot_every_images=args.snapshot_every,
     )
     with stop_on_signals() as stop:
         result = train_vae(
             config,
-            args.data,
+            args.dataset,
             args.run_dir,
             resume=args.resume,
             progress=bar_factory(f"train {args.model} VAE", unit="batch"),
@@ -240,14 +257,14 @@ def add_sweep_vae(commands) -> None:
         "sweep-vae", help="train, export and benchmark a grid of VAEs (workers or Ray)"
     )
     sweep.add_argument(
-        "--data", required=True, type=existing_folder, help="a folder made by lidar-nav collect"
+        "--dataset", required=True, type=existing_folder, help="a folder made by lidar-nav collect"
     )
     sweep.add_argument(
         "--out", required=True, help="the sweep folder: sweep.md/json, points/ (resumed)"
     )
     sweep.add_argument("--model", default="image", choices=MODEL_KINDS, help="image or range VAE")
     sweep.add_argument(
-        "--latent",
+        "--latent-dim",
         type=_comma_separated(POSITIVE),
         default="16",
         help="comma-separated latent sizes k",
@@ -292,15 +309,15 @@ def _sweep_vae(args: argparse.Namespace) -> int:
     parallel = args.workers > 1 or args.ray_address is not None
     points = plan_sweep(
         base,
-        latent_dims=args.latent,
+        latent_dims=args.latent_dim,
         betas=args.beta,
-        dataset=args.data,
+        dataset=args.dataset,
         storage=args.storage or str(Path(args.out) / "storage"),
         bench_max_scans=args.bench_max_scans,
         threads=args.threads or (1 if parallel else None),
     )
     print(
-        f"{len(points)} {args.model} VAEs (k {', '.join(map(str, args.latent))} x beta "
+        f"{len(points)} {args.model} VAEs (k {', '.join(map(str, args.latent_dim))} x beta "
         f"{', '.join(f'{b:g}' for b in args.beta)}); results in {args.out}",
         flush=True,
     )

@@ -22,7 +22,7 @@ import numpy as np
 
 from lidar_nav_envs import seeds
 from lidar_nav_envs._validation import check_integer, check_number
-from lidar_nav_envs.cluster import TaskOutput, run_tasks
+from lidar_nav_envs.cluster import JobOutput, run_jobs
 from lidar_nav_envs.datasets.folder import (
     FORMAT_VERSION,
     MM,
@@ -197,8 +197,8 @@ def _usable_room_seed(env, rng: np.random.Generator) -> int:
 
 
 @dataclass(frozen=True)
-class RoomTask:
-    """One room of a collection: a task of :func:`collect`'s executor."""
+class RoomJob:
+    """One room of a collection: a job of :func:`collect`'s executor."""
 
     config: CollectionConfig
     room: int
@@ -208,19 +208,19 @@ class RoomTask:
         return f"room-{self.room:05d}"
 
 
-def collect_shard(task: RoomTask) -> TaskOutput:
-    """Collect one room; its shard comes back as a file of the dataset folder (a task of
-    :func:`lidar_nav_envs.cluster.run_tasks`, in any process or on any node)."""
-    arrays = collect_room(task.config, task.room)
+def collect_shard(job: RoomJob) -> JobOutput:
+    """Collect one room; its shard comes back as a file of the dataset folder (a job of
+    :func:`lidar_nav_envs.cluster.run_jobs`, in any process or on any node)."""
+    arrays = collect_room(job.config, job.room)
     data = shard_bytes(arrays)
-    return TaskOutput(
-        key=task.key,
+    return JobOutput(
+        key=job.key,
         summary={
-            "room": task.room,
+            "room": job.room,
             "sha256": hashlib.sha256(data).hexdigest(),
             "scans": len(arrays["step"]),
         },
-        files={shard_file(task.room): data},
+        files={shard_file(job.room): data},
     )
 
 
@@ -246,9 +246,9 @@ def collect(
     """Collect (or resume collecting) a dataset into ``folder``; returns the manifest path.
 
     Rooms whose shard already exists with the checksum recorded in the manifest are kept; the
-    others are (re)collected, one task per room (:func:`collect_shard`), in ``workers``
-    processes or as tasks on the Ray cluster at ``ray_address``
-    (:func:`lidar_nav_envs.cluster.run_tasks`). Each shard comes back to this process, which
+    others are (re)collected, one job per room (:func:`collect_shard`), in ``workers``
+    processes or as jobs on the Ray cluster at ``ray_address``
+    (:func:`lidar_nav_envs.cluster.run_jobs`). Each shard comes back to this process, which
     writes it and the manifest as rooms finish, so the workers need no access to ``folder``.
     Re-running after an interruption thus finishes the job, and the result equals an
     uninterrupted run, in one process, a pool or on a cluster (collection is deterministic).
@@ -288,9 +288,9 @@ def collect(
         write_json(manifest_path, manifest)
 
     save()
-    tasks = [RoomTask(config, room) for room in todo]
-    runner = run_tasks(collect_shard, tasks, workers=workers, ray_address=ray_address, out=folder)
-    outputs: Iterable[TaskOutput] = runner if progress is None else progress(runner, len(tasks))
+    jobs = [RoomJob(config, room) for room in todo]
+    runner = run_jobs(collect_shard, jobs, workers=workers, ray_address=ray_address, out=folder)
+    outputs: Iterable[JobOutput] = runner if progress is None else progress(runner, len(jobs))
     try:
         for count, output in enumerate(outputs, start=1):
             room = output.summary["room"]
@@ -299,7 +299,7 @@ def collect(
                 "sha256": output.summary["sha256"],
                 "scans": output.summary["scans"],
             }
-            if count % 10 == 0 or count == len(tasks):
+            if count % 10 == 0 or count == len(jobs):
                 save()
     finally:
         save()

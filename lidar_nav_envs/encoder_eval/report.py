@@ -230,10 +230,16 @@ def _rl_lines(results: Mapping[str, Any], definitions: Mapping[str, str]) -> lis
         for name, ref in references.items()
         if isinstance(ref, Mapping)
     )
+    rows = ", ".join(
+        f"{entry['name']} from the setup {entry['rl']['setup']}"
+        for entry in results["encoders"]
+        if (entry.get("rl") or {}).get("setup")
+    )
     return [
         "",
-        f"RL: {definitions['rl_success']} ({rl['source']}); relative: "
-        f"{definitions['rl_relative']}"
+        f"RL: {definitions['rl_success']} ({rl['source']}"
+        + (f": {rows}" if rows else "")
+        + f"); relative: {definitions['rl_relative']}"
         + (f"; references: {named}" if references else "; no reference agents recorded")
         + ".",
     ]

@@ -29,6 +29,12 @@ def _final_success(path: Path) -> float | None:
     return float(last["success_rate"])
 
 
+def _is_control(config: Mapping[str, Any] | None, base: Mapping[str, Any]) -> bool:
+    """Whether a setup is a learned pole-blind control (the pole left out of its scans): its
+    success is not its encoder's."""
+    return not (config or {}).get("target_in_scan", base.get("target_in_scan", True))
+
+
 def _setup_results(folder: Path, setup: str, config: Mapping[str, Any] | None) -> dict[str, Any]:
     per_seed = {}
     for run in sorted((folder / setup).glob("seed-*")):
@@ -63,15 +69,19 @@ def read_rl_experiment(folder: str | os.PathLike) -> dict[str, Any]:
     """Final success rates per encoder of an RL experiment (:mod:`lidar_nav_envs.experiment`).
 
     ``experiment.json`` maps setups to agent configs; a setup whose ``encoder`` is set (e.g.
-    ``{"observation": "latent", "encoder": "image-vae-simple-k16"}``) belongs to that encoder.
+    ``{"observation": "latent", "encoder": "image-vae-simple-k16"}``, or a setup of one's own
+    encoder, ``lidar-nav experiment --setup NAME=ENCODER``) belongs to that encoder spec,
+    except a learned pole-blind control (``target_in_scan`` false), whose agent never saw the
+    pole.
     A setup's success is the mean over its seeds of the last evaluation's ``success_rate``
     (the row with the highest epoch of ``<folder>/<setup>/seed-*/evaluations.csv``). The
     reference agents come from ``summary.json`` (else the first run's ``references.json``).
 
     Returns:
         ``{"encoders": {encoder: {"setup", "success", "seeds", "per_seed"}}, "setups": {...}
-        (all setups, also those without an encoder), "references": {name: {...,
-        "success_rate"}}}``. The first setup of an encoder wins where several share one.
+        (all setups, also those without an encoder), "encoder_setups": {NAME: encoder spec}
+        (the setups of one's own encoders), "references": {name: {..., "success_rate"}}}``.
+        The first setup of an encoder wins where several share one.
 
     Raises:
         BenchmarkError: ``folder`` has no (readable) ``experiment.json``.
@@ -83,15 +93,24 @@ def read_rl_experiment(folder: str | os.PathLike) -> dict[str, Any]:
             f"{path} not found: is {folder} an RL experiment folder (lidar-nav experiment)?"
         )
     try:
-        setups = json.loads(path.read_text())["setups"]
-    except (json.JSONDecodeError, KeyError, TypeError) as error:
+        record = json.loads(path.read_text())
+        setups = record["setups"]
+        base = record.get("base") or {}
+        own = {name: entry["encoder"] for name, entry in record.get("encoder_setups", {}).items()}
+    except (json.JSONDecodeError, KeyError, TypeError, AttributeError) as error:
         raise BenchmarkError(f"{path} is not an experiment description: {error}") from error
     results = {setup: _setup_results(folder, setup, config) for setup, config in setups.items()}
     by_encoder: dict[str, dict[str, Any]] = {}
-    for entry in results.values():
-        if entry["encoder"] and entry["seeds"] and entry["encoder"] not in by_encoder:
-            by_encoder[entry["encoder"]] = entry
-    return {"encoders": by_encoder, "setups": results, "references": _references(folder)}
+    for setup, entry in results.items():
+        if _is_control(setups[setup], base) or not (entry["encoder"] and entry["seeds"]):
+            continue
+        by_encoder.setdefault(entry["encoder"], entry)
+    return {
+        "encoders": by_encoder,
+        "setups": results,
+        "encoder_setups": own,
+        "references": _references(folder),
+    }
 
 
 def relative_success(success: float, references: Mapping[str, Any]) -> float:
@@ -114,7 +133,9 @@ class RLLookup:
     """The RL results the benchmark shows beside its encoders.
 
     Attributes:
-        by_encoder: ``{encoder label: {"setup", "success", "seeds", "per_seed"}}``.
+        by_encoder: ``{encoder label: {"setup", "success", "seeds", "per_seed"}}``; from an
+            experiment folder, an encoder's label is its spec, and a setup of one's own encoder
+            is also found under its setup name (an encoder object named so).
         references: the reference agents' results (``{name: {"success_rate", ...}}``).
         source: the experiment folder, ``"mapping"``, or ``None`` without RL results.
     """
@@ -147,7 +168,14 @@ def rl_lookup(rl_results: str | os.PathLike | Mapping[str, float] | None) -> RLL
         }
         return RLLookup(entries, {}, "mapping")
     experiment = read_rl_experiment(rl_results)
-    return RLLookup(experiment["encoders"], experiment["references"], str(rl_results))
+    by_setup_name = {
+        name: experiment["setups"][name]
+        for name in experiment["encoder_setups"]
+        if experiment["setups"].get(name, {}).get("seeds")
+    }
+    return RLLookup(
+        {**by_setup_name, **experiment["encoders"]}, experiment["references"], str(rl_results)
+    )
 
 
 __all__ = ["RLLookup", "read_rl_experiment", "relative_success", "rl_lookup"]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from lidar_nav_envs.envs.lidar_nav_env import LidarNavEnv
+from lidar_nav_envs.envs.lidar_nav_vector_env import LidarNavVectorEnv
 from lidar_nav_envs.worlds.cluttered_room import ClutteredRoomConfig
 
 
@@ -47,3 +48,11 @@ class ClutteredRoomEnv(LidarNavEnv):
 
     room_type = ClutteredRoomConfig
     default_goal_in_observation = True
+
+
+class ClutteredRoomVectorEnv(LidarNavVectorEnv):
+    """ClutteredRoom-v0 as a native vector env (``gymnasium.make_vec(id, num_envs=N)``).
+
+    See :class:`~lidar_nav_envs.envs.LidarNavVectorEnv` (arguments, autoreset, seeding)."""
+
+    env_class = ClutteredRoomEnv

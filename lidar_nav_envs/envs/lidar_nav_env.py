@@ -111,6 +111,12 @@ class LidarNavEnv(gym.Env):
 
     # -- gymnasium API ------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        self._begin_episode(seed, options)
+        return self._observe(), self._info("none", False)
+
+    def _begin_episode(self, seed: int | None, options: dict[str, Any] | None) -> None:
+        """Everything of ``reset`` but the observation and the info: seed, room, start pose,
+        backend (the vector env observes the robots it resets in one batch)."""
         super().reset(seed=seed)
         options = dict(options or {})
         unknown = sorted(set(options) - set(RESET_OPTIONS))
@@ -126,7 +132,6 @@ class LidarNavEnv(gym.Env):
         self._targets_proposed = 0
         self._episode_over = False
         self._last_path = None
-        return self._observe(), self._info("none", False)
 
     def _draw_episode(self, options: dict[str, Any]) -> tuple[World, int, FloatArray]:
         """The episode's world, its room seed (-1 for a given world) and the start pose."""
@@ -170,6 +175,21 @@ class LidarNavEnv(gym.Env):
         if self._episode_over:
             raise gym.error.ResetNeeded("the episode has ended: call reset() before step()")
         (tx, ty), clipped = self._check_action(action)
+        event = self._move(tx, ty)
+        terminated = event != "none"
+        truncated = not terminated and self._targets_proposed >= self.task.max_targets
+        self._episode_over = terminated or truncated
+        return (
+            self._observe(),
+            self.task.reward(event),
+            terminated,
+            truncated,
+            self._info(event, clipped),
+        )
+
+    def _move(self, tx: float, ty: float) -> Event:
+        """Move along the straight path to the target ``(tx, ty)`` (metres, robot frame);
+        the event that ended it. The compiled vector step mirrors this arithmetic."""
         x, y, yaw = self._pose
         cos, sin = math.cos(yaw), math.sin(yaw)
         start = np.array([x, y])
@@ -178,23 +198,7 @@ class LidarNavEnv(gym.Env):
         self._pose = np.array([outcome.stop[0], outcome.stop[1], outcome.heading])
         self._targets_proposed += 1
         self._last_path = PathSketch(start, end, outcome.event)
-        task = self.task
-        if outcome.event == "reached":
-            reward = task.reach_reward
-        elif outcome.event == "collision":
-            reward = task.collision_reward
-        else:
-            reward = task.step_reward
-        terminated = outcome.event != "none"
-        truncated = not terminated and self._targets_proposed >= task.max_targets
-        self._episode_over = terminated or truncated
-        return (
-            self._observe(),
-            float(reward),
-            terminated,
-            truncated,
-            self._info(outcome.event, clipped),
-        )
+        return outcome.event
 
     def render(self):
         if self.render_mode != "rgb_array":
@@ -238,14 +242,19 @@ class LidarNavEnv(gym.Env):
         return (cx, cy), (cx != tx or cy != ty)
 
     def _observe(self):
-        pose = self._pose
-        origin = pose[:2] + rotate(self._mount, pose[2])
-        distances = self.backend.cast_scan(origin, float(pose[2]), self.lidar)
-        scan = self.lidar.measure(distances, self.np_random)
+        scan = self.lidar.measure(self._distances(), self.np_random)
         self._last_scan = scan
         if not self.goal_in_observation:
             return scan
         return {"scan": scan, "goal": self._target_relative().astype(np.float32)}
+
+    def _sensor_origin(self) -> FloatArray:
+        """Where the lidar is (world frame, metres)."""
+        return self._pose[:2] + rotate(self._mount, self._pose[2])
+
+    def _distances(self) -> FloatArray:
+        """True hit distances of the scan from the current pose (metres, ``inf`` = none)."""
+        return self.backend.cast_scan(self._sensor_origin(), float(self._pose[2]), self.lidar)
 
     def _target_relative(self) -> FloatArray:
         """The target's centre in the robot frame (metres)."""

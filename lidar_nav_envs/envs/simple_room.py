@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from lidar_nav_envs.envs.lidar_nav_env import LidarNavEnv
+from lidar_nav_envs.envs.lidar_nav_vector_env import LidarNavVectorEnv
 from lidar_nav_envs.worlds.simple_room import SimpleRoomConfig
 
 
@@ -78,3 +79,11 @@ class SimpleRoomEnv(LidarNavEnv):
 
     room_type = SimpleRoomConfig
     default_goal_in_observation = False
+
+
+class SimpleRoomVectorEnv(LidarNavVectorEnv):
+    """SimpleRoom-v0 as a native vector env: ``gymnasium.make_vec("SimpleRoom-v0", num_envs=N)``.
+
+    See :class:`~lidar_nav_envs.envs.LidarNavVectorEnv` (arguments, autoreset, seeding)."""
+
+    env_class = SimpleRoomEnv

@@ -13,8 +13,8 @@ from typing import Any
 import numpy as np
 
 from lidar_nav_envs import plotting
-from lidar_nav_envs.experiment.setups import LEARNED_CONTROL
-from lidar_nav_envs.experiment.tasks import Task, seed_folders
+from lidar_nav_envs.experiment.jobs import Job, seed_folders
+from lidar_nav_envs.experiment.setups import LEARNED_CONTROL, control_of
 from lidar_nav_envs.io import read_csv_rows, write_csv_rows, write_json, write_text
 
 SOLVED_SUCCESS = 0.9
@@ -25,9 +25,9 @@ LATE_EPOCHS = 5
 noisy than the last evaluation alone, whose standard error is about 0.1 on 20 episodes)."""
 
 
-def _curves(tasks: Sequence[Task]) -> list[dict[str, Any]]:
+def _curves(jobs: Sequence[Job]) -> list[dict[str, Any]]:
     rows = []
-    for setup, seed, folder in seed_folders(tasks):
+    for setup, seed, folder in seed_folders(jobs):
         for row in read_csv_rows(folder / "evaluations.csv"):  # [] where the seed has none
             rows.append(
                 {
@@ -142,13 +142,13 @@ def against_control(
     }
 
 
-def report(tasks: Sequence[Task], out: Path, *, title: str = "") -> dict[str, Any]:
+def report(jobs: Sequence[Job], out: Path, *, title: str = "") -> dict[str, Any]:
     """Write curves.csv, curves.png, summary.md/json from the runs' evaluation logs."""
-    rows = _curves(tasks)
+    rows = _curves(jobs)
     write_csv_rows(
         out / "curves.csv", rows, ["setup", "seed", "epoch", "steps", "mean_reward", "success_rate"]
     )
-    setups = list(dict.fromkeys(task.setup for task in tasks))
+    setups = list(dict.fromkeys(job.setup for job in jobs))
     summary: dict[str, Any] = {}
     for setup in setups:
         seeds = sorted({r["seed"] for r in rows if r["setup"] == setup})
@@ -160,12 +160,15 @@ def report(tasks: Sequence[Task], out: Path, *, title: str = "") -> dict[str, An
             [[r["success_rate"] for r in p] for p in per_seed],
             [[r["mean_reward"] for r in p] for p in per_seed],
         )
-    if LEARNED_CONTROL in summary:
-        for setup in setups:
-            if setup != LEARNED_CONTROL and setup in summary:
-                summary[setup]["against_learned_control"] = against_control(rows, setup)
+    for setup in setups:
+        control = control_of(setup, summary)
+        if control is not None and setup in summary:
+            summary[setup]["against_learned_control"] = {
+                "control": control,
+                **against_control(rows, setup, control),
+            }
     references = {}
-    for _, _, folder in seed_folders(tasks):
+    for _, _, folder in seed_folders(jobs):
         path = folder / "references.json"
         if path.exists():
             references = json.loads(path.read_text())
@@ -174,20 +177,20 @@ def report(tasks: Sequence[Task], out: Path, *, title: str = "") -> dict[str, An
         out / "summary.json",
         {"summary": summary, "references": references, "solved_success": SOLVED_SUCCESS},
     )
-    write_text(out / "summary.md", _summary_markdown(summary, references, tasks))
-    if not title and tasks:
-        config = tasks[0].config
+    write_text(out / "summary.md", _summary_markdown(summary, references, jobs))
+    if not title and jobs:
+        config = jobs[0].config
         title = config.env_id + (", pole position observed" if config.goal_in_observation else "")
     _plot(rows, setups, references, out / "curves.png", title)
     return summary
 
 
 def _summary_markdown(
-    summary: dict[str, Any], references: dict[str, Any], tasks: Sequence[Task]
+    summary: dict[str, Any], references: dict[str, Any], jobs: Sequence[Job]
 ) -> str:
-    base = tasks[0].config if tasks else None
-    steps = {task.setup: task.config.total_steps for task in tasks}
-    engines = {task.setup: task.config.engine for task in tasks}
+    base = jobs[0].config if jobs else None
+    steps = {job.setup: job.config.total_steps for job in jobs}
+    engines = {job.setup: job.config.engine for job in jobs}
     lines = [
         "| setup | engine | steps per seed | seeds solved | epochs until solved (per seed) | "
         "final success (per seed) | late success mean (per seed) | final reward mean [min, max] "
@@ -212,12 +215,13 @@ def _summary_markdown(
     if compared:
         lines += [
             "",
-            f"Late success against the learned pole-blind control ({LEARNED_CONTROL}: the same "
-            "agent on scans without the target pole) at the same env steps, Welch's t-test "
+            "Late success against the learned pole-blind control (the same agent on scans "
+            f"without the target pole: {LEARNED_CONTROL} on the bundled pole encoder, "
+            "NAME-pole-blind on a setup's own encoder) at the same env steps, Welch's t-test "
             "across seeds: "
             + "; ".join(
-                f"{name} {c['difference']:+.2f} (p = {c['welch_p']:.3g}, at "
-                f"{c['steps'][0]:,}-{c['steps'][-1]:,} steps)"
+                f"{name} {c['difference']:+.2f} against {c.get('control', LEARNED_CONTROL)} "
+                f"(p = {c['welch_p']:.3g}, at {c['steps'][0]:,}-{c['steps'][-1]:,} steps)"
                 for name, c in compared.items()
                 if c["steps"]
             )

@@ -1,4 +1,4 @@
-""":func:`run_experiment`: plan the tasks, run those not finished (resuming them), report.
+""":func:`run_experiment`: plan the jobs, run those not finished (resuming them), report.
 
 See :mod:`lidar_nav_envs.experiment` for the folders it writes and where the runs train.
 """
@@ -12,20 +12,25 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from lidar_nav_envs.cluster import DEFAULT_RETRIES, TaskOutput, run_tasks
+from lidar_nav_envs.cluster import DEFAULT_RETRIES, JobOutput, run_jobs
+from lidar_nav_envs.experiment.jobs import Job, finished, plan
 from lidar_nav_envs.experiment.reporting import report
-from lidar_nav_envs.experiment.setups import PAPER_SETUPS
-from lidar_nav_envs.experiment.tasks import finished, plan
-from lidar_nav_envs.experiment.training import run_task
+from lidar_nav_envs.experiment.setups import PAPER_SETUPS, EncoderSetup, with_encoder_setups
+from lidar_nav_envs.experiment.training import run_job
 from lidar_nav_envs.io import write_json
 from lidar_nav_envs.progress import progress_bar
 from lidar_nav_envs.rl import AgentConfig
+
+EXPERIMENT_RECORD = "experiment.json"
+"""What an experiment folder records of the run: its setups (with their encoder specs), encoder
+setups, seeds, base config and where it ran."""
 
 
 def run_experiment(
     out: str | os.PathLike,
     *,
     setups: dict[str, dict[str, Any]] | None = None,
+    encoder_setups: Sequence[EncoderSetup] = (),
     seeds: Sequence[int] = (0, 1, 2),
     base: AgentConfig | None = None,
     workers: int = 1,
@@ -34,66 +39,77 @@ def run_experiment(
     retries: int = DEFAULT_RETRIES,
     progress: bool = True,
     device: str = "auto",
-    gpus_per_task: float | None = None,
+    gpus_per_job: float | None = None,
     on_result: Callable[[dict[str, Any]], None] | None = None,
     trust_pickle: bool = False,
 ) -> dict[str, Any]:
-    """Plan, run (skipping finished tasks, resuming the others) and report the experiment.
+    """Plan, run (skipping finished jobs, resuming the others) and report the experiment.
 
-    Tasks run in this process, ``workers`` processes or on the Ray cluster at ``ray_address``
-    (:func:`lidar_nav_envs.cluster.run_tasks`, ``retries`` for dead workers); ``storage``:
+    ``setups``: named setups (:data:`~lidar_nav_envs.experiment.SETUPS`-like overrides of
+    ``base``; default: :data:`~lidar_nav_envs.experiment.PAPER_SETUPS`, ``{}`` for none);
+    ``encoder_setups``: setups of one's own encoders, each trained with its learned
+    pole-blind control beside ``setups`` (:class:`~lidar_nav_envs.experiment.EncoderSetup`);
+    ``experiment.json`` records each one's encoder spec, and a setup that ``out`` holds
+    trained on another encoder is refused (``ValueError``) before anything runs.
+    Jobs run in this process, ``workers`` processes or on the Ray cluster at ``ray_address``
+    (:func:`lidar_nav_envs.cluster.run_jobs`, ``retries`` for dead workers); ``storage``:
     where the runs train (default: ``out``; see :mod:`lidar_nav_envs.experiment`);
-    ``device``: the networks' torch device in every task (``"auto"``: a GPU where one is seen);
-    ``gpus_per_task``: GPUs each Ray task asks for (default: 1 where ``device`` names a CUDA
-    GPU, else 0; Ray hides the GPUs from tasks that ask for none, so ``"auto"`` trains on
+    ``device``: the networks' torch device in every job (``"auto"``: a GPU where one is seen);
+    ``gpus_per_job``: GPUs each Ray task asks for (default: 1 where ``device`` names a CUDA
+    GPU, else 0; Ray hides the GPUs from jobs that ask for none, so ``"auto"`` trains on
     their CPUs unless this is set);
-    ``on_result(summary)``: called with each task's summary (setup, seeds, final success
-    rates) as the task ends, in the order they end; ``trust_pickle``: stable-baselines3 seeds
+    ``on_result(summary)``: called with each job's summary (setup, seeds, final success
+    rates) as the job ends, in the order they end; ``trust_pickle``: stable-baselines3 seeds
     stopped mid-run resume from their pickled files (:func:`lidar_nav_envs.rl.train_agent`;
     without it such a seed is refused by name).
     """
     out = Path(out)
-    setups = setups or PAPER_SETUPS
+    setups = with_encoder_setups(PAPER_SETUPS if setups is None else setups, encoder_setups)
+    if not setups:
+        raise ValueError("the experiment names no setup: give setups and/or encoder_setups")
     base = base or AgentConfig()
-    tasks = plan(
-        setups, seeds, base, out, device=device, storage=storage, trust_pickle=trust_pickle
-    )
-    todo = [task for task in tasks if not finished(task)]
-    if gpus_per_task is None:
-        gpus_per_task = 1.0 if device.startswith("cuda") else 0.0
-    outputs = run_tasks(  # checks a Ray address at once, before anything is written
-        run_task,
+    jobs = plan(setups, seeds, base, out, device=device, storage=storage, trust_pickle=trust_pickle)
+    _refuse_another_encoder(jobs, out / EXPERIMENT_RECORD)
+    todo = [job for job in jobs if not finished(job)]
+    if gpus_per_job is None:
+        gpus_per_job = 1.0 if device.startswith("cuda") else 0.0
+    outputs = run_jobs(  # checks a Ray address at once, before anything is written
+        run_job,
         todo,
         workers=workers,
         ray_address=ray_address,
         retries=retries,
         out=out,
-        gpus_per_task=gpus_per_task,
+        gpus_per_job=gpus_per_job,
     )
     write_json(
-        out / "experiment.json",
+        out / EXPERIMENT_RECORD,
         {
             "setups": setups,
+            "encoder_setups": {
+                setup.name: {"encoder": setup.encoder, "control": setup.control}
+                for setup in encoder_setups
+            },
             "seeds": list(seeds),
             "base": json.loads(json.dumps(asdict(base))),
             "workers": workers,
             "ray_address": ray_address,
-            "storage": tasks[0].storage if tasks and tasks[0].storage else None,
+            "storage": jobs[0].storage if jobs and jobs[0].storage else None,
         },
     )
     bar = (
         progress_bar(
-            len(tasks),
-            initial=len(tasks) - len(todo),
-            description="experiment tasks",
-            unit="task",
+            len(jobs),
+            initial=len(jobs) - len(todo),
+            description="experiment jobs",
+            unit="job",
         )
         if progress
         else None
     )
 
-    def on_done(output: TaskOutput) -> None:
-        report(tasks, out)
+    def on_done(output: JobOutput) -> None:
+        report(jobs, out)
         summary = output.summary
         if bar is not None:
             bar.update(1)
@@ -112,4 +128,26 @@ def run_experiment(
         outputs.close()
         if bar is not None:
             bar.close()
-    return report(tasks, out)
+    return report(jobs, out)
+
+
+def _refuse_another_encoder(jobs: Sequence[Job], record: Path) -> None:
+    """Refuse a setup that the experiment folder holds trained on another encoder (its record
+    ``experiment.json`` or a seed's ``config.json`` says which), before anything runs."""
+    recorded = json.loads(record.read_text()).get("setups", {}) if record.exists() else {}
+    for job in jobs:
+        earlier: dict[Path, Any] = {}
+        if job.setup in recorded:
+            earlier[record] = recorded[job.setup]
+        for folder in job.seed_dirs:
+            if (Path(folder) / "config.json").is_file():
+                path = Path(folder) / "config.json"
+                earlier[path] = json.loads(path.read_text())
+        for where, fields in earlier.items():
+            encoder = fields.get("encoder", job.config.encoder)
+            if encoder != job.config.encoder:
+                raise ValueError(
+                    f"the setup {job.setup!r} in {record.parent} was trained on the encoder "
+                    f"{encoder!r} ({where}), not {job.config.encoder!r}: give this one another "
+                    "setup name or another experiment folder"
+                )

@@ -214,14 +214,28 @@ class ImageVAE(VAE):
         return torch.sigmoid(self.decode(z).float())
 
     def reconstruction_log_likelihood(
-        self, recon: tuple[Tensor, ...], target: Tensor, weights: Tensor | None = None
+        self,
+        recon: tuple[Tensor, ...],
+        target: Tensor,
+        weights: Tensor | None = None,
+        *,
+        focal_gamma: float = 0.0,
     ) -> Tensor:
         """Bernoulli ``log p(image | z)`` summed over the pixels of each image: ``(N,)`` nats.
 
-        ``weights`` (the target's shape) multiplies each pixel's term before the sum.
+        ``weights`` (the target's shape) multiplies each pixel's term before the sum. With
+        ``focal_gamma > 0`` each pixel's term is also multiplied by ``(1 - p_t)^gamma`` (Lin et
+        al.'s focal loss; ``p_t = y p + (1 - y)(1 - p)``, the probability given to the target
+        ``y``): pixels the decoder already draws well count less, so a few hard pixels (a pole)
+        are not outweighed by thousands of easy ones. 0: the plain likelihood.
         """
         (logits,) = recon
-        bce = F.binary_cross_entropy_with_logits(logits.float(), target.float(), reduction="none")
+        logits, target = logits.float(), target.float()
+        bce = F.binary_cross_entropy_with_logits(logits, target, reduction="none")
+        if focal_gamma:
+            p = torch.sigmoid(logits)
+            p_target = target * p + (1.0 - target) * (1.0 - p)
+            bce = bce * (1.0 - p_target).clamp_min(0.0).pow(focal_gamma)
         if weights is not None:
             bce = bce * weights.float()
         return -bce.sum(dim=(1, 2, 3))

@@ -14,6 +14,7 @@ import torch.nn.functional as F
 from torch import Tensor
 
 from lidar_nav_envs._validation import check_number
+from lidar_nav_envs.models.image_vae import ImageVAE
 from lidar_nav_envs.models.vae import VAE
 
 __all__ = ["ELBOParts", "gaussian_kl", "negative_elbo", "soft_occupancy"]
@@ -76,6 +77,7 @@ def negative_elbo(
     generator: torch.Generator | None = None,
     weights: Tensor | None = None,
     target: Tensor | None = None,
+    focal_gamma: float = 0.0,
 ) -> tuple[Tensor, ELBOParts]:
     """The paper's Eq. 1 negated: ``-E_q[log p(x|z)] + beta * KL(q(z|x) || N(0, I))``.
 
@@ -97,16 +99,25 @@ def negative_elbo(
         target: ``None`` for the paper's ELBO (the likelihood of ``x`` itself), else the
             likelihood's target in the prepared input's shape, e.g. the image VAE's
             :func:`soft_occupancy` of ``x`` (the encoder still sees ``x``).
+        focal_gamma: image VAE only: the focal factor ``(1 - p_t)^gamma`` on each pixel's
+            term (:meth:`ImageVAE.reconstruction_log_likelihood`); 0 = the paper's ELBO.
 
     Returns:
         ``(loss, parts)``: the 0-d loss to minimise (nats per input) and the detached
         :class:`ELBOParts`.
     """
     check_number("negative_elbo", "beta", beta, low=0.0, high=1e6)
+    check_number("negative_elbo", "focal_gamma", focal_gamma, low=0.0, high=10.0)
+    if focal_gamma and not isinstance(model, ImageVAE):
+        raise ValueError(
+            f"negative_elbo: focal_gamma is for the image VAE's Bernoulli pixels, not a "
+            f"{type(model).__name__}"
+        )
+    focal = {"focal_gamma": focal_gamma} if focal_gamma else {}
     output = model(x, generator=generator)
     with torch.autocast(device_type=output.mean.device.type, enabled=False):
         reconstruction = -model.reconstruction_log_likelihood(
-            output.recon, output.target if target is None else target, weights
+            output.recon, output.target if target is None else target, weights, **focal
         ).mean()
         kl = gaussian_kl(output.mean.float(), output.std.float()).mean()
         loss = reconstruction + beta * kl

@@ -50,8 +50,8 @@ def fill_invalid_ranges_torch(ranges: Tensor, max_range: float, full_circle: boo
     beams = ranges.shape[-1]
     valid = (ranges > 0.0) & (ranges <= max_range)  # False for NaN; +inf is above max_range
     index = torch.arange(beams, device=ranges.device).expand_as(ranges)
-    before = torch.where(valid, index, -1).cummax(dim=-1).values
-    after = torch.where(valid, index, beams).flip(-1).cummin(dim=-1).values.flip(-1)
+    before = _running_max(torch.where(valid, index, -1))
+    after = -_running_max(-torch.where(valid, index, beams).flip(-1)).flip(-1)
     if full_circle:  # wrap: the last valid beam precedes the first ones, and vice versa
         before = torch.where(before < 0, before[..., -1:], before)
         after = torch.where(after >= beams, after[..., :1], after)
@@ -65,6 +65,18 @@ def fill_invalid_ranges_torch(ranges: Tensor, max_range: float, full_circle: boo
         count > 0, total / count.clamp(min=1.0), ranges.new_full((), max_range)
     )
     return torch.where(valid, ranges, neighbours)
+
+
+def _running_max(x: Tensor) -> Tensor:
+    """``x.cummax(-1).values``; while ``torch.export`` traces (ONNX has no CumMax, so
+    ``lidar-nav export-policy`` could not export it) the same as ``log2(n)`` shifted maxima."""
+    if not torch.compiler.is_exporting():
+        return x.cummax(dim=-1).values
+    shift = 1
+    while shift < x.shape[-1]:
+        x = torch.maximum(x, F.pad(x[..., :-shift], (shift, 0), value=-(2**31)))
+        shift *= 2
+    return x
 
 
 class RangeVAE(VAE):

@@ -2,7 +2,7 @@
 
 Engines (``engine=``):
 
-- ``"fast"`` (the default wherever it applies): :mod:`lidar_nav_envs.td3`, the same TD3 with
+- ``"batched"`` (the default wherever it applies): :mod:`lidar_nav_envs.td3`, the same TD3 with
   the whole loop batched (one policy call and one encoder batch per vector step; several seeds
   stacked in one process by :func:`train_agents`); checkpoints in safetensors (no pickle).
 - ``"sb3"``: stable-baselines3's ``TD3`` (also the only engine for the end-to-end encoders
@@ -33,7 +33,7 @@ A run folder holds ``config.json``, ``evaluations.csv``, ``references.json`` and
 ``learning_curve.png``; besides, with ``"sb3"``, the policy's weights in ``policy.safetensors``
 (what :func:`load_agent_encoder` reads), ``model.zip`` and ``replay_buffer.pkl``
 (stable-baselines3's own formats, which unpickle: only resuming reads them, and only with
-``trust_pickle=True``) and TensorBoard logs, with ``"fast"`` the engine's ``engine.json`` and
+``trust_pickle=True``) and TensorBoard logs, with ``"batched"`` the engine's ``engine.json`` and
 ``checkpoint.safetensors``.
 
 The modules, from the configuration up:
@@ -45,7 +45,10 @@ The modules, from the configuration up:
   learning curve, :func:`summarize`;
 - :mod:`~lidar_nav_envs.rl.sb3`: the stable-baselines3 path (:func:`build_agent`, the training
   session, ``policy.safetensors``, :func:`load_agent_encoder`);
-- :mod:`~lidar_nav_envs.rl.engine`: the fast engine's path;
+- :mod:`~lidar_nav_envs.rl.engine`: the batched engine's path;
+- :mod:`~lidar_nav_envs.rl.policy`: :func:`load_agent`, a trained agent of either engine as an
+  :class:`AgentPolicy` (``policy(obs) -> action``, ``policy.make_env()``), no pickle;
+  :mod:`~lidar_nav_envs.rl.onnx_export` writes one as an ONNX model;
 - this package: :func:`train_agent` and :func:`train_agents`, which pick the path.
 
 Importing the package imports neither torch nor stable-baselines3.
@@ -63,6 +66,7 @@ from lidar_nav_envs.rl.config import (
     END_TO_END_ENCODERS,
     ENGINES,
     OBSERVATIONS,
+    RENAMED_ENGINES,
     RENAMED_OBSERVATIONS,
     AgentConfig,
     Engine,
@@ -74,6 +78,7 @@ from lidar_nav_envs.rl.config import (
 )
 from lidar_nav_envs.rl.engine import train_with_engine
 from lidar_nav_envs.rl.envs import make_env, make_vec_env
+from lidar_nav_envs.rl.policy import AgentPolicy, load_agent
 from lidar_nav_envs.rl.runs import RunResult, plot_learning_curve, reference_evaluations, summarize
 from lidar_nav_envs.rl.sb3 import POLICY_WEIGHTS, build_agent, load_agent_encoder, train_with_sb3
 
@@ -92,9 +97,9 @@ def train_agent(
     ``device``: the torch device of the networks (``"auto"``: a GPU where torch sees one).
     ``trust_pickle``: resuming a stable-baselines3 run loads its ``model.zip`` and
     ``replay_buffer.pkl``, which unpickle (and so could run code): allowed only with
-    ``trust_pickle=True``, for runs you made yourself. The fast engine never needs it.
+    ``trust_pickle=True``, for runs you made yourself. The batched engine never needs it.
     """
-    if config.engine == "fast":
+    if config.engine == "batched":
         (result,) = train_agents(
             config,
             [config.seed],
@@ -125,7 +130,7 @@ def train_agents(
 
     ``trust_pickle`` as for :func:`train_agent` (stable-baselines3 runs only).
 
-    The fast engine trains the seeds together in one process (the engine's state in
+    The batched engine trains the seeds together in one process (the engine's state in
     ``run_dir``); stable-baselines3 trains them one after the other. Each seed's run folder
     (``seed_folders``, default ``run_dir/seed-<k>``) holds ``config.json`` (the config with
     that seed), ``evaluations.csv``, ``references.json`` and ``learning_curve.png``.
@@ -155,14 +160,17 @@ __all__ = [
     "ENGINES",
     "OBSERVATIONS",
     "POLICY_WEIGHTS",
+    "RENAMED_ENGINES",
     "RENAMED_OBSERVATIONS",
     "AgentConfig",
+    "AgentPolicy",
     "Engine",
     "Observation",
     "RunResult",
     "TrainingRunError",
     "build_agent",
     "holds_this_run",
+    "load_agent",
     "load_agent_encoder",
     "make_env",
     "make_vec_env",

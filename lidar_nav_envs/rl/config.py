@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any, Literal
 
@@ -18,8 +18,10 @@ from lidar_nav_envs._validation import check_integer, check_number, refuse_renam
 from lidar_nav_envs.run_folder import RunFolderError, holds_run, open_run_folder
 
 Observation = Literal["latent", "range-encoder", "image-encoder", "ranges", "oracle"]
-Engine = Literal["fast", "sb3"]
-ENGINES: tuple[Engine, ...] = ("fast", "sb3")
+Engine = Literal["batched", "sb3"]
+ENGINES: tuple[Engine, ...] = ("batched", "sb3")
+RENAMED_ENGINES: dict[str, Engine] = {"fast": "batched"}
+"""Engine names used before 0.1.0, refused with the current one."""
 OBSERVATIONS: tuple[Observation, ...] = (
     "latent",
     "range-encoder",
@@ -74,8 +76,8 @@ class AgentConfig:
             (the action box +-2 m maps to +-1, so 0.6 is 1.2 m).
         net_arch: hidden layers of actor and critic.
         backend: the envs' lidar backend.
-        engine: ``"fast"`` or ``"sb3"`` (see :mod:`lidar_nav_envs.rl`); ``None`` (default): the
-            fast engine, except for the end-to-end encoders, which only ``"sb3"`` trains. The
+        engine: ``"batched"`` or ``"sb3"`` (see :mod:`lidar_nav_envs.rl`); ``None`` (default): the
+            batched engine, except for the end-to-end encoders, which only ``"sb3"`` trains. The
             resolved engine is what the config holds (and records).
     """
 
@@ -147,16 +149,17 @@ class AgentConfig:
 
     def _resolved_engine(self) -> Engine:
         end_to_end = self.observation in END_TO_END_ENCODERS
+        refuse_renamed(f"{type(self).__name__}.engine", self.engine, RENAMED_ENGINES)
         if self.engine is None:
-            return "sb3" if end_to_end else "fast"
+            return "sb3" if end_to_end else "batched"
         if self.engine not in ENGINES:
             raise ValueError(
                 f"{type(self).__name__}.engine must be one of {ENGINES} or None, got "
                 f"{self.engine!r}"
             )
-        if self.engine == "fast" and end_to_end:
+        if self.engine == "batched" and end_to_end:
             raise ValueError(
-                f"the fast engine trains frozen encoders and plain observations; observation "
+                f"the batched engine trains frozen encoders and plain observations; observation "
                 f"{self.observation!r} trains its encoder end to end: use engine='sb3' "
                 "(--engine sb3) or leave the engine unset"
             )
@@ -193,6 +196,33 @@ def holds_this_run(config: AgentConfig, run_dir: str | os.PathLike) -> bool:
     return holds_run(
         run_dir, recorded_config(config), identity=run_identity, may_change=BUDGET_FIELDS
     )
+
+
+def read_agent_config(run_dir: str | os.PathLike) -> AgentConfig:
+    """The :class:`AgentConfig` that an agent's run folder records in its ``config.json``.
+
+    Raises:
+        TrainingRunError: the folder holds no agent's run (the message says what it holds).
+    """
+    folder = Path(run_dir)
+    path = folder / "config.json"
+    if not path.is_file():
+        what = "does not exist" if not folder.exists() else "has no config.json"
+        raise TrainingRunError(f"{folder} is not an agent's run folder: it {what}")
+    try:
+        record = run_identity(json.loads(path.read_text()))
+    except (json.JSONDecodeError, AttributeError, TypeError) as error:
+        raise TrainingRunError(f"{path} is not a run record: {error}") from error
+    if record.get("observation") is None:
+        raise TrainingRunError(
+            f"{folder} is not an agent's run folder: its config.json records no observation (a "
+            "VAE training run? `lidar-nav export-vae` makes a model of it to benchmark)"
+        )
+    known = {f.name for f in fields(AgentConfig)}
+    try:
+        return AgentConfig(**{k: v for k, v in record.items() if k in known})
+    except (TypeError, ValueError) as error:
+        raise TrainingRunError(f"{path} records a config this version refuses: {error}") from error
 
 
 def open_run(config: AgentConfig, run_dir: str | os.PathLike, *, resume: bool) -> Path:

@@ -1,5 +1,11 @@
-"""The fast engine's path: the seeds of one setup trained together by :mod:`lidar_nav_envs.td3`
+"""The batched engine's path: the seeds of one setup trained together by :mod:`lidar_nav_envs.td3`
 (which this module hands the setup's envs, encoder, settings and run folders).
+
+The training envs are the setup's native vector env where it has one (analytic backend,
+``SimpleRoom-v0``/``ClutteredRoom-v0``, any observation but ``oracle``), a ``SyncVectorEnv``
+otherwise; evaluation always plays single envs. With sensor noise on, a run on the native env
+differs from the same run on ``SyncVectorEnv`` (both reproducible; see
+:func:`lidar_nav_envs.rl.envs.native_vector_env`).
 
 torch and the engine are imported only when a run starts.
 """
@@ -12,7 +18,7 @@ from typing import Any
 
 from lidar_nav_envs.io import read_csv_rows, write_json
 from lidar_nav_envs.rl.config import AgentConfig, TrainingRunError, open_run, recorded_config
-from lidar_nav_envs.rl.envs import frozen_encoder, scan_env
+from lidar_nav_envs.rl.envs import frozen_encoder, native_vector_env, scan_env
 from lidar_nav_envs.rl.runs import RunResult, reference_levels, run_result, update_learning_curve
 
 
@@ -24,7 +30,7 @@ def train_with_engine(
     progress: bool,
     device: str,
 ) -> list[RunResult]:
-    """The fast engine on the seeds of ``configs`` (one setup); see
+    """The batched engine on the seeds of ``configs`` (one setup); see
     :func:`lidar_nav_envs.rl.train_agents`."""
     from lidar_nav_envs._runtime import resolve_device
     from lidar_nav_envs.td3 import EngineRunError, Schedule, TD3Config, train_seeds
@@ -57,6 +63,7 @@ def train_with_engine(
             description={"agent": setup},
             seed_folders=folders,
             on_evaluation=on_evaluation,
+            make_vector_env=native_vector_env(config),
         )
     except EngineRunError as error:
         raise TrainingRunError(str(error)) from error

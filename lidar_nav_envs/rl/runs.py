@@ -16,7 +16,7 @@ from typing import Any
 import gymnasium as gym
 
 from lidar_nav_envs import plotting
-from lidar_nav_envs.agents import REFERENCE_AGENTS, evaluate, make_reference_agent
+from lidar_nav_envs.episodes import evaluate_references
 from lidar_nav_envs.io import write_json
 from lidar_nav_envs.rl.config import AgentConfig
 
@@ -68,23 +68,19 @@ def reference_levels(config: AgentConfig, run_dir: Path) -> dict[str, dict[str, 
 def reference_evaluations(config: AgentConfig) -> dict[str, dict[str, Any]]:
     """The reference agents on the run's evaluation episodes (same seeds, same limit)."""
     env = gym.make(config.env_id, backend=config.backend)
-    results = {}
-    for name in REFERENCE_AGENTS:
-        ev = evaluate(
-            make_reference_agent(name, env),
-            env,
-            episodes=config.eval_episodes,
-            seed=config.eval_seed,
-            name=name,
-        )
-        results[name] = {
+    try:
+        evaluations = evaluate_references(env, episodes=config.eval_episodes, seed=config.eval_seed)
+    finally:
+        env.close()
+    return {
+        name: {
             "mean_reward": ev.mean_reward,
             "success_rate": ev.success_rate,
             "collision_rate": ev.collision_rate,
             "max_targets": ev.max_targets,
         }
-    env.close()
-    return results
+        for name, ev in evaluations.items()
+    }
 
 
 def plot_learning_curve(

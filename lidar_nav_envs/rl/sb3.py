@@ -7,17 +7,17 @@ stable-baselines3 and torch are imported only inside the functions that use them
 
 from __future__ import annotations
 
-import json
 import os
 import time
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
-from lidar_nav_envs.agents import EVALUATION_COLUMNS, evaluate, evaluation_row, policy_agent
+from lidar_nav_envs.agents import policy_agent
+from lidar_nav_envs.episodes import EVALUATION_COLUMNS, evaluate, evaluation_row
 from lidar_nav_envs.io import atomic_write, read_csv_rows, write_csv_rows
 from lidar_nav_envs.progress import Bar, progress_bar
 from lidar_nav_envs.rl.config import (
@@ -25,7 +25,7 @@ from lidar_nav_envs.rl.config import (
     AgentConfig,
     TrainingRunError,
     open_run,
-    run_identity,
+    read_agent_config,
 )
 from lidar_nav_envs.rl.envs import frozen_encoder, make_env, make_vec_env
 from lidar_nav_envs.rl.runs import RunResult, reference_levels, run_result, update_learning_curve
@@ -55,6 +55,9 @@ def build_agent(
                 "num_beams": lidar.num_beams,
                 "max_range": lidar.max_range,
             },
+            # The extractor maps the 0/255 image to the VAE's 0/1 itself; SB3 dividing by 255
+            # before it, as it does for image spaces by default, would feed it 0/(1/255).
+            normalize_images=False,
         )
     if isinstance(venv.observation_space, gym.spaces.Dict):
         policy = "MultiInputPolicy"
@@ -255,55 +258,61 @@ def load_agent_encoder(run_dir: str | os.PathLike, *, initial: bool = False):
         TrainingRunError: the folder holds no such run (the message says what it holds).
     """
     folder = Path(run_dir)
-    config_path, model_path = folder / "config.json", folder / "model.zip"
-    if not config_path.is_file():
-        raise TrainingRunError(f"{folder} is not an agent's run folder: it has no config.json")
-    try:
-        record = run_identity(json.loads(config_path.read_text()))
-    except (json.JSONDecodeError, AttributeError) as error:
-        raise TrainingRunError(f"{config_path} is not a run record: {error}") from error
-    observation = record.get("observation")
-    if observation is None:
+    config = read_agent_config(folder)
+    if config.observation not in END_TO_END_ENCODERS:
+        frozen = f" (its encoder is {config.encoder!r})" if config.observation == "latent" else ""
         raise TrainingRunError(
-            f"{folder} is not an agent's run folder: its config.json records no observation (a "
-            "VAE training run? `lidar-nav export-vae` makes a model of it to benchmark)"
-        )
-    if observation not in END_TO_END_ENCODERS:
-        frozen = f" (its encoder is {record.get('encoder')!r})" if observation == "latent" else ""
-        raise TrainingRunError(
-            f"{folder} holds an agent on the {observation!r} observation{frozen}: only agents "
-            f"that trained their own encoder ({', '.join(END_TO_END_ENCODERS)}) have one to load"
-        )
-    weights_path = folder / POLICY_WEIGHTS
-    if not initial and not weights_path.is_file():
-        raise TrainingRunError(
-            f"{folder} has no {POLICY_WEIGHTS}"
-            + (
-                " (only stable-baselines3's model.zip, which unpickles; it is not loaded)"
-                if model_path.is_file()
-                else " yet: the agent saves it after its first epoch"
-            )
+            f"{folder} holds an agent on the {config.observation!r} observation{frozen}: only "
+            f"agents that trained their own encoder ({', '.join(END_TO_END_ENCODERS)}) have one "
+            "to load"
         )
     from lidar_nav_envs.sb3_adapters import AgentEncoder
 
-    known = {f.name for f in fields(AgentConfig)}
-    config = AgentConfig(**{k: v for k, v in record.items() if k in known})
+    name = f"{folder.parent.name}/{folder.name}"
+    if initial:
+        model = rebuilt_agent(config)
+        metadata = {"name": f"{name}/initial", "run_dir": str(folder), "steps": 0}
+    else:
+        model = rebuilt_agent(config, policy_weights(folder))
+        metadata = {"name": name, "run_dir": str(folder), "steps": trained_steps(folder)}
+    return AgentEncoder(model.actor.features_extractor.vae, metadata).eval()
+
+
+def policy_weights(run_dir: Path) -> Path:
+    """The run folder's ``policy.safetensors``; a one-line error where it has none (yet)."""
+    path = run_dir / POLICY_WEIGHTS
+    if not path.is_file():
+        raise TrainingRunError(
+            f"{run_dir} has no {POLICY_WEIGHTS}"
+            + (
+                " (only stable-baselines3's model.zip, which unpickles; it is not loaded)"
+                if (run_dir / "model.zip").is_file()
+                else " yet: the agent saves it after its first epoch"
+            )
+        )
+    return path
+
+
+def trained_steps(run_dir: Path) -> int | None:
+    """Env steps at the run's last evaluation (``evaluations.csv``), ``None`` before any."""
+    evaluations = read_csv_rows(run_dir / "evaluations.csv")
+    return int(float(evaluations[-1]["steps"])) if evaluations else None
+
+
+def rebuilt_agent(config: AgentConfig, weights: Path | None = None, *, encoder: Any = None):
+    """stable-baselines3's TD3 of ``config`` on the CPU, its policy's weights read from
+    ``weights`` (a ``policy.safetensors``; ``None``: the initial weights that ``config.seed``
+    fixes). Nothing is unpickled. ``encoder``: the setup's frozen encoder, where resolved."""
     # a small replay buffer: allocated from numpy, it leaves torch's initial weights alone
     config = replace(config, buffer_size=min(config.buffer_size, 1_000))
-    venv = make_vec_env(config)
+    venv = make_vec_env(config, encoder)
     try:
         model = build_agent(config, venv, device="cpu")
     finally:
         venv.close()
-    name = f"{folder.parent.name}/{folder.name}"
-    if initial:
-        metadata = {"name": f"{name}/initial", "run_dir": str(folder), "steps": 0}
-    else:
-        _load_policy_weights(model.policy, weights_path)
-        evaluations = read_csv_rows(folder / "evaluations.csv")
-        steps = int(float(evaluations[-1]["steps"])) if evaluations else None
-        metadata = {"name": name, "run_dir": str(folder), "steps": steps}
-    return AgentEncoder(model.actor.features_extractor.vae, metadata).eval()
+    if weights is not None:
+        _load_policy_weights(model.policy, weights)
+    return model
 
 
 def _save_policy_weights(policy, path: Path) -> None:

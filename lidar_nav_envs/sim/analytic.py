@@ -33,6 +33,50 @@ class _Layout:
         return self.boxes, self.box_cos, self.box_sin, self.circles
 
 
+class PackedLayouts:
+    """The worlds loaded in many analytic backends, padded into arrays for the batch kernels.
+
+    Slot ``i`` holds one backend's scene or configuration space: ``boxes[i, :counts[i, 0]]``
+    (with their yaw cosines and sines) and ``circles[i, :counts[i, 1]]``; the padding grows
+    when a world needs more room.
+
+    Args:
+        count: the number of slots (robots).
+    """
+
+    def __init__(self, count: int) -> None:
+        self.boxes = np.zeros((count, 0, 5))
+        self.box_cos = np.zeros((count, 0))
+        self.box_sin = np.zeros((count, 0))
+        self.circles = np.zeros((count, 0, 3))
+        self.counts = np.zeros((count, 2), dtype=np.int64)
+
+    def set(self, slot: int, layout: _Layout) -> None:
+        """Copy ``layout`` into slot ``slot``."""
+        nb, nc = len(layout.boxes), len(layout.circles)
+        if nb > self.boxes.shape[1]:
+            self.boxes = _padded(self.boxes, nb)
+            self.box_cos = _padded(self.box_cos, nb)
+            self.box_sin = _padded(self.box_sin, nb)
+        if nc > self.circles.shape[1]:
+            self.circles = _padded(self.circles, nc)
+        self.boxes[slot, :nb] = layout.boxes
+        self.box_cos[slot, :nb] = layout.box_cos
+        self.box_sin[slot, :nb] = layout.box_sin
+        self.circles[slot, :nc] = layout.circles
+        self.counts[slot] = nb, nc
+
+    def args(self) -> tuple[np.ndarray, ...]:
+        return self.boxes, self.box_cos, self.box_sin, self.circles, self.counts
+
+
+def _padded(array: np.ndarray, width: int) -> np.ndarray:
+    """``array`` with its second axis grown to at least ``width`` (doubling), zero-filled."""
+    grown = np.zeros((array.shape[0], max(width, 2 * array.shape[1]), *array.shape[2:]))
+    grown[:, : array.shape[1]] = array
+    return grown
+
+
 class AnalyticBackend:
     """Exact ray casts in the world description.
 
@@ -84,6 +128,11 @@ class AnalyticBackend:
             self._kernels_resolved = True
         self._scene = _Layout(scene)
         self._space = _Layout(configuration_space)
+
+    @property
+    def layouts(self) -> tuple[_Layout, _Layout]:
+        """The loaded scene and configuration space as the compiled kernels take them."""
+        return self._loaded()
 
     def _loaded(self) -> tuple[_Layout, _Layout]:
         if self._scene is None or self._space is None:

@@ -50,9 +50,13 @@ class LidarBackend(Protocol):
 
 
 def segment_direction(start: FloatArray, end: FloatArray) -> tuple[FloatArray, float]:
-    """Unit direction and length of the segment ``start -> end`` (direction +x if empty)."""
+    """Unit direction and length of the segment ``start -> end`` (direction +x if empty).
+
+    The length is ``sqrt(dx * dx + dy * dy)``, not ``math.hypot``: compiled code (the vector
+    env's step) then computes the same bits (Python's ``hypot`` and libm's differ in the last
+    bit)."""
     dx, dy = float(end[0]) - float(start[0]), float(end[1]) - float(start[1])
-    length = math.hypot(dx, dy)
+    length = math.sqrt(dx * dx + dy * dy)
     if length == 0.0:
         return np.array([1.0, 0.0]), 0.0
     return np.array([dx / length, dy / length]), length

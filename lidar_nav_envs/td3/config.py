@@ -32,7 +32,7 @@ class TD3Config:
         train_every: vector steps between two training calls.
         gradient_steps: gradient updates per seed in each training call. The update-to-data
             ratio is ``gradient_steps / (train_every * num_envs)`` (:attr:`utd_ratio`);
-            ``lidar-nav train --engine sb3`` with ``--envs 4 --batch-size 256`` (its settings
+            ``lidar-nav train --engine sb3`` with ``--num-envs 4 --batch-size 256`` (its settings
             before this engine) has ratio 1.
     """
 

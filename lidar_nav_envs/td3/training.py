@@ -1,12 +1,12 @@
 """The engine's training loop: several seeds of TD3, vectorised envs, evaluations, checkpoints.
 
 One process trains the seeds of one setup together. Per vector step: one policy call for all
-``seeds x num_envs`` envs, one encoder batch for all their observations (terminal ones
-included), one replay write; every ``train_every`` vector steps ``gradient_steps`` stacked
-updates of every seed. Every ``epoch_steps`` env steps (per seed) the deterministic policies
-play the evaluation episodes (``seeds x eval_episodes`` envs in lockstep, episode ``i`` reset
-with ``eval_seed + i``, the same episodes as :func:`lidar_nav_envs.agents.evaluate`), then a
-checkpoint is written.
+``seeds x num_envs`` envs (one vector env per seed, see :mod:`lidar_nav_envs.td3.envs`), one
+encoder batch for all their observations (terminal ones included), one replay write; every
+``train_every`` vector steps ``gradient_steps`` stacked updates of every seed. Every
+``epoch_steps`` env steps (per seed) the deterministic policies play the evaluation episodes
+(``seeds x eval_episodes`` envs in lockstep, episode ``i`` reset with ``eval_seed + i``, the
+same episodes as :func:`lidar_nav_envs.episodes.evaluate`), then a checkpoint is written.
 
 A run folder ``run_dir`` holds ``engine.json`` (what was run) and ``checkpoint.safetensors``
 (networks, Adam moments, replay buffers, counters and generator states of all seeds, written
@@ -29,9 +29,10 @@ import gymnasium as gym
 import numpy as np
 
 from lidar_nav_envs import seeds as seed_streams
-from lidar_nav_envs.agents import EVALUATION_COLUMNS, Evaluation, evaluation_row, play_episodes
+from lidar_nav_envs.episodes import EVALUATION_COLUMNS, Evaluation, evaluation_row, play_episodes
 from lidar_nav_envs.io import atomic_write, read_csv_rows, write_csv_rows, write_json
 from lidar_nav_envs.td3.config import Schedule, TD3Config
+from lidar_nav_envs.td3.envs import StackEnvs, VectorEnvFactory, sync_vector_env
 from lidar_nav_envs.td3.observations import ObservationBatcher
 
 CHECKPOINT = "checkpoint.safetensors"
@@ -101,12 +102,14 @@ def train_seeds(
     description: dict[str, Any] | None = None,
     seed_folders: Sequence[str | os.PathLike] | None = None,
     on_evaluation: Callable[[int, list[dict[str, Any]]], None] | None = None,
+    make_vector_env: VectorEnvFactory | None = None,
 ) -> EngineResult:
     """Train TD3 agents for ``seeds`` together (or resume them); returns the figures.
 
     Args:
-        make_env: builds one env (training and evaluation envs alike); with an ``encoder`` it
-            must observe the scan (``observation="scan"``, optionally with the goal).
+        make_env: builds one env (the evaluation envs, and the training envs unless
+            ``make_vector_env`` builds them); with an ``encoder`` it must observe the scan
+            (``observation="scan"``, optionally with the goal).
         run_dir: the run folder (see the module docstring).
         seeds: the agents' seeds (distinct non-negative integers); seed ``k``'s curve depends
             on ``k`` and the configuration only.
@@ -122,6 +125,14 @@ def train_seeds(
             ``run_dir/seed-<k>``), one folder per seed in the order of ``seeds``.
         on_evaluation: called after every evaluation as ``on_evaluation(seed, rows)`` with the
             seed's rows of ``evaluations.csv`` so far (e.g. to redraw its learning curve).
+        make_vector_env: builds one seed's training envs, ``make_vector_env(num_envs)`` -> a
+            vector env with ``SAME_STEP`` autoreset whose sub-envs are ``make_env``'s envs (e.g.
+            a native vector env, ``gymnasium.make_vec(..., vectorization_mode=
+            "vector_entry_point", autoreset_mode=SAME_STEP)``); default: a ``SyncVectorEnv`` of
+            ``make_env``. The evaluation envs are always ``make_env``'s. A vector env that draws
+            its sub-envs' sensor noise from one generator (the native one) gives other, equally
+            reproducible, runs than ``SyncVectorEnv`` when the noise is on; without noise the
+            same.
     """
     import torch
 
@@ -138,7 +149,9 @@ def train_seeds(
     if len(folders) != len(seeds):
         raise EngineRunError(f"{len(seeds)} seeds need as many seed folders, got {len(folders)}")
     _open_run(run_dir, seeds, td3, schedule, description, resume, folders)
-    trainer = _Trainer(make_env, seeds, td3, schedule, encoder, encoder_precision, device)
+    trainer = _Trainer(
+        make_env, make_vector_env, seeds, td3, schedule, encoder, encoder_precision, device
+    )
     trainer.folders, trainer.on_evaluation = folders, on_evaluation
     try:
         if resume and (run_dir / CHECKPOINT).exists():
@@ -198,19 +211,13 @@ def _without_budget(record: dict[str, Any]) -> dict[str, Any]:
     return record
 
 
-def _unbatched(batch: Any, count: int) -> list[Any]:
-    """A vector env's batched observation (an array, or a dict of arrays) as one per env."""
-    if isinstance(batch, dict):
-        return [{key: value[i] for key, value in batch.items()} for i in range(count)]
-    return list(batch)
-
-
 class _Trainer:
     """The state of one stacked training (envs, learners, buffers, counters, generators)."""
 
     def __init__(
         self,
         make_env: Callable[[], gym.Env],
+        make_vector_env: VectorEnvFactory | None,
         seeds: tuple[int, ...],
         td3: TD3Config,
         schedule: Schedule,
@@ -225,12 +232,8 @@ class _Trainer:
 
         self.seeds, self.td3, self.schedule = seeds, td3, schedule
         count = len(seeds)
-        # gymnasium's vector API: sub-env k * num_envs + j is seed k's env j; an episode that
-        # ends is reset in the same step (its last observation in info["final_obs"])
-        self.envs = gym.vector.SyncVectorEnv(
-            [make_env] * (count * td3.num_envs),
-            autoreset_mode=gym.vector.AutoresetMode.SAME_STEP,
-        )
+        # sub-env k * num_envs + j is seed k's env j, in seed k's own vector env
+        self.envs = StackEnvs(make_vector_env or sync_vector_env(make_env), count, td3.num_envs)
         self.eval_envs = [make_env() for _ in range(count * schedule.eval_episodes)]
         first = self.eval_envs[0]
         action_space = first.action_space
@@ -277,8 +280,7 @@ class _Trainer:
             for s in self.seeds
             for j in range(self.td3.num_envs)
         ]
-        batch, _ = self.envs.reset(seed=seeds)
-        features = self._features(_unbatched(batch, len(seeds)))
+        features = self._features(self.envs.reset(seeds))
         return features.reshape(len(self.seeds), self.td3.num_envs, -1)
 
     def _features(self, observations: list[Any]) -> np.ndarray:
@@ -302,15 +304,14 @@ class _Trainer:
         actions = self._explore(observations)
         flat = (actions * self.action_scale).reshape(-1, self.action_dim)
         start = time.perf_counter()
-        batch, rewards, terminated, truncated, info = self.envs.step(flat)
+        outcome, rewards, terminated, truncated, finals = self.envs.step(flat)
         self.clock["env"] += time.perf_counter() - start
         ended = np.flatnonzero(terminated | truncated)
         # one encoder batch: each env's next observation (an ended episode's last one), then
         # the first observations of the episodes that start in their place
-        outcome = _unbatched(batch, len(flat))
         starts = [outcome[i] for i in ended]
         for i in ended:
-            outcome[i] = info["final_obs"][i]
+            outcome[i] = finals[i]
         features = self._features(outcome + starts)
         count = len(flat)
         next_features, current = features[:count], features[:count].copy()

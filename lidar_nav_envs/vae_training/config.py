@@ -63,6 +63,14 @@ class TrainingConfig:
             nearest one), so a drawing a few pixels off still earns likelihood; the small-object
             weights spread the same way (``1 + (w - 1) * soft``). The encoder sees the binary
             image; validation losses stay the paper's. 0: the paper's binary target.
+        focal_gamma: image VAE: each pixel's likelihood term is multiplied by
+            ``(1 - p_t)^gamma`` (a focal loss; ``p_t`` the probability the decoder gives the
+            target), so pixels already drawn well count less and a pole's few hard pixels
+            are not outweighed by the easy free space and walls. Validation losses stay the
+            paper's. 0: the paper's ELBO.
+        kl_warmup_images: the KL weight rises linearly from 0 to ``beta`` over this many
+            training images (Bowman et al.'s KL annealing), so that the decoder learns to use
+            the latent before the KL term prices it; 0: ``beta`` from the start (the paper).
         snapshot_every_images: also keep the weights every this many training images, as
             ``snapshots/images-<n>.safetensors`` in the run folder (``None``: no snapshots), so
             that metrics can be traced over training (``lidar-nav bench-encoders`` takes a
@@ -85,6 +93,8 @@ class TrainingConfig:
     small_object_weight: float = 1.0
     base_rate_bias: bool = False
     soft_target_px: float = 0.0
+    focal_gamma: float = 0.0
+    kl_warmup_images: int = 0
     snapshot_every_images: int | None = None
 
     def __post_init__(self) -> None:
@@ -134,10 +144,25 @@ class TrainingConfig:
                 f"{name}.soft_target_px softens the image VAE's binary target; the "
                 f"{self.model!r} model has none"
             )
+        check_number(name, "focal_gamma", self.focal_gamma, low=0.0, high=10.0)
+        if self.focal_gamma and self.model != "image":
+            raise ValueError(
+                f"{name}.focal_gamma reweights the image VAE's Bernoulli pixels; the "
+                f"{self.model!r} model has none"
+            )
+        check_integer(name, "kl_warmup_images", self.kl_warmup_images, low=0, high=10**12)
         if self.snapshot_every_images is not None:
             check_integer(
                 name, "snapshot_every_images", self.snapshot_every_images, low=1, high=10**12
             )
+
+
+def kl_weight(config: TrainingConfig, images_seen: int) -> float:
+    """The KL term's weight after ``images_seen`` training images: ``beta``, ramped up from 0
+    over the first ``kl_warmup_images``."""
+    if config.kl_warmup_images == 0:
+        return config.beta
+    return config.beta * min(1.0, images_seen / config.kl_warmup_images)
 
 
 def build_for(config: TrainingConfig, lidar: dict[str, Any]):

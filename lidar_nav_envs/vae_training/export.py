@@ -86,5 +86,8 @@ def _training_entry(training: dict[str, Any], position: dict[str, Any]) -> dict[
         "init_from": training.get("init_from"),
         "small_object_weight": training.get("small_object_weight", 1.0),
         "base_rate_bias": training.get("base_rate_bias", False),
+        "soft_target_px": training.get("soft_target_px", 0.0),
+        "focal_gamma": training.get("focal_gamma", 0.0),
+        "kl_warmup_images": training.get("kl_warmup_images", 0),
         "machine": f"{platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}",
     }

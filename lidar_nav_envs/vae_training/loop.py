@@ -23,7 +23,7 @@ from lidar_nav_envs.io import read_csv_rows, write_csv_rows
 from lidar_nav_envs.progress import Bar, BarFactory
 from lidar_nav_envs.stopping import Stopped, StopRequest
 from lidar_nav_envs.vae_training.batches import Inputs, autocast, evaluate, noise_generator
-from lidar_nav_envs.vae_training.config import TrainingConfig, build_for
+from lidar_nav_envs.vae_training.config import TrainingConfig, build_for, kl_weight
 from lidar_nav_envs.vae_training.run_folder import (
     load_checkpoint,
     load_initial_weights,
@@ -269,12 +269,13 @@ class _VAETraining:
             loss, parts = negative_elbo(
                 self.model,
                 images,
-                config.beta,
+                kl_weight(config, position.images_seen),
                 generator=noise_generator(config.seed, position.epoch, b),
                 weights=self.inputs.weights(
                     scans, config.small_object_weight, config.soft_target_px
                 ),
                 target=self.inputs.target(images, config.soft_target_px),
+                focal_gamma=config.focal_gamma,
             )
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()

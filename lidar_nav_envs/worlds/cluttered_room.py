@@ -154,23 +154,29 @@ class ClutteredRoomConfig:
         width, depth = bounds[2], bounds[3]
         density = rng.uniform(*self.pole_density_range)
         num_poles = max(1, round(density * width * depth))
-        placed_boxes: list[list[float]] = []
-        placed_circles: list[list[float]] = []
+        # Walls and poles so far, in arrays filled as the poles are placed.
+        boxes = np.empty((len(walls) + num_poles, 5))
+        boxes[: len(walls)] = walls
+        circles = np.empty((num_poles, 3))
+        num_boxes, num_circles = len(walls), 0
         placed: list[tuple[float, float, float]] = []  # centre and bounding radius
         for k in range(num_poles):
             diameter = rng.uniform(*self.pole_diameter_range)
             square = rng.random() < self.square_pole_fraction
             half = diameter / 2
             bounding = half * np.sqrt(2.0) if square else half
-            boxes = np.concatenate([walls, np.array(placed_boxes).reshape(-1, 5)])
-            circles = np.array(placed_circles).reshape(-1, 3)
+            obstacle_boxes, obstacle_circles = boxes[:num_boxes], circles[:num_circles]
             for _attempt in range(self.max_attempts):
                 centre = self._propose_centre(rng, bounds, bounding, corners, placed)
                 inside = (
                     bounding <= centre[0] <= width - bounding
                     and bounding <= centre[1] <= depth - bounding
                 )
-                if inside and point_clearance(centre, boxes, circles) >= bounding + self.min_gap:
+                if (
+                    inside
+                    and point_clearance(centre, obstacle_boxes, obstacle_circles)
+                    >= bounding + self.min_gap
+                ):
                     break
             else:
                 raise WorldGenerationError(
@@ -179,11 +185,13 @@ class ClutteredRoomConfig:
                     "pole_density_range or pole_diameter_range"
                 )
             if square:
-                placed_boxes.append([centre[0], centre[1], half, half, rng.uniform(0, np.pi / 2)])
+                boxes[num_boxes] = centre[0], centre[1], half, half, rng.uniform(0, np.pi / 2)
+                num_boxes += 1
             else:
-                placed_circles.append([centre[0], centre[1], half])
+                circles[num_circles] = centre[0], centre[1], half
+                num_circles += 1
             placed.append((centre[0], centre[1], bounding))
-        return placed_boxes, placed_circles
+        return boxes[len(walls) : num_boxes], circles[:num_circles]
 
     def _propose_centre(self, rng, bounds, bounding, corners, placed) -> np.ndarray:
         choice = rng.random()

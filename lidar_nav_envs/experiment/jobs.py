@@ -1,4 +1,4 @@
-"""The plan of an experiment: its tasks (a setup's stack of seeds, or one seed) and which of
+"""The plan of an experiment: its jobs (a setup's stack of seeds, or one seed) and which of
 them the driver's folder shows finished."""
 
 from __future__ import annotations
@@ -16,16 +16,16 @@ from lidar_nav_envs.rl import AgentConfig
 from lidar_nav_envs.storage import Storage
 
 ENGINE_RECORD = "engine.json"
-"""What a task sends back of a stack's engine folder (where the driver finds its stacks)."""
+"""What a job sends back of a stack's engine folder (where the driver finds its stacks)."""
 
 
 @dataclass(frozen=True)
-class Task:
-    """One training task: the seeds of a setup trained together (fast engine) or one seed.
+class Job:
+    """One training job: the seeds of a setup trained together (batched engine) or one seed.
 
     ``run_dir``: the engine's folder of a stack, or the seed's own folder; ``seed_dirs``: each
     seed's run folder, in the order of ``seeds`` (both in the driver's folder ``out``, where
-    the task's small files land); ``storage``: where the task trains, at the same places
+    the job's small files land); ``storage``: where the job trains, at the same places
     relative to ``out`` (``""``: in ``out`` itself); ``device``: the networks' torch device
     (``"auto"``: a GPU where the worker's torch sees one); ``trust_pickle``: a
     stable-baselines3 seed stopped mid-run may resume from its pickled files
@@ -49,11 +49,11 @@ class Task:
 
     @property
     def key(self) -> str:
-        """The task's run folder relative to ``out``, e.g. ``oracle/engine-seeds-0-1``."""
+        """The job's run folder relative to ``out``, e.g. ``oracle/engine-seeds-0-1``."""
         return self.relative(self.run_dir)
 
     def relative(self, folder: str) -> str:
-        """``folder`` (one of the task's) relative to the driver's folder."""
+        """``folder`` (one of the job's) relative to the driver's folder."""
         return Path(folder).relative_to(self.driver_folder).as_posix()
 
 
@@ -84,26 +84,30 @@ def plan(
     device: str = "auto",
     storage: str | None = None,
     trust_pickle: bool = False,
-) -> list[Task]:
-    """The tasks of the experiment; a setup's fields override ``base``.
+) -> list[Job]:
+    """The jobs of the experiment; a setup's fields override ``base``.
 
-    A fast-engine setup is one task per stack of seeds (see :func:`_stacks`), a
-    stable-baselines3 setup one task per seed. ``storage``: where they train (default:
-    ``out``); ``trust_pickle``: see :class:`Task`.
+    A batched-engine setup is one job per stack of seeds (see :func:`_stacks`), a
+    stable-baselines3 setup one job per seed. ``storage``: where they train (default:
+    ``out``); ``trust_pickle``: see :class:`Job`.
     """
     out = Path(out).absolute()
     where = Storage(storage).uri if storage else ""
-    tasks = []
+    jobs = []
     for name, overrides in setups.items():
         refuse_renamed("the setup", name, RENAMED_SETUPS)
         config = setup_config(base, overrides)
         folder = out / name
-        groups = _stacks(folder, seeds) if config.engine == "fast" else [(int(s),) for s in seeds]
+        groups = (
+            _stacks(folder, seeds) if config.engine == "batched" else [(int(s),) for s in seeds]
+        )
         for group in groups:
             seed_dirs = tuple(str(folder / f"seed-{s}") for s in group)
-            run_dir = str(stack_folder(folder, group)) if config.engine == "fast" else seed_dirs[0]
-            tasks.append(
-                Task(
+            run_dir = (
+                str(stack_folder(folder, group)) if config.engine == "batched" else seed_dirs[0]
+            )
+            jobs.append(
+                Job(
                     name,
                     group,
                     replace(config, seed=group[0]),
@@ -115,27 +119,27 @@ def plan(
                     trust_pickle=trust_pickle,
                 )
             )
-    return tasks
+    return jobs
 
 
-def finished(task: Task) -> bool:
-    """Whether the driver's folder shows every seed of ``task`` trained to its budget (the same
+def finished(job: Job) -> bool:
+    """Whether the driver's folder shows every seed of ``job`` trained to its budget (the same
     run, its last evaluation at ``total_steps`` or beyond)."""
     from lidar_nav_envs.rl import holds_this_run
 
-    for seed, folder in zip(task.seeds, task.seed_dirs, strict=True):
+    for seed, folder in zip(job.seeds, job.seed_dirs, strict=True):
         rows = read_csv_rows(Path(folder) / "evaluations.csv")
-        if not holds_this_run(replace(task.config, seed=seed), folder) or not rows:
+        if not holds_this_run(replace(job.config, seed=seed), folder) or not rows:
             return False
-        if int(rows[-1]["steps"]) < task.config.total_steps:
+        if int(rows[-1]["steps"]) < job.config.total_steps:
             return False
     return True
 
 
-def seed_folders(tasks: Sequence[Task]) -> list[tuple[str, int, Path]]:
-    """``(setup, seed, run folder)`` of every seed of the tasks."""
+def seed_folders(jobs: Sequence[Job]) -> list[tuple[str, int, Path]]:
+    """``(setup, seed, run folder)`` of every seed of the jobs."""
     return [
-        (task.setup, seed, Path(folder))
-        for task in tasks
-        for seed, folder in zip(task.seeds, task.seed_dirs, strict=True)
+        (job.setup, seed, Path(folder))
+        for job in jobs
+        for seed, folder in zip(job.seeds, job.seed_dirs, strict=True)
     ]

@@ -1,0 +1,269 @@
+"""The native vector envs (``gymnasium.make_vec(id, vectorization_mode="vector_entry_point")``):
+the single env's dynamics exactly, gymnasium's vector contract, the batched wrappers."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from conftest import NOISELESS
+from gymnasium.utils.env_checker import data_equivalence
+from gymnasium.vector import AutoresetMode
+from gymnasium.vector.utils import batch_space
+from lidar_nav_envs.wrappers import (
+    OccupancyImageObservation,
+    RangesObservation,
+)
+
+from lidar_nav_envs.agents import PoleBlindWalker
+from lidar_nav_envs.envs import LidarNavVectorEnv
+from lidar_nav_envs.episodes import play_episodes
+from lidar_nav_envs.registration import SIMULATED_ENV_IDS as ENV_IDS
+
+NUMBA = pytest.param(None, id="numba")
+NUMPY = pytest.param(False, id="numpy")
+
+
+def make_vec(env_id: str, num_envs: int, **kwargs) -> gym.vector.VectorEnv:
+    return gym.make_vec(
+        env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs
+    )
+
+
+def sub_obs(batch, i: int):
+    if isinstance(batch, dict):
+        return {k: v[i] for k, v in batch.items()}
+    return batch[i]
+
+
+def assert_matches_single_envs(venv, singles, seed: int, steps: int, rng) -> int:
+    """Step ``venv`` and the single envs ``singles`` with the same actions (NEXT_STEP autoreset
+    for the singles by hand); every result must be equal. Returns the episodes that ended."""
+    obs, infos = venv.reset(seed=seed)
+    ended = 0
+    for i, env in enumerate(singles):
+        single_obs, single_info = env.reset(seed=seed + i)
+        assert data_equivalence(sub_obs(obs, i), single_obs, exact=True)
+        for key, value in single_info.items():
+            assert data_equivalence(infos[key][i], value, exact=True) or infos[key][i] == value
+    done = [False] * len(singles)
+    for _ in range(steps):
+        actions = rng.uniform(-2.5, 2.5, size=(len(singles), 2)).astype(np.float32)
+        obs, rewards, terminated, truncated, infos = venv.step(actions)
+        for i, env in enumerate(singles):
+            if done[i]:
+                single_obs, single_info = env.reset()
+                reward, term, trunc = 0.0, False, False
+            else:
+                single_obs, reward, term, trunc, single_info = env.step(actions[i])
+            assert data_equivalence(sub_obs(obs, i), single_obs, exact=True), (i, _)
+            assert (rewards[i], terminated[i], truncated[i]) == (reward, term, trunc)
+            for key, value in single_info.items():
+                got = infos[key][i]
+                assert data_equivalence(got, value, exact=True) or got == value, key
+                assert infos[f"_{key}"][i]
+            done[i] = term or trunc
+            ended += done[i]
+    return ended
+
+
+@pytest.mark.parametrize("use_numba", [NUMBA, NUMPY])
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_sub_env_i_is_the_single_env_seeded_s_plus_i(env_id, use_numba):
+    venv = make_vec(env_id, 3, lidar=NOISELESS, use_numba=use_numba)
+    singles = [gym.make(env_id, backend="analytic", lidar=NOISELESS) for _ in range(3)]
+    ended = assert_matches_single_envs(venv, singles, 11, 40, np.random.default_rng(1))
+    assert ended >= 3  # autoresets were exercised
+    venv.close()
+
+
+def test_the_single_env_options_and_a_mounted_sensor_match_too():
+    lidar = replace(NOISELESS, mount_x=0.05, mount_y=-0.02, mount_yaw_deg=10.0)
+    kwargs = {"lidar": lidar, "goal_in_observation": True, "target_in_scan": False}
+    venv = make_vec("SimpleRoom-v0", 2, max_episode_steps=5, **kwargs)
+    singles = [
+        gym.make("SimpleRoom-v0", backend="analytic", max_episode_steps=5, **kwargs)
+        for _ in range(2)
+    ]
+    assert_matches_single_envs(venv, singles, 3, 12, np.random.default_rng(2))
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_the_vector_contract(env_id):
+    venv = make_vec(env_id, 4)
+    single = gym.make(env_id, backend="analytic")
+    assert isinstance(venv.unwrapped, LidarNavVectorEnv)
+    assert venv.metadata["autoreset_mode"] is AutoresetMode.NEXT_STEP
+    assert venv.num_envs == 4
+    assert venv.single_observation_space == single.observation_space
+    assert venv.single_action_space == single.action_space
+    assert venv.observation_space == batch_space(single.observation_space, 4)
+    assert venv.action_space == batch_space(single.action_space, 4)
+    obs, infos = venv.reset(seed=0)
+    assert venv.observation_space.contains(obs)
+    venv.action_space.seed(0)
+    pending = np.zeros(4, dtype=bool)
+    for _ in range(30):
+        seeds_before = infos["room_seed"].copy()
+        obs, rewards, terminated, truncated, infos = venv.step(venv.action_space.sample())
+        assert venv.observation_space.contains(obs)
+        assert rewards.dtype == np.float64 and rewards.shape == (4,)
+        assert terminated.dtype == np.bool_ and truncated.dtype == np.bool_
+        # NEXT_STEP: an env that ended last step is reset now, with reward 0 and no flags
+        assert np.all(rewards[pending] == 0) and not np.any((terminated | truncated)[pending])
+        assert np.all(infos["targets_proposed"][pending] == 0)
+        assert np.all(infos["room_seed"][pending] != seeds_before[pending])
+        pending = terminated | truncated
+    venv.close()
+
+
+def test_seeding_is_reproducible_and_a_list_seeds_each_sub_env():
+    def rollout(seed):
+        venv = make_vec("ClutteredRoom-v0", 3)
+        record = [venv.reset(seed=seed)]
+        rng = np.random.default_rng(0)
+        for _ in range(15):
+            record.append(venv.step(rng.uniform(-1, 1, (3, 2)).astype(np.float32)))
+        return record
+
+    assert data_equivalence(rollout(5), rollout(5), exact=True)
+    assert data_equivalence(rollout(5), rollout([5, 6, 7]), exact=True)
+    assert not data_equivalence(rollout(5), rollout(6), exact=True)
+
+
+def test_reset_options_go_to_every_sub_env():
+    venv = make_vec("SimpleRoom-v0", 2)
+    _, infos = venv.reset(seed=0, options={"room_seed": 42})
+    assert list(infos["room_seed"]) == [42, 42]
+    with pytest.raises(ValueError, match="unknown reset option"):
+        venv.reset(options={"bogus": 1})
+
+
+def test_bad_arguments_get_one_line_errors():
+    with pytest.raises(ValueError, match="vectorization_mode='sync'") as error:
+        make_vec("SimpleRoom-v0", 2, backend="pybullet")
+    assert "\n" not in str(error.value)
+    with pytest.raises(ValueError, match="num_envs"):
+        make_vec("SimpleRoom-v0", 0)
+    with pytest.raises(TypeError, match="unknown keyword"):
+        make_vec("SimpleRoom-v0", 2, rooms=None)
+    venv = make_vec("SimpleRoom-v0", 2)
+    with pytest.raises(gym.error.ResetNeeded):
+        venv.step(np.zeros((2, 2)))
+    venv.reset(seed=0)
+    with pytest.raises(ValueError, match=r"shape \(2, 2\)"):
+        venv.step(np.zeros(2))
+    with pytest.raises(ValueError, match="finite"):
+        venv.step(np.array([[0.0, 0.0], [np.nan, 0.0]]))
+    with pytest.raises(ValueError, match="numeric"):
+        venv.step(np.array([["a", "b"], ["c", "d"]]))
+    with pytest.raises(ValueError, match="seed"):
+        venv.reset(seed=[1, 2, 3])
+
+
+def test_clipped_actions_are_reported():
+    venv = make_vec("SimpleRoom-v0", 2)
+    venv.reset(seed=0)
+    _, _, _, _, infos = venv.step(np.array([[5.0, 0.0], [0.1, 0.1]], dtype=np.float32))
+    assert list(infos["action_clipped"]) == [True, False]
+
+
+def test_attributes_and_render_read_the_sub_envs():
+    venv = make_vec("SimpleRoom-v0", 2, render_mode="rgb_array")
+    venv.reset(seed=0)
+    venv.step(np.full((2, 2), 0.3, dtype=np.float32))
+    poses = venv.unwrapped.get_attr("robot_pose")
+    assert len(poses) == 2 and poses[0].shape == (3,)
+    frames = venv.render()
+    assert len(frames) == 2 and frames[0].ndim == 3
+
+
+@pytest.mark.parametrize(
+    ("observation", "single_wrapper"),
+    [("ranges", RangesObservation), ("image", OccupancyImageObservation)],
+)
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_batched_wrappers_match_the_single_env_wrappers(env_id, observation, single_wrapper):
+    venv = make_vec(env_id, 2, lidar=NOISELESS, observation=observation)
+    single = gym.make(env_id, backend="analytic", lidar=NOISELESS, observation=observation)
+    assert venv.single_observation_space == single.observation_space
+    obs, _ = venv.reset(seed=4)
+    assert venv.observation_space.contains(obs)
+    for i in range(2):
+        assert data_equivalence(sub_obs(obs, i), single.reset(seed=4 + i)[0], exact=True)
+
+
+def test_oracle_has_no_vector_form():
+    with pytest.raises(ValueError, match="vectorization_mode='sync'"):
+        make_vec("SimpleRoom-v0", 2, observation="oracle")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_with_noise_the_reference_agent_succeeds_as_often(env_id):
+    """Noise on: the pole-blind walker (which sees the noisy scan) succeeds as often in the
+    vector env as in single envs, within a 99 % confidence interval."""
+    episodes = 200
+    singles = [gym.make(env_id, backend="analytic") for _ in range(episodes)]
+    walker = PoleBlindWalker(singles[0].unwrapped.lidar)
+    walker.reset(0)
+
+    def act(indices, observations):
+        return [walker(o) for o in observations]
+
+    single_success = sum(
+        e.outcome == "reached" for e in play_episodes(act, singles, range(1000, 1000 + episodes))
+    )
+    venv = make_vec(env_id, episodes)
+    obs, _ = venv.reset(seed=1000)
+    outcome = np.full(episodes, -1)
+    while np.any(outcome < 0):
+        actions = np.stack([walker(sub_obs(obs, i)) for i in range(episodes)])
+        obs, _, terminated, truncated, infos = venv.step(actions)
+        first = (outcome < 0) & (terminated | truncated)
+        outcome[first] = infos["is_success"][first]
+    vector_success = int(outcome.sum())
+    p = (single_success + vector_success) / (2 * episodes)
+    se = np.sqrt(2 * p * (1 - p) / episodes)
+    assert abs(single_success - vector_success) / episodes <= 2.58 * se + 1e-9
+
+
+def same_step_rollout(venv, seed: int, steps: int) -> list:
+    """Every result of ``steps`` seeded random steps, infos whole (``final_obs``, ``final_info``
+    and their masks included)."""
+    rng = np.random.default_rng(3)
+    record = [venv.reset(seed=seed)]
+    for _ in range(steps):
+        actions = rng.uniform(-2.5, 2.5, size=(venv.num_envs, 2)).astype(np.float32)
+        record.append(venv.step(actions))
+    return record
+
+
+@pytest.mark.parametrize("observation", ["scan", "ranges"])
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_same_step_autoreset_is_sync_vector_envs(env_id, observation):
+    """``autoreset_mode=SAME_STEP``: with the noise off, what gymnasium's ``SyncVectorEnv`` of
+    single envs gives in that mode, final observations and infos included."""
+    kwargs = {"lidar": NOISELESS, "goal_in_observation": True, "observation": observation}
+    venv = make_vec(
+        env_id, 3, autoreset_mode=AutoresetMode.SAME_STEP, max_episode_steps=6, **kwargs
+    )
+    assert venv.metadata["autoreset_mode"] is AutoresetMode.SAME_STEP
+    sync = gym.vector.SyncVectorEnv(
+        [lambda: gym.make(env_id, backend="analytic", max_episode_steps=6, **kwargs)] * 3,
+        autoreset_mode=AutoresetMode.SAME_STEP,
+    )
+    native = same_step_rollout(venv, 11, 25)
+    assert data_equivalence(native, same_step_rollout(sync, 11, 25), exact=True)
+    assert sum("final_obs" in infos for *_, infos in native[1:]) >= 3  # episodes restarted
+
+
+def test_autoreset_mode_is_checked():
+    assert (
+        make_vec("SimpleRoom-v0", 2, autoreset_mode="SameStep").metadata["autoreset_mode"]
+        is AutoresetMode.SAME_STEP
+    )
+    with pytest.raises(ValueError, match="autoreset_mode"):
+        make_vec("SimpleRoom-v0", 2, autoreset_mode=AutoresetMode.DISABLED)
