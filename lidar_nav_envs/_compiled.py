@@ -1,5 +1,8 @@
 """Optional numba kernels (the ``[fast]`` extra); each mirrors a pure-numpy reference.
 
+One module past 500 lines on purpose: numba is imported here and nowhere else, and the
+kernels share their inline helpers (slabs, box distances), so they stay together.
+
 - :func:`cast_rays` and :func:`cast_fan` mirror :func:`lidar_nav_envs.geometry.ray_cast`
   (same arithmetic per ray and primitive, ties to the lower primitive index);
 - :func:`draw_pixels` mirrors the pixel step of

@@ -1,5 +1,8 @@
 """Exact 2D geometry: primitives, frames, ray casting and configuration-space inflation.
 
+One module past 500 lines on purpose: every function reads the one :class:`Primitives`
+layout, and the compiled kernels mirror these references one to one.
+
 Everything here is plain numpy and knows nothing of simulators, tasks or torch.
 
 Frames and units

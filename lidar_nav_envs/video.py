@@ -249,11 +249,9 @@ def agent_view(lidar: LidarConfig, encoder: Any = None, *, seed: int = 0) -> Age
 
 
 def _latest_scan(env: gym.Env) -> np.ndarray | None:
-    """The scan the env measured last (ranges in metres, 0.0 = no return), or ``None``.
-
-    The envs keep it for their own top-down rendering and offer no public accessor; read it
-    here only, so that one place changes when they do."""
-    return getattr(env.unwrapped, "_last_scan", None)
+    """The scan the env measured last (ranges in metres, 0.0 = no return), or ``None`` for an
+    env without :attr:`~lidar_nav_envs.envs.LidarNavEnv.last_scan`."""
+    return getattr(env.unwrapped, "last_scan", None)
 
 
 def _font(size: int):

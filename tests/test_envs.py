@@ -277,3 +277,15 @@ def test_target_left_out_of_the_scan_is_still_reached(env_id, backend):
 def test_target_in_scan_must_be_a_bool():
     with pytest.raises(TypeError, match="target_in_scan must be a bool"):
         gym.make("SimpleRoom-v0", target_in_scan="no")
+
+
+def test_the_last_scan_is_the_observed_scan_and_a_copy():
+    env = gym.make("SimpleRoom-v0", backend="analytic")
+    assert env.unwrapped.last_scan is None
+    obs, _ = env.reset(seed=3)
+    np.testing.assert_array_equal(env.unwrapped.last_scan, obs)
+    env.unwrapped.last_scan[:] = -1.0
+    np.testing.assert_array_equal(env.unwrapped.last_scan, obs)
+    obs, *_ = env.step(np.array([0.5, 0.0], dtype=np.float32))
+    np.testing.assert_array_equal(env.unwrapped.last_scan, obs)
+    env.close()

@@ -109,6 +109,12 @@ class LidarNavEnv(gym.Env):
         """The robot's pose ``(x, y, yaw)`` in the world frame (metres, radians)."""
         return self._pose.copy()
 
+    @property
+    def last_scan(self) -> np.ndarray | None:
+        """The scan measured last (after ``reset`` or ``step``): ranges in metres in the sensor
+        frame, ``0.0`` = no return, noise included (a copy); ``None`` before the first reset."""
+        return None if self._last_scan is None else self._last_scan.copy()
+
     # -- gymnasium API ------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         self._begin_episode(seed, options)

@@ -1,5 +1,8 @@
 """The engine's training loop: several seeds of TD3, vectorised envs, evaluations, checkpoints.
 
+Just past 500 lines: the loop, its evaluation and its checkpoint are one state (what a
+checkpoint saves is what the loop advances), kept in one place.
+
 One process trains the seeds of one setup together. Per vector step: one policy call for all
 ``seeds x num_envs`` envs (one vector env per seed, see :mod:`lidar_nav_envs.td3.envs`), one
 encoder batch for all their observations (terminal ones included), one replay write; every
