@@ -15,6 +15,7 @@ kernels share their inline helpers (slabs, box distances), so they stay together
 - :func:`mark_within` mirrors :func:`lidar_nav_envs.geometry.within_distance`;
 - :func:`mark_beams` samples beams into an occupancy grid for
   :func:`lidar_nav_envs.occupancy_map.build_map`;
+- :func:`noisy_ranges` mirrors :meth:`lidar_nav_envs.sensor.LidarConfig.noisy_ranges`;
 - :func:`fill_interpolate` mirrors :func:`lidar_nav_envs.preprocessing.fill_invalid_ranges`;
 - :func:`move_robots`, :func:`cast_fans` and :func:`target_geometry` step many robots at once
   for :class:`lidar_nav_envs.envs.LidarNavVectorEnv`, mirroring the single env bit for bit
@@ -327,6 +328,27 @@ def target_geometry(poses, target_is_box, target_shape, robot_radius, relative, 
 
 
 @numba.njit(cache=True, nogil=True)
+def noisy_ranges(distances, noise, std, min_range, max_range, out):
+    """Float32 ranges of ``distances`` ``(N, B)`` (float64 metres, ``inf`` = no hit) into
+    ``out`` with the standard normal draws ``noise`` (float32 ``(N, B)``, or ``(0, 0)`` for no
+    range noise) times ``std`` added and clipped to ``[min_range, max_range]``; beams without a
+    valid true return get 0. ``std``, ``min_range`` and ``max_range`` are float32, so every
+    operation is float32 as in :meth:`lidar_nav_envs.sensor.LidarConfig.noisy_ranges`, its
+    reference (one pass instead of numpy's six)."""
+    noisy = noise.shape[0] > 0
+    for i in range(distances.shape[0]):
+        for k in range(distances.shape[1]):
+            r = np.float32(distances[i, k])
+            if r >= min_range and r <= max_range:
+                if noisy:
+                    r = r + noise[i, k] * std
+                    r = min(max(r, min_range), max_range)
+                out[i, k] = r
+            else:
+                out[i, k] = np.float32(0.0)
+
+
+@numba.njit(cache=True, nogil=True)
 def draw_pixels(scans, tables, params, out, value):
     """Set the pixel of every valid beam end point of ``scans`` ``(N, B)`` to ``value``.
 
@@ -627,6 +649,9 @@ def warm_up() -> None:
     target_geometry(
         poses, np.zeros(1, dtype=np.bool_), np.zeros((1, 5)), 0.1, np.empty((1, 2)), np.empty(1)
     )
+    f32 = np.float32
+    for noise in (np.zeros((1, 4), dtype=f32), np.zeros((0, 0), dtype=f32)):
+        noisy_ranges(np.ones((1, 4)), noise, f32(0.01), f32(0.05), f32(10.0), np.empty((1, 4), f32))
     grown = np.zeros(1, dtype=np.int64)
     inflate_into(
         boxes, np.ones(1), np.zeros(1), circles, np.ones(2), grown, np.empty((2, 5)),

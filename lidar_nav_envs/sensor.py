@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import cached_property
+from types import ModuleType
 
 import numpy as np
 
@@ -112,16 +113,63 @@ class LidarConfig:
         Draws from ``rng`` only where noise is on: first the Gaussian range noise (one float32
         standard normal per beam), then the dropout (one float32 uniform per beam).
         """
-        ranges = distances.astype(np.float32)
-        invalid = ~((ranges >= self.min_range) & (ranges <= self.max_range))
+        noise = None
         if self.range_noise_std > 0.0:
-            noise = rng.standard_normal(ranges.shape, dtype=np.float32)
-            noise *= np.float32(self.range_noise_std)
-            ranges += noise
-            np.clip(ranges, self.min_range, self.max_range, out=ranges)
-        ranges[invalid] = INVALID_RANGE
+            noise = rng.standard_normal(np.shape(distances), dtype=np.float32)
+        ranges = self.noisy_ranges(distances, noise)
         if self.dropout_probability > 0.0:
             ranges[rng.random(ranges.shape, dtype=np.float32) < self.dropout_probability] = (
                 INVALID_RANGE
             )
         return ranges
+
+    def measure_batch(
+        self, distances: FloatArray, rng: np.random.Generator, kernels: ModuleType | None = None
+    ) -> np.ndarray:
+        """:meth:`measure` for a batch of scans ``(N, B)`` (metres, ``inf`` = no hit), with
+        the same noise model drawn more cheaply: one float32 standard normal per beam in one
+        call, then the dropped beams as a ``Binomial(N * B, dropout_probability)`` count of
+        distinct beams chosen uniformly (``rng.choice`` without replacement), which is the same
+        independent Bernoulli dropout of every beam in distribution, in about
+        ``N * B * dropout_probability`` draws instead of ``N * B``. The arithmetic runs in the
+        compiled :func:`lidar_nav_envs._compiled.noisy_ranges` where ``kernels`` is given (the
+        same float32 values as :meth:`noisy_ranges`, its reference).
+        """
+        noise = None
+        if self.range_noise_std > 0.0:
+            noise = rng.standard_normal(np.shape(distances), dtype=np.float32)
+        if kernels is None:
+            ranges = self.noisy_ranges(distances, noise)
+        else:
+            ranges = np.empty(np.shape(distances), dtype=np.float32)
+            kernels.noisy_ranges(
+                np.ascontiguousarray(distances, dtype=np.float64),
+                _NO_NOISE if noise is None else noise,
+                np.float32(self.range_noise_std),
+                np.float32(self.min_range),
+                np.float32(self.max_range),
+                ranges,
+            )
+        if self.dropout_probability > 0.0:
+            count = int(rng.binomial(ranges.size, self.dropout_probability))
+            dropped = rng.choice(ranges.size, size=count, replace=False, shuffle=False)
+            ranges.reshape(-1)[dropped] = INVALID_RANGE
+        return ranges
+
+    def noisy_ranges(self, distances: FloatArray, noise: np.ndarray | None) -> np.ndarray:
+        """The float32 ranges of ``distances`` (metres, ``inf`` = no hit) with the standard
+        normal draws ``noise`` (float32, the shape of ``distances``; ``None``: no range noise)
+        scaled by ``range_noise_std`` and added, clipped to ``[min_range, max_range]``; beams
+        without a valid true return are :data:`INVALID_RANGE`. No dropout."""
+        ranges = np.asarray(distances).astype(np.float32)
+        invalid = ~((ranges >= self.min_range) & (ranges <= self.max_range))
+        if noise is not None:
+            noise = noise * np.float32(self.range_noise_std)
+            ranges += noise
+            np.clip(ranges, self.min_range, self.max_range, out=ranges)
+        ranges[invalid] = INVALID_RANGE
+        return ranges
+
+
+_NO_NOISE = np.zeros((0, 0), dtype=np.float32)
+"""The ``noise`` argument of the compiled ``noisy_ranges`` when the range noise is off."""

@@ -204,7 +204,7 @@ class AgentView:
     image_config: OccupancyImageConfig = DEFAULT_IMAGE_CONFIG
     reconstruct: Callable[[np.ndarray], np.ndarray] | None = None
     image_label: str = "occupancy image of the scan"
-    reconstruction_label: str = "decoder(posterior mean)"
+    reconstruction_label: str = "decoded posterior mean"
 
 
 def agent_view(lidar: LidarConfig, encoder: Any = None, *, seed: int = 0) -> AgentView:
@@ -234,9 +234,9 @@ def agent_view(lidar: LidarConfig, encoder: Any = None, *, seed: int = 0) -> Age
     reconstructor, _ = found
     rng = seeds.stream(seed, seeds.VIDEO_SAMPLES)
     image_label = (
-        "occupancy image (the encoder's input)"
+        "occupancy image (encoder input)"
         if pipeline.encoder.input_kind == "image"
-        else "occupancy image of the scan (the encoder reads ranges)"
+        else "occupancy image (encoder: ranges)"
     )
 
     def reconstruct(scan: np.ndarray) -> np.ndarray:

@@ -38,7 +38,7 @@ MODES = ("vector_entry_point", "sync")
 GOALS = {"SimpleRoom-v0": 60_000, "ClutteredRoom-v0": 20_000}
 PARTS = {
     "scans (cast_fans)": "cast_fans",
-    "sensor noise (LidarConfig.measure)": "measure",
+    "sensor noise (LidarConfig.measure_batch)": "measure_batch",
     "resets (sub-env rooms, start poses, packing)": "_reset_envs",
     "moves (move_robots)": "move_robots",
     "target geometry": "target_geometry",
@@ -121,10 +121,11 @@ def floor_us(env_id: str, num_envs: int, repeats: int) -> dict[str, float]:
             base._first_beam, lidar.angle_increment, *base._scenes.args(), lidar.max_range, out,
         )  # fmt: skip
 
-    def noise() -> None:
+    def noise() -> None:  # the draws of LidarConfig.measure_batch alone
         shape = (num_envs, lidar.num_beams)
         rng.standard_normal(shape, dtype=np.float32)
-        rng.random(shape, dtype=np.float32)
+        count = rng.binomial(num_envs * lidar.num_beams, lidar.dropout_probability)
+        rng.choice(num_envs * lidar.num_beams, size=count, replace=False, shuffle=False)
 
     timings = {}
     for name, call in (("scan", scans), ("noise", noise)):
@@ -150,8 +151,9 @@ def markdown(
         "# Native vector env throughput (single process, one core)",
         "",
         f"- command: `{command}`",
-        "- measured on one core (`taskset -c 0`) while a training job kept the other core "
-        "busy; the numbers are single-core figures. No two-core figure was measured.",
+        "- measured on one core (`taskset -c 0`), shared with other work, while a training job "
+        "kept the other core busy; the numbers are single-core figures. No two-core figure was "
+        "measured.",
         "- env steps: transitions of the sub-envs (NEXT_STEP autoreset: a call that only resets "
         "a sub-env is not one), resets included in the time; uniform [-0.5, 0.5] m actions, the "
         "default sensor noise; the best of the interleaved rounds.",
@@ -258,7 +260,10 @@ def main() -> int:
         rounds=per_round,
         profile_shares=parts,
         floor_us_per_env_step=floors,
-        note="one core (taskset -c 0) beside a training job on the other core; no 2-core figure",
+        note=(
+            "one core (taskset -c 0), shared with other work, beside a training job on the "
+            "other core; no 2-core figure"
+        ),
     )
     return 0
 

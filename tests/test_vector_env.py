@@ -17,10 +17,12 @@ from lidar_nav_envs.wrappers import (
     RangesObservation,
 )
 
+from lidar_nav_envs._optional import compiled_kernels
 from lidar_nav_envs.agents import PoleBlindWalker
 from lidar_nav_envs.envs import LidarNavVectorEnv
 from lidar_nav_envs.episodes import play_episodes
 from lidar_nav_envs.registration import SIMULATED_ENV_IDS as ENV_IDS
+from lidar_nav_envs.sensor import INVALID_RANGE, LidarConfig
 
 NUMBA = pytest.param(None, id="numba")
 NUMPY = pytest.param(False, id="numpy")
@@ -267,3 +269,41 @@ def test_autoreset_mode_is_checked():
     )
     with pytest.raises(ValueError, match="autoreset_mode"):
         make_vec("SimpleRoom-v0", 2, autoreset_mode=AutoresetMode.DISABLED)
+
+
+def test_batched_noise_has_the_noise_model_distribution():
+    """``LidarConfig.measure_batch`` (the vector env's noise: one Gaussian batch, the dropped
+    beams as a binomial count of distinct beams) draws the single env's model: zero-mean noise
+    of ``range_noise_std``, every beam dropped with ``dropout_probability`` alike."""
+    lidar = LidarConfig(range_noise_std=0.05, dropout_probability=0.1)
+    exact = np.full((64, lidar.num_beams), 4.0)
+    scans = np.concatenate(
+        [lidar.measure_batch(exact, np.random.default_rng(seed)) for seed in range(4)]
+    )
+    dropped = scans == INVALID_RANGE
+    n = dropped.size
+    assert abs(dropped.mean() - 0.1) < 4 * np.sqrt(0.1 * 0.9 / n)
+    per_beam = dropped.mean(axis=0)  # each beam position as often (256 scans each)
+    assert np.abs(per_beam - 0.1).max() < 5 * np.sqrt(0.1 * 0.9 / dropped.shape[0])
+    residual = scans[~dropped] - 4.0
+    assert abs(residual.mean()) < 4 * 0.05 / np.sqrt(residual.size)
+    assert residual.std() == pytest.approx(0.05, rel=0.02)
+    again = lidar.measure_batch(exact, np.random.default_rng(0))
+    assert np.array_equal(again, scans[:64])  # reproducible from the seed
+
+
+@pytest.mark.parametrize("std,dropout", [(0.05, 0.1), (0.0, 0.0), (0.5, 0.0), (0.0, 0.5)], ids=str)
+def test_compiled_batched_noise_is_the_numpy_reference(std, dropout):
+    kernels = compiled_kernels()
+    if kernels is None:
+        pytest.skip("numba not installed")
+    lidar = LidarConfig(range_noise_std=std, dropout_probability=dropout)
+    rng = np.random.default_rng(3)
+    exact = rng.uniform(0.0, 12.0, size=(16, lidar.num_beams))
+    exact[:, ::7] = np.inf
+    reference = lidar.measure_batch(exact, np.random.default_rng(1))
+    compiled = lidar.measure_batch(exact, np.random.default_rng(1), kernels)
+    assert compiled.dtype == np.float32
+    assert np.array_equal(reference, compiled)
+    valid = (reference > 0) & (exact <= lidar.max_range)
+    assert np.all((reference[valid] >= lidar.min_range) & (reference[valid] <= lidar.max_range))

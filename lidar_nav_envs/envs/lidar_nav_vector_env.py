@@ -399,7 +399,7 @@ class LidarNavVectorEnv(gym.vector.VectorEnv):
             for i in rows:
                 self._distances[i] = envs[i]._distances()
         distances = self._distances if rows is self._everyone else self._distances[rows]
-        measured = self.lidar.measure(distances, self.np_random)
+        measured = self.lidar.measure_batch(distances, self.np_random, self._kernels)
         if previous is None:
             scans = measured
         else:

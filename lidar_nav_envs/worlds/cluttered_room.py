@@ -7,6 +7,7 @@ each other and in corners, at most 0.25 poles per square metre on average.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -161,10 +162,10 @@ class ClutteredRoomConfig:
         num_boxes, num_circles = len(walls), 0
         placed: list[tuple[float, float, float]] = []  # centre and bounding radius
         for k in range(num_poles):
-            diameter = rng.uniform(*self.pole_diameter_range)
+            diameter = _uniform(rng, *self.pole_diameter_range)
             square = rng.random() < self.square_pole_fraction
             half = diameter / 2
-            bounding = half * np.sqrt(2.0) if square else half
+            bounding = half * _SQRT2 if square else half
             obstacle_boxes, obstacle_circles = boxes[:num_boxes], circles[:num_circles]
             for _attempt in range(self.max_attempts):
                 centre = self._propose_centre(rng, bounds, bounding, corners, placed)
@@ -185,7 +186,7 @@ class ClutteredRoomConfig:
                     "pole_density_range or pole_diameter_range"
                 )
             if square:
-                boxes[num_boxes] = centre[0], centre[1], half, half, rng.uniform(0, np.pi / 2)
+                boxes[num_boxes] = centre[0], centre[1], half, half, _uniform(rng, 0.0, np.pi / 2)
                 num_boxes += 1
             else:
                 circles[num_circles] = centre[0], centre[1], half
@@ -193,20 +194,33 @@ class ClutteredRoomConfig:
             placed.append((centre[0], centre[1], bounding))
         return boxes[len(walls) : num_boxes], circles[:num_circles]
 
-    def _propose_centre(self, rng, bounds, bounding, corners, placed) -> np.ndarray:
+    def _propose_centre(self, rng, bounds, bounding, corners, placed) -> tuple[float, float]:
+        """A candidate pole centre ``(x, y)`` (metres, room frame): in a corner, beside a placed
+        pole or uniform in the interior. Plain floats: this runs once per placement attempt."""
         choice = rng.random()
         if choice < self.corner_probability:
-            point, inward = corners[int(rng.integers(len(corners)))]
-            offset = bounding + self.min_gap + rng.uniform(0.0, 0.3, size=2)
-            return np.asarray(point) + np.asarray(inward) * offset
+            (px, py), (ix, iy) = corners[int(rng.integers(len(corners)))]
+            base = bounding + self.min_gap
+            offset_x = base + _uniform(rng, 0.0, 0.3)
+            offset_y = base + _uniform(rng, 0.0, 0.3)
+            return px + ix * offset_x, py + iy * offset_y
         if placed and choice < self.corner_probability + self.cluster_probability:
             x, y, other = placed[int(rng.integers(len(placed)))]
-            distance = other + bounding + self.min_gap + rng.uniform(0.0, 0.5)
-            angle = rng.uniform(-np.pi, np.pi)
-            return np.array([x + distance * np.cos(angle), y + distance * np.sin(angle)])
-        return np.array(
-            [
-                rng.uniform(bounding, bounds[2] - bounding),
-                rng.uniform(bounding, bounds[3] - bounding),
-            ]
+            distance = other + bounding + self.min_gap + _uniform(rng, 0.0, 0.5)
+            angle = _uniform(rng, -np.pi, np.pi)
+            return x + distance * np.cos(angle), y + distance * np.sin(angle)
+        return (
+            _uniform(rng, bounding, bounds[2] - bounding),
+            _uniform(rng, bounding, bounds[3] - bounding),
         )
+
+
+_SQRT2 = math.sqrt(2.0)
+"""The bounding radius of a square pole per half side (``np.sqrt(2.0)``, the same double)."""
+
+
+def _uniform(rng: np.random.Generator, low: float, high: float) -> float:
+    """``rng.uniform(low, high)`` for one number: the same draw and the same double
+    (numpy computes ``low + (high - low) * next_double``), without ``uniform``'s argument
+    handling, which costs more than the draw in the pole placement's loops."""
+    return low + (high - low) * rng.random()
