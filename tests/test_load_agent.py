@@ -175,9 +175,11 @@ def test_a_simple_room_agent_plays_in_another_env(sb3_run):
     env.close()
 
 
-def test_an_env_whose_observation_does_not_fit_is_refused_in_one_line(experiment_setup):
-    pytest.importorskip("rtb_data")
-    policy = load_agent(experiment_setup / "seed-0")  # 1080 beams; Killian's replay has 180
+def test_an_env_whose_observation_does_not_fit_is_refused_in_one_line(tmp_path):
+    pytest.importorskip("rtbdata")
+    config = AgentConfig(observation="latent", encoder="range-vae-simple-k16", **TINY)
+    train_agent(config, tmp_path / "run", progress=False)
+    policy = load_agent(tmp_path / "run")  # a range VAE of 1080 beams; Killian's replay has 180
     with pytest.raises(ValueError, match=r"does not fit RealScanReplay-v0") as caught:
         policy.make_env("RealScanReplay-v0")
     assert "\n" not in str(caught.value)
@@ -225,3 +227,19 @@ def test_importing_the_package_leaves_torch_unloaded():
         "assert 'torch' not in sys.modules, 'torch'"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_an_agent_whose_encoder_takes_any_beam_count_acts_on_the_real_recording(
+    experiment_setup,
+):
+    pytest.importorskip("rtbdata")
+    policy = load_agent(experiment_setup / "seed-0")  # chunk means: any number of beams
+    env = policy.make_env("RealScanReplay-v0")
+    obs, _ = env.reset(seed=0)
+    for _ in range(3):
+        action = policy(obs)
+        assert env.action_space.contains(action)
+        obs, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            break
+    env.close()
