@@ -33,20 +33,26 @@ import numba
 import numpy as np
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True, inline="always", error_model="numpy")
 def _slab(origin, direction, half):
-    """Interval of t where ``|origin + t * direction| <= half``; empty (inf, -inf) if none."""
-    if direction != 0.0:
-        inverse = 1.0 / direction
-        t_a = (-half - origin) * inverse
-        t_b = (half - origin) * inverse
-        return min(t_a, t_b), max(t_a, t_b)
-    if abs(origin) <= half:
-        return -math.inf, math.inf
-    return math.inf, -math.inf
+    """Interval of t where ``|origin + t * direction| <= half``; empty (inf, -inf) if none.
+
+    Selects instead of branches (so loops over beams vectorise); a zero ``direction`` gives
+    the whole line or nothing (its ``1 / 0`` is computed, with numpy's error model, and not used).
+    """
+    inverse = 1.0 / direction
+    t_a = (-half - origin) * inverse
+    t_b = (half - origin) * inverse
+    low = t_a if t_a < t_b else t_b
+    high = t_b if t_a < t_b else t_a
+    inside = abs(origin) <= half
+    parallel = direction == 0.0
+    low = (-math.inf if inside else math.inf) if parallel else low
+    high = (math.inf if inside else -math.inf) if parallel else high
+    return low, high
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True, inline="always", error_model="numpy")
 def _hit_box(ox, oy, dx, dy, boxes, box_cos, box_sin, j):
     c = box_cos[j]
     s = box_sin[j]
@@ -84,7 +90,7 @@ def _finish(out_d, out_i, max_distance):
             out_i[k] = -1
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def cast_rays(ox, oy, directions, boxes, box_cos, box_sin, circles, max_distance, out_d, out_i):
     """First hit of each ray ``(ox, oy) + t * directions[k]`` (world frame), brute force.
 
@@ -117,6 +123,62 @@ def _wrap(angle):
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _box_span(ox, oy, world_x, world_y, boxes, box_cos, box_sin, j, low_k, high_k, out_t):
+    """:func:`_hit_box`'s distance for the beams ``low_k..high_k`` (world-frame unit vectors
+    ``world_x``, ``world_y``) into ``out_t[0:]``, in one loop without branches (vectorised); the
+    same arithmetic per beam, so the same values."""
+    c = box_cos[j]
+    s = box_sin[j]
+    rel_x = ox - boxes[j, 0]
+    rel_y = oy - boxes[j, 1]
+    origin_x = rel_x * c + rel_y * s
+    origin_y = -rel_x * s + rel_y * c
+    half_x = boxes[j, 2]
+    half_y = boxes[j, 3]
+    wx = world_x[low_k : high_k + 1]
+    wy = world_y[low_k : high_k + 1]
+    for q in range(high_k - low_k + 1):
+        dx = wx[q]
+        dy = wy[q]
+        low_x, high_x = _slab(origin_x, dx * c + dy * s, half_x)
+        low_y, high_y = _slab(origin_y, -dx * s + dy * c, half_y)
+        t_enter = low_x if low_x > low_y else low_y
+        t_exit = high_x if high_x < high_y else high_y
+        hit = (t_exit >= t_enter) & (t_exit >= 0.0)
+        out_t[q] = (t_enter if t_enter > 0.0 else 0.0) if hit else math.inf
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _circle_span(ox, oy, world_x, world_y, circles, m, low_k, high_k, out_t):
+    """:func:`_hit_circle`'s distance for the beams ``low_k..high_k`` into ``out_t[0:]``, as
+    :func:`_box_span` (the same values)."""
+    rel_x = ox - circles[m, 0]
+    rel_y = oy - circles[m, 1]
+    c = rel_x * rel_x + rel_y * rel_y - circles[m, 2] * circles[m, 2]
+    wx = world_x[low_k : high_k + 1]
+    wy = world_y[low_k : high_k + 1]
+    for q in range(high_k - low_k + 1):
+        b = rel_x * wx[q] + rel_y * wy[q]
+        disc = b * b - c
+        root = math.sqrt(disc if disc > 0.0 else 0.0)
+        hit = (disc >= 0.0) & (-b + root >= 0.0)
+        near = -b - root
+        out_t[q] = (near if near > 0.0 else 0.0) if hit else math.inf
+
+
+@numba.njit(cache=True, nogil=True)
+def _keep_nearer(t, low_k, high_k, j, out_d, out_i):
+    """Beams ``low_k..high_k`` take distance ``t[k - low_k]`` and primitive ``j`` where nearer
+    (ties keep the lower index, which came first)."""
+    d = out_d[low_k : high_k + 1]
+    index = out_i[low_k : high_k + 1]
+    for q in range(high_k - low_k + 1):
+        nearer = t[q] < d[q]
+        d[q] = t[q] if nearer else d[q]
+        index[q] = j if nearer else index[q]
+
+
 @numba.njit(cache=True, nogil=True)
 def cast_fan(
     ox,
@@ -138,18 +200,21 @@ def cast_fan(
     Beam ``k`` points at world angle ``yaw + first_angle + k * increment`` (``increment`` =
     2 pi / B); ``beam_directions`` holds the beams' unit vectors in the robot frame. Each
     primitive is tested only against the beams within its angular span (plus one beam each
-    side); per ray and primitive the arithmetic is :func:`cast_rays`'s, so results are equal.
+    side), in contiguous runs of beams that vectorise (:func:`_box_span`, :func:`_circle_span`);
+    per ray and primitive the arithmetic is :func:`cast_rays`'s, so results are equal.
     """
     num_beams = beam_directions.shape[0]
     num_boxes = boxes.shape[0]
     c = math.cos(yaw)
     s = math.sin(yaw)
-    world = np.empty((num_beams, 2))
+    world_x = np.empty(num_beams)
+    world_y = np.empty(num_beams)
+    t = np.empty(num_beams)
     for k in range(num_beams):
         bx = beam_directions[k, 0]
         by = beam_directions[k, 1]
-        world[k, 0] = bx * c - by * s
-        world[k, 1] = bx * s + by * c
+        world_x[k] = bx * c - by * s
+        world_y[k] = bx * s + by * c
         out_d[k] = math.inf
         out_i[k] = -1
     phi0 = yaw + first_angle
@@ -196,15 +261,18 @@ def cast_fan(
             last = math.ceil((start + high - low) / increment) + 1
             if last - first + 1 > num_beams:
                 first, last = 0, num_beams - 1
-        for step in range(first, last + 1):
-            k = step % num_beams
+        if first < 0:
+            first += num_beams
+            last += num_beams
+        # beams first..last, wrapped past the last beam: two contiguous runs
+        for low_k, high_k in ((first, min(last, num_beams - 1)), (0, last - num_beams)):
+            if high_k < low_k:
+                continue
             if j < num_boxes:
-                t = _hit_box(ox, oy, world[k, 0], world[k, 1], boxes, box_cos, box_sin, j)
+                _box_span(ox, oy, world_x, world_y, boxes, box_cos, box_sin, j, low_k, high_k, t)
             else:
-                t = _hit_circle(ox, oy, world[k, 0], world[k, 1], circles, j - num_boxes)
-            if t < out_d[k]:
-                out_d[k] = t
-                out_i[k] = j
+                _circle_span(ox, oy, world_x, world_y, circles, j - num_boxes, low_k, high_k, t)
+            _keep_nearer(t, low_k, high_k, j, out_d, out_i)
     _finish(out_d, out_i, max_distance)
 
 

@@ -12,12 +12,17 @@ env steps are the transitions (a call that only resets a sub-env is not one), re
 the time. The process is pinned to the first core it may use. Rounds interleave the cases and the
 best round is kept. One profiled round of the native env says where its time goes, and the bare
 kernels (every scan of one vector step, the sensor noise of one step) give the arithmetic floor.
+
+``--processes P`` measures every case as ``P`` processes at once, each pinned to its own core and
+stepping its own vector env (the usual way to use several cores: one vector env per core); the
+figure is their sum, timed over the same window (a barrier starts them together).
 """
 
 from __future__ import annotations
 
 import argparse
 import cProfile
+import multiprocessing
 import os
 import pstats
 import time
@@ -72,18 +77,46 @@ def rollout(envs: gym.vector.VectorEnv, actions: np.ndarray) -> tuple[int, int]:
     return transitions, episodes
 
 
-def measure(env_id: str, mode: str, num_envs: int, steps: int) -> Case:
+def measure(env_id: str, mode: str, num_envs: int, steps: int, worker: int = 0, barrier=None):
+    """One case in this process: ``(transitions, episodes, seconds)``; ``worker`` offsets the
+    seeds, ``barrier`` (where given) is waited on after the warm-up, before the timing."""
     envs = make(env_id, mode, num_envs)
-    rng = np.random.default_rng(0)
+    rng = np.random.default_rng([0, worker])
     actions = rng.uniform(-0.5, 0.5, size=(steps, num_envs, 2)).astype(np.float32)
-    envs.reset(seed=0)
+    envs.reset(seed=1000 * worker)
     rollout(envs, actions[: max(5, steps // 10)])  # warm-up (numba cache, allocations)
-    envs.reset(seed=1)
+    envs.reset(seed=1000 * worker + 1)
+    if barrier is not None:
+        barrier.wait()
     start = time.perf_counter()
     transitions, episodes = rollout(envs, actions)
     elapsed = time.perf_counter() - start
     envs.close()
-    return Case(env_id, mode, num_envs, transitions / elapsed, transitions / max(episodes, 1))
+    return transitions, episodes, elapsed
+
+
+def _pinned_measure(core: int, barrier, *args) -> tuple[int, int, float]:
+    os.sched_setaffinity(0, {core})
+    return measure(*args, barrier=barrier)
+
+
+def measure_case(env_id: str, mode: str, num_envs: int, steps: int, cores: list[int]) -> Case:
+    """One case: in this process on one core, or as one pinned process per core at once."""
+    if len(cores) == 1:
+        transitions, episodes, elapsed = measure(env_id, mode, num_envs, steps)
+        rate = transitions / elapsed
+    else:
+        context = multiprocessing.get_context("spawn")
+        barrier = context.Manager().Barrier(len(cores))
+        with context.Pool(len(cores)) as pool:
+            results = pool.starmap(
+                _pinned_measure,
+                [(c, barrier, env_id, mode, num_envs, steps, w) for w, c in enumerate(cores)],
+            )
+        transitions = sum(r[0] for r in results)
+        episodes = sum(r[1] for r in results)
+        rate = sum(r[0] / r[2] for r in results)
+    return Case(env_id, mode, num_envs, rate, transitions / max(episodes, 1))
 
 
 def profile(env_id: str, num_envs: int, steps: int) -> dict[str, float]:
@@ -146,14 +179,14 @@ def markdown(
     floors: dict[str, dict[str, float]],
     command: str,
     sizes: list[int],
+    setting: str,
+    processes: int,
 ) -> str:
     lines = [
-        "# Native vector env throughput (single process, one core)",
+        "# Native vector env throughput",
         "",
         f"- command: `{command}`",
-        "- measured on one core (`taskset -c 0`), shared with other work, while a training job "
-        "kept the other core busy; the numbers are single-core figures. No two-core figure was "
-        "measured.",
+        f"- {setting}",
         "- env steps: transitions of the sub-envs (NEXT_STEP autoreset: a call that only resets "
         "a sub-env is not one), resets included in the time; uniform [-0.5, 0.5] m actions, the "
         "default sensor noise; the best of the interleaved rounds.",
@@ -198,9 +231,12 @@ def markdown(
     n = sizes[-1]
     for name, label in (("scan", "floor: scan kernel (us)"), ("noise", "floor: noise draws (us)")):
         lines.append(f"| {label} | " + " | ".join(f"{floors[e][name]:.1f}" for e in ENV_IDS) + " |")
-    step_us = {e: 1e6 / best[(e, "vector_entry_point", n)].env_steps_per_second for e in ENV_IDS}
+    step_us = {
+        e: 1e6 * processes / best[(e, "vector_entry_point", n)].env_steps_per_second
+        for e in ENV_IDS
+    }
     lines.append(
-        "| measured env step, resets included (us) | "
+        "| measured env step in one process, resets included (us) | "
         + " | ".join(f"{step_us[e]:.1f}" for e in ENV_IDS)
         + " |"
     )
@@ -222,11 +258,27 @@ def main() -> int:
     parser.add_argument(
         "--rounds", type=int, default=3, help="interleaved rounds; the best is kept (noisy machine)"
     )
+    parser.add_argument(
+        "--processes",
+        type=int,
+        default=1,
+        help="measure each case as this many processes at once, one per core, and sum them",
+    )
+    parser.add_argument(
+        "--setting",
+        default="one process on one core, other work on the machine as it was",
+        help="how the machine was used during the run, written beside the figures",
+    )
     parser.add_argument("--out", default=str(ROOT / "results" / "vector_env"))
     args = parser.parse_args()
-    cores = set(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
-    if cores:
-        os.sched_setaffinity(0, {min(cores)})
+    available = sorted(os.sched_getaffinity(0))
+    if not 1 <= args.processes <= len(available):
+        parser.error(
+            f"--processes must be between 1 and the {len(available)} cores this process may use, "
+            f"got {args.processes}"
+        )
+    cores = available[: args.processes]
+    os.sched_setaffinity(0, {cores[0]})
     steps = args.steps or (20 if args.quick else 200)
     rounds = 1 if args.quick else args.rounds
     best: dict[tuple[str, str, int], Case] = {}
@@ -237,7 +289,7 @@ def main() -> int:
             for n in args.num_envs:
                 for mode in MODES:
                     # the same steps for both: a shorter window would count fewer resets
-                    case = measure(env_id, mode, n, steps)
+                    case = measure_case(env_id, mode, n, steps, cores)
                     row[f"{env_id}/{mode}/{n}"] = case.env_steps_per_second
                     key = (env_id, mode, n)
                     if (
@@ -250,8 +302,10 @@ def main() -> int:
     n = args.num_envs[-1]
     parts = {e: profile(e, n, max(10, steps // 2)) for e in ENV_IDS}
     floors = {e: floor_us(e, n, 5 if args.quick else 20) for e in ENV_IDS}
-    command = "taskset -c 0 " + command_line(__file__)
-    table = markdown(best, per_round, parts, floors, command, args.num_envs)
+    command = command_line(__file__)
+    table = markdown(
+        best, per_round, parts, floors, command, args.num_envs, args.setting, args.processes
+    )
     publish(
         table,
         None if args.quick else args.out,
@@ -260,10 +314,9 @@ def main() -> int:
         rounds=per_round,
         profile_shares=parts,
         floor_us_per_env_step=floors,
-        note=(
-            "one core (taskset -c 0), shared with other work, beside a training job on the "
-            "other core; no 2-core figure"
-        ),
+        processes=args.processes,
+        cores=cores,
+        setting=args.setting,
     )
     return 0
 

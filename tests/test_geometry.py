@@ -184,6 +184,47 @@ def test_compiled_kernel_matches_numpy_reference(fov):
         assert compiled.cast_path(origin, end) == pytest.approx(reference.cast_path(origin, end))
 
 
+def test_vectorised_fan_kernel_is_the_brute_force_kernel_on_grazing_and_parallel_beams():
+    """The fan kernel's branch-free loops give the brute-force kernel's distances and indices
+    bit for bit, also where a beam is exactly parallel to a box side (a zero direction
+    component) and starts on that side's line, where a division by zero is computed and must not
+    be used, and where the beams' span wraps past the last beam."""
+    from lidar_nav_envs._optional import compiled_kernels
+
+    kernels = compiled_kernels()
+    if kernels is None:
+        pytest.skip("numba not installed or disabled")
+    num_beams = 8  # 45 degrees apart: beams 0, 2, 4, 6 have an exactly zero component at yaw 0
+    angles = np.arange(num_beams) * (2 * np.pi / num_beams) - np.pi
+    beams = np.column_stack([np.cos(angles), np.sin(angles)])
+    beams[np.abs(beams) < 1e-12] = 0.0
+    boxes = np.array([[2.0, 0.0, 1.0, 0.5, 0.0], [-2.0, 1.0, 0.5, 0.5, 0.0]])
+    circles = np.array([[0.0, -2.0, 0.3]])
+    box_cos, box_sin = np.cos(boxes[:, 4]), np.sin(boxes[:, 4])
+    # on the first box's upper side's line, on the second box's corner's lines, inside, outside
+    origins = [(0.0, 0.5), (-1.5, 1.5), (2.0, 0.0), (0.0, 0.0), (-3.0, -0.5), (1.0, 0.5)]
+    for x, y in origins:
+        for yaw in (0.0, np.pi / 2, np.pi, -np.pi / 2, 0.3):
+            c, s = math.cos(yaw), math.sin(yaw)
+            world = np.column_stack(
+                [beams[:, 0] * c - beams[:, 1] * s, beams[:, 0] * s + beams[:, 1] * c]
+            )
+            fan_d, fan_i = np.empty(num_beams), np.empty(num_beams, dtype=np.int64)
+            kernels.cast_fan(
+                x, y, yaw, beams, -np.pi, 2 * np.pi / num_beams, boxes, box_cos, box_sin,
+                circles, 10.0, fan_d, fan_i,
+            )  # fmt: skip
+            ray_d, ray_i = np.empty(num_beams), np.empty(num_beams, dtype=np.int64)
+            kernels.cast_rays(x, y, world, boxes, box_cos, box_sin, circles, 10.0, ray_d, ray_i)
+            np.testing.assert_array_equal(fan_d, ray_d)
+            np.testing.assert_array_equal(fan_i, ray_i)
+            reference_d, reference_i = ray_cast(
+                np.array([x, y]), world, Primitives(boxes, circles), 10.0
+            )
+            np.testing.assert_allclose(fan_d, reference_d, rtol=0, atol=1e-12)
+            np.testing.assert_array_equal(fan_i, reference_i)
+
+
 def test_point_clearance_matches_the_array_form():
     from lidar_nav_envs.geometry import clearance_arrays, point_clearance
 
