@@ -32,7 +32,10 @@ from lidar_nav_envs.models import (  # noqa: E402
     build_model,
     negative_elbo,
 )
-from lidar_nav_envs.models.layers import ConvTranspose2dSummedBiasGrad  # noqa: E402
+from lidar_nav_envs.models.layers import (  # noqa: E402
+    ConvTranspose2dSummedBiasGrad,
+    CoordinateChannels,
+)
 from lidar_nav_envs.models.losses import gaussian_kl, soft_occupancy  # noqa: E402
 from lidar_nav_envs.models.range_vae import fill_invalid_ranges_torch  # noqa: E402
 from lidar_nav_envs.preprocessing import (  # noqa: E402
@@ -179,6 +182,42 @@ def test_image_vae_parameter_count_by_hand():
     # 2,200,257 (the usual count) has the norms after each conv (32, 32, 64, 128, 128 channels).
     after = batch_norm(32) + batch_norm(32) + batch_norm(64) + batch_norm(128) + batch_norm(128)
     assert n_params(model) - norms + after == 2_200_257
+
+
+def test_coordinate_channels_append_each_pixels_column_and_row():
+    x = torch.randn(2, 3, 4, 5)
+    out = CoordinateChannels()(x)
+    assert out.shape == (2, 5, 4, 5)
+    assert torch.equal(out[:, :3], x)
+    columns = torch.tensor([-1.0, -0.5, 0.0, 0.5, 1.0])
+    rows = torch.tensor([-1.0, -1.0 / 3.0, 1.0 / 3.0, 1.0])
+    for n in range(2):
+        torch.testing.assert_close(out[n, 3], columns.expand(4, 5))
+        torch.testing.assert_close(out[n, 4], rows[:, None].expand(4, 5))
+    last = CoordinateChannels()(x.to(memory_format=torch.channels_last))
+    assert last.is_contiguous(memory_format=torch.channels_last) and torch.equal(last, out)
+    with pytest.raises(ValueError, match="CoordinateChannels takes"):
+        CoordinateChannels()(torch.zeros(2, 3, 4))
+
+
+def test_image_vae_coordinate_channels_widen_the_located_convolutions_by_two_inputs():
+    plain, located = ImageVAE(latent_dim=K), ImageVAE(latent_dim=K, coordinate_channels=True)
+    encoder_outputs = (32, 32, 64, 128, 128)  # every encoder convolution sees the positions
+    decoder_outputs = (128, 64, 64, 32, 32)  # all but the full-size layers (160 -> 320, last)
+    extra_encoder = sum(2 * 9 * c_out for c_out in encoder_outputs)
+    extra_decoder = sum(2 * 9 * c_out for c_out in decoder_outputs)
+    assert (extra_encoder, extra_decoder) == (6_912, 5_760)
+    assert n_params(located.encoder) == n_params(plain.encoder) + extra_encoder
+    assert n_params(located.decoder) == n_params(plain.decoder) + extra_decoder
+    assert sum(isinstance(m, CoordinateChannels) for m in located.modules()) == 10
+    assert not any(isinstance(m, CoordinateChannels) for m in plain.modules())
+    assert plain.config().keys() == {"latent_dim", "image_config"}  # bundled sidecars unchanged
+    assert located.config()["coordinate_channels"] is True
+    with torch.no_grad():
+        out = located.eval()(torch.zeros(2, 1, 320, 320))
+    assert out.recon[0].shape == (2, 1, 320, 320) and out.mean.shape == (2, K)
+    with pytest.raises(ValueError, match="coordinate_channels must be a bool"):
+        ImageVAE(coordinate_channels=1)
 
 
 @pytest.mark.parametrize("size", [64, 128])
@@ -624,6 +663,7 @@ def test_range_vae_beam_count_is_checked_against_the_env():
     ("architecture", "params"),
     [
         ("image-vae", {"latent_dim": 8, "image_config": {"size": 64, "extent": 16.0}}),
+        ("image-vae", {"latent_dim": 4, "image_config": {"size": 64}, "coordinate_channels": True}),
         ("range-vae", {"latent_dim": 5, "num_beams": 360, "max_range": 6.0, "full_circle": False}),
     ],
 )

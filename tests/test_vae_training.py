@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -9,6 +10,7 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
+from lidar_nav_envs import pretrained  # noqa: E402
 from lidar_nav_envs.datasets import collect, preset  # noqa: E402
 from lidar_nav_envs.vae_training import (  # noqa: E402
     RunError,
@@ -406,6 +408,28 @@ def test_an_image_loss_option_is_for_the_image_vae_and_reaches_the_sidecar(
     assert result.images_seen == 4 and np.isfinite(result.final_train_loss)
     sidecar = json.loads(export_pretrained(tmp_path / "run", "m", tmp_path / "m").read_text())
     assert sidecar["training"][option] == value and sidecar["training"]["kl_warmup_images"] == 8
+
+
+def test_coordinate_channels_are_for_the_image_vae_and_reach_the_bundled_model(dataset, tmp_path):
+    with pytest.raises(ValueError, match="coordinate_channels is a layout of the image VAE"):
+        TrainingConfig(model="range", coordinate_channels=True)
+    config = TrainingConfig(
+        model="image",
+        latent_dim=4,
+        epochs=1,
+        max_images=4,
+        batch_size=2,
+        precision="fp32",
+        coordinate_channels=True,
+    )
+    train_vae(config, dataset, tmp_path / "run")
+    export_pretrained(tmp_path / "run", "m", tmp_path / "m")
+    model = pretrained.load("m", folder=tmp_path / "m")
+    assert model.coordinate_channels and model.config()["coordinate_channels"] is True
+    resumed = train_vae(
+        dataclasses.replace(config, max_images=6), dataset, tmp_path / "run", resume=True
+    )
+    assert resumed.images_seen == 6
 
 
 def test_the_kl_weight_ramps_up_over_the_warmup_then_stays_at_beta():

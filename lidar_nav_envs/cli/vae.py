@@ -153,6 +153,13 @@ def add_train_vae(commands) -> None:
         "(0: --beta from the start, the paper)",
     )
     train_vae.add_argument(
+        "--coordinate-channels",
+        action="store_true",
+        help="image VAE: every convolution also sees the pixels' column and row as two "
+        "channels, so the decoder can draw a small object where the latent says (default: "
+        "the paper's layers)",
+    )
+    train_vae.add_argument(
         "--snapshot-every",
         type=POSITIVE,
         help="keep the weights every this many images in <run-dir>/snapshots/ (default: none)",
@@ -179,6 +186,7 @@ def _train_vae(args: argparse.Namespace) -> int:
         soft_target_px=args.soft_target_px,
         focal_gamma=args.focal_gamma,
         kl_warmup_images=args.kl_warmup_images,
+        coordinate_channels=args.coordinate_channels,
         snapshot_every_images=args.snapshot_every,
     )
     with stop_on_signals() as stop:

@@ -24,7 +24,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from lidar_nav_envs._validation import check_integer, coerce_config
-from lidar_nav_envs.models.layers import ConvTranspose2dSummedBiasGrad
+from lidar_nav_envs.models.layers import ConvTranspose2dSummedBiasGrad, CoordinateChannels
 from lidar_nav_envs.models.vae import VAE
 from lidar_nav_envs.preprocessing import OccupancyImageConfig
 
@@ -89,6 +89,16 @@ class ImageVAE(VAE):
     2,200,257 (the count usually quoted for this layout). Batch-norm running statistics are
     buffers, not parameters.
 
+    Coordinate channels (``coordinate_channels=True``, a deviation from the paper): each
+    encoder convolution (after its batch normalisation) and each decoder convolution below the
+    full image size (the inputs of 5 to 80 pixels) also sees every pixel's column and row in
+    ``[-1, 1]`` as two more input channels
+    (:class:`~lidar_nav_envs.models.layers.CoordinateChannels`): 2 x 9 x ``c_out`` more weights
+    per convolution, 12,672 in all (encoder 6,912, decoder 5,760). Translation-equivariant
+    convolutions learn slowly to map a coordinate to a pixel (Liu et al., 2018), and the decoder
+    must draw a pole of about 5 pixels where the latent says it is; the two full-size layers
+    (160 -> 320 and the output) only draw locally and are the costliest to widen. Off (the default): the paper's layers, state-dict keys and parameter counts.
+
     Other image sizes: any multiple of 64 runs the same layers (the spatial size after the
     encoder is ``size / 64``; the dense layers next to it grow or shrink with it); the paper
     only used 320.
@@ -99,10 +109,12 @@ class ImageVAE(VAE):
             :class:`~lidar_nav_envs.preprocessing.OccupancyImageConfig` or a mapping of its
             fields); only ``size`` shapes the network, ``extent`` and ``max_range`` tell
             :class:`~lidar_nav_envs.wrappers.LatentObservation` how to draw the image.
+        coordinate_channels: give every convolution the pixels' positions as two more input
+            channels (see above); ``False``: the paper's architecture.
 
     Raises:
-        ValueError: ``image_config.size`` is not a positive multiple of 64, or ``latent_dim``
-            is not positive.
+        ValueError: ``image_config.size`` is not a positive multiple of 64, ``latent_dim``
+            is not positive, or ``coordinate_channels`` is not a bool.
     """
 
     architecture: ClassVar[str] = "image-vae"
@@ -112,6 +124,7 @@ class ImageVAE(VAE):
         self,
         latent_dim: int = 16,
         image_config: OccupancyImageConfig | Mapping[str, Any] = OccupancyImageConfig(),  # noqa: B008 - frozen
+        coordinate_channels: bool = False,
     ) -> None:
         super().__init__()
         name = type(self).__name__
@@ -122,31 +135,43 @@ class ImageVAE(VAE):
                 f"{name}: image_config.size must be a multiple of {IMAGE_SIZE_MULTIPLE} (the "
                 f"encoder halves it six times; the paper uses 320), got {config.size}"
             )
+        if not isinstance(coordinate_channels, bool):
+            raise ValueError(
+                f"{name}: coordinate_channels must be a bool, got {coordinate_channels!r}"
+            )
         self.latent_dim = int(latent_dim)
         self.image_config = config
+        self.coordinate_channels = coordinate_channels
         cells = config.size // IMAGE_SIZE_MULTIPLE  # 5 for 320
         flat = 128 * cells * cells
+        extra = 2 if coordinate_channels else 0
+
+        def positions() -> list[nn.Module]:
+            return [CoordinateChannels()] if coordinate_channels else []
 
         def conv(c_in: int, c_out: int, stride: int) -> list[nn.Module]:
             return [
                 nn.BatchNorm2d(c_in),
-                nn.Conv2d(c_in, c_out, 3, stride=stride, padding=1),
+                *positions(),
+                nn.Conv2d(c_in + extra, c_out, 3, stride=stride, padding=1),
                 nn.ReLU(),
             ]
 
-        def up(c_in: int, c_out: int) -> list[nn.Module]:
+        def up(c_in: int, c_out: int, located: bool = True) -> list[nn.Module]:
+            more = extra if located else 0
             return [
+                *(positions() if located else []),
                 ConvTranspose2dSummedBiasGrad(
-                    c_in, c_out, 3, stride=2, padding=1, output_padding=1
+                    c_in + more, c_out, 3, stride=2, padding=1, output_padding=1
                 ),
                 nn.ReLU(),
             ]
 
         first = conv(1, 32, 2)
         self.encoder = nn.Sequential(
-            *first[:2],
+            *first[:-1],
             nn.MaxPool2d(2),
-            first[2],  # ReLU after the pooling: see the class docstring
+            first[-1],  # ReLU after the pooling: see the class docstring
             *conv(32, 32, 2),
             *conv(32, 64, 1),
             nn.AvgPool2d(2),
@@ -168,7 +193,7 @@ class ImageVAE(VAE):
             *up(64, 64),
             *up(64, 32),
             *up(32, 32),
-            *up(32, 32),
+            *up(32, 32, located=False),  # the two full-size layers draw locally: see above
             nn.Conv2d(32, 1, 3, stride=1, padding=1),
         )
 
@@ -241,4 +266,10 @@ class ImageVAE(VAE):
         return -bce.sum(dim=(1, 2, 3))
 
     def config(self) -> dict[str, Any]:
-        return {"latent_dim": self.latent_dim, "image_config": asdict(self.image_config)}
+        config: dict[str, Any] = {
+            "latent_dim": self.latent_dim,
+            "image_config": asdict(self.image_config),
+        }
+        if self.coordinate_channels:  # the paper's layout keeps its bundled sidecars' params
+            config["coordinate_channels"] = True
+        return config

@@ -1,7 +1,9 @@
-"""Lean layers: torch's layers with the same function, parameters and gradients, faster.
+"""Layers of the image VAE.
 
 :class:`ConvTranspose2dSummedBiasGrad`, the image VAE's transposed convolution, computes its bias
-gradient as a plain sum: faster on the CPU (``speed/vae_training_speed.py``, "lean layers").
+gradient as a plain sum: torch's layer with the same function, parameters and gradients, faster on
+the CPU (``speed/vae_training_speed.py``, "lean layers"). :class:`CoordinateChannels` appends each
+pixel's position as two channels (the coordinate-channel variant of the image VAE).
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-__all__ = ["ConvTranspose2dSummedBiasGrad"]
+__all__ = ["ConvTranspose2dSummedBiasGrad", "CoordinateChannels"]
 
 
 class _ConvTranspose2dSummedBiasGrad(torch.autograd.Function):
@@ -76,3 +78,30 @@ class ConvTranspose2dSummedBiasGrad(nn.ConvTranspose2d):
             input, self.weight, self.bias, list(self.stride), list(self.padding),
             list(output_padding), self.groups, list(self.dilation),
         )  # fmt: skip
+
+
+class CoordinateChannels(nn.Module):
+    """Appends two channels to a ``(N, C, H, W)`` feature map: each pixel's column and row.
+
+    Output ``(N, C + 2, H, W)``: channel ``C`` is the column position and ``C + 1`` the row
+    position, both scaled linearly to ``[-1, 1]`` from the first to the last column (row) of
+    the map, whatever its size (Liu et al., 2018, "An intriguing failing of convolutional
+    neural networks and the CoordConv solution"). A convolution after it can compare a
+    feature with where it is, which a plain convolution, equivariant to translation, cannot:
+    a decoder told *where* a small object is can then draw it *there*. No parameters; the
+    input's dtype, device and memory format are kept.
+    """
+
+    def forward(self, x: Tensor) -> Tensor:
+        if x.ndim != 4:
+            raise ValueError(f"CoordinateChannels takes (N, C, H, W) maps, got {tuple(x.shape)}")
+        n, _, h, w = x.shape
+        columns = torch.linspace(-1.0, 1.0, w, dtype=x.dtype, device=x.device)
+        rows = torch.linspace(-1.0, 1.0, h, dtype=x.dtype, device=x.device)
+        grid = torch.stack((columns.view(1, w).expand(h, w), rows.view(h, 1).expand(h, w))).expand(
+            n, 2, h, w
+        )
+        out = torch.cat((x, grid), dim=1)
+        if x.is_contiguous(memory_format=torch.channels_last) and not x.is_contiguous():
+            out = out.contiguous(memory_format=torch.channels_last)
+        return out

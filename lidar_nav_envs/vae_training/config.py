@@ -71,6 +71,11 @@ class TrainingConfig:
         kl_warmup_images: the KL weight rises linearly from 0 to ``beta`` over this many
             training images (Bowman et al.'s KL annealing), so that the decoder learns to use
             the latent before the KL term prices it; 0: ``beta`` from the start (the paper).
+        coordinate_channels: image VAE: every convolution also sees the pixels' column and
+            row as two more channels (:class:`~lidar_nav_envs.models.ImageVAE`'s
+            ``coordinate_channels``, a deviation from the paper's architecture, named in the
+            bundled model), so that the decoder can draw a small object where the latent says
+            it is. ``False``: the paper's layers.
         snapshot_every_images: also keep the weights every this many training images, as
             ``snapshots/images-<n>.safetensors`` in the run folder (``None``: no snapshots), so
             that metrics can be traced over training (``lidar-nav bench-encoders`` takes a
@@ -95,6 +100,7 @@ class TrainingConfig:
     soft_target_px: float = 0.0
     focal_gamma: float = 0.0
     kl_warmup_images: int = 0
+    coordinate_channels: bool = False
     snapshot_every_images: int | None = None
 
     def __post_init__(self) -> None:
@@ -151,6 +157,15 @@ class TrainingConfig:
                 f"{self.model!r} model has none"
             )
         check_integer(name, "kl_warmup_images", self.kl_warmup_images, low=0, high=10**12)
+        if not isinstance(self.coordinate_channels, bool):
+            raise ValueError(
+                f"{name}.coordinate_channels must be a bool, got {self.coordinate_channels!r}"
+            )
+        if self.coordinate_channels and self.model != "image":
+            raise ValueError(
+                f"{name}.coordinate_channels is a layout of the image VAE's convolutions; the "
+                f"{self.model!r} model has another"
+            )
         if self.snapshot_every_images is not None:
             check_integer(
                 name, "snapshot_every_images", self.snapshot_every_images, low=1, high=10**12
@@ -170,7 +185,9 @@ def build_for(config: TrainingConfig, lidar: dict[str, Any]):
     from lidar_nav_envs.models import ImageVAE, RangeVAE
 
     if config.model == "image":
-        return ImageVAE(latent_dim=config.latent_dim)
+        return ImageVAE(
+            latent_dim=config.latent_dim, coordinate_channels=config.coordinate_channels
+        )
     return RangeVAE(
         latent_dim=config.latent_dim,
         num_beams=lidar["num_beams"],
