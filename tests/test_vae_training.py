@@ -440,3 +440,29 @@ def test_the_kl_weight_ramps_up_over_the_warmup_then_stays_at_beta():
     assert kl_weight(TrainingConfig(beta=2.0), 0) == 2.0
     with pytest.raises(ValueError, match="kl_warmup_images"):
         TrainingConfig(kl_warmup_images=-1)
+
+
+def test_a_snapshot_exports_with_its_own_images_and_validation_losses(dataset, tmp_path):
+    from lidar_nav_envs.vae_training import snapshot_model
+    from lidar_nav_envs.vae_training.loop import validation_losses
+
+    config = dataclasses.replace(RANGE, epochs=1, max_images=16, snapshot_every_images=8)
+    train_vae(config, dataset, tmp_path / "run")
+    sidecar = json.loads(
+        export_pretrained(tmp_path / "run", "m8", tmp_path / "m", snapshot=8).read_text()
+    )
+    train_scans = json.loads((tmp_path / "run" / "config.json").read_text())["dataset"]["splits"]
+    assert sidecar["training"]["images_seen"] == 8
+    assert sidecar["training"]["epochs_completed"] == 8 // train_scans["train"]
+    assert sidecar["losses"]["final_train"] is None
+    loss, reconstruction, kl = validation_losses(
+        snapshot_model(tmp_path / "run", 8), config, dataset
+    )
+    assert sidecar["losses"]["final_validation"] == pytest.approx(loss)
+    assert loss == pytest.approx(reconstruction + kl) and np.isfinite(loss)
+    exported = pretrained.load("m8", folder=tmp_path / "m").state_dict()
+    for key, value in snapshot_model(tmp_path / "run", 8).state_dict().items():
+        expected = value.half().float() if value.is_floating_point() else value  # float16
+        torch.testing.assert_close(exported[key], expected)
+    with pytest.raises(RunError, match="no snapshot after 9 images"):
+        export_pretrained(tmp_path / "run", "m9", tmp_path / "m", snapshot=9)

@@ -232,6 +232,12 @@ def add_export_vae(commands) -> None:
         "--out", default="pretrained", help="folder for <name>.safetensors and <name>.json"
     )
     export.add_argument("--notes", default="", help="free text kept in the sidecar")
+    export.add_argument(
+        "--snapshot",
+        type=POSITIVE,
+        help="export the run's snapshot after this many images (train-vae --snapshot-every), "
+        "scored on the run's validation scans (default: the run's checkpoint)",
+    )
     export.set_defaults(run=_export_vae)
 
 
@@ -239,7 +245,12 @@ def _export_vae(args: argparse.Namespace) -> int:
     from lidar_nav_envs.vae_training import export_pretrained
 
     path = export_pretrained(
-        args.run_dir, args.name, args.out, command=args.command_line, notes=args.notes
+        args.run_dir,
+        args.name,
+        args.out,
+        command=args.command_line,
+        notes=args.notes,
+        snapshot=args.snapshot,
     )
     print(f"exported {args.name} to {path} and its weights beside it")
     return 0

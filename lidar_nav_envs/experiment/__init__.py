@@ -53,6 +53,7 @@ from lidar_nav_envs.experiment.run import EXPERIMENT_RECORD, run_experiment
 from lidar_nav_envs.experiment.setups import (
     CONTROL_SUFFIX,
     EXTRA_SETUPS,
+    IMAGE_POLE_ENCODER,
     LEARNED_CONTROL,
     PAPER_SETUPS,
     POLE_ENCODER,
@@ -71,6 +72,7 @@ __all__ = [
     "ENGINE_RECORD",
     "EXPERIMENT_RECORD",
     "EXTRA_SETUPS",
+    "IMAGE_POLE_ENCODER",
     "LATE_EPOCHS",
     "LEARNED_CONTROL",
     "PAPER_SETUPS",

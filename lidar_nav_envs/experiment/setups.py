@@ -34,16 +34,21 @@ PAPER_SETUPS: dict[str, dict[str, Any]] = {
 """The paper's four setups plus the privileged-state ceiling."""
 
 POLE_ENCODER = "range-vae-simple-k16-small-objects-x20"
-"""The bundled encoder whose latent carries the target pole (a weighted likelihood)."""
+"""The bundled range VAE whose latent carries the target pole (a weighted likelihood)."""
+
+IMAGE_POLE_ENCODER = "image-vae-simple-k16-small-objects-x1000"
+"""The bundled image VAE whose latent carries the target pole (a weighted likelihood)."""
 
 _POLE_SETUP: dict[str, Any] = {"observation": "latent", "encoder": POLE_ENCODER}
 
 EXTRA_SETUPS: dict[str, dict[str, Any]] = {
     "range-vae-small-objects": _POLE_SETUP,
+    "image-vae-small-objects": {"observation": "latent", "encoder": IMAGE_POLE_ENCODER},
     "learned-pole-blind": pole_blind_control(_POLE_SETUP),
 }
-"""Beyond the paper: the latent of an encoder that carries the pole, and its learned pole-blind
-control (:func:`pole_blind_control`: what exploring the room alone achieves)."""
+"""Beyond the paper: the latents of a range and an image VAE that carry the pole, and the
+learned pole-blind control (:func:`pole_blind_control` of the range one: what exploring the
+room alone achieves)."""
 
 SETUPS: dict[str, dict[str, Any]] = {**PAPER_SETUPS, **EXTRA_SETUPS}
 """Every named setup (``lidar-nav experiment --setups``)."""

@@ -97,7 +97,8 @@ class ImageVAE(VAE):
     per convolution, 12,672 in all (encoder 6,912, decoder 5,760). Translation-equivariant
     convolutions learn slowly to map a coordinate to a pixel (Liu et al., 2018), and the decoder
     must draw a pole of about 5 pixels where the latent says it is; the two full-size layers
-    (160 -> 320 and the output) only draw locally and are the costliest to widen. Off (the default): the paper's layers, state-dict keys and parameter counts.
+    (160 -> 320 and the output) only draw locally and are the costliest to widen. Off (the
+    default): the paper's layers, state-dict keys and parameter counts.
 
     Other image sizes: any multiple of 64 runs the same layers (the spatial size after the
     encoder is ``size / 64``; the dense layers next to it grow or shrink with it); the paper

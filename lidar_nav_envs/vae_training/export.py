@@ -16,7 +16,13 @@ from typing import Any
 from lidar_nav_envs import pretrained
 from lidar_nav_envs._runtime import resolve_precision
 from lidar_nav_envs.io import read_csv_rows
-from lidar_nav_envs.vae_training.run_folder import RunError, trained_model
+from lidar_nav_envs.vae_training.loop import validation_losses
+from lidar_nav_envs.vae_training.run_folder import (
+    RunError,
+    run_config,
+    snapshot_model,
+    trained_model,
+)
 
 COLLECTION_ENTRIES = (
     "env_id",
@@ -37,28 +43,59 @@ def export_pretrained(
     *,
     command: str = "",
     notes: str = "",
+    snapshot: int | None = None,
 ) -> Path:
     """Write a run's model as ``<name>.safetensors`` (float16) and ``<name>.json`` into
-    ``folder`` (e.g. ``pretrained/``); returns the sidecar's path."""
-    model, record, position = trained_model(run_dir)
-    rows = read_csv_rows(Path(run_dir) / "log.csv")
-    if not rows:
-        raise RunError(f"{run_dir} has no finished epoch to export")
+    ``folder`` (e.g. ``pretrained/``); returns the sidecar's path.
+
+    By default the model of the run's checkpoint, with the losses of its last finished epoch.
+    With ``snapshot``, the weights of the run's snapshot after that many training images
+    (``--snapshot-every``), scored on the same validation scans as an epoch's end (the
+    run's dataset folder must still be there); its ``final_train`` loss is ``None``, as no
+    epoch's mean ends at a snapshot.
+    """
+    if snapshot is None:
+        model, record, position = trained_model(run_dir)
+        rows = read_csv_rows(Path(run_dir) / "log.csv")
+        if not rows:
+            raise RunError(f"{run_dir} has no finished epoch to export")
+        last = rows[-1]
+        losses = {
+            "final_train": float(last["train_loss"]),
+            "final_validation": float(last["validation_loss"]),
+            "final_validation_reconstruction": float(last["validation_reconstruction"]),
+            "final_validation_kl": float(last["validation_kl"]),
+        }
+    else:
+        model, record, position, losses = _snapshot(run_dir, snapshot)
     details = {
         "beta": record["training"]["beta"],
         "dataset": _dataset_entry(record["dataset"]),
         "training": _training_entry(record["training"], position),
-        "losses": {
-            "final_train": float(rows[-1]["train_loss"]),
-            "final_validation": float(rows[-1]["validation_loss"]),
-            "final_validation_reconstruction": float(rows[-1]["validation_reconstruction"]),
-            "final_validation_kl": float(rows[-1]["validation_kl"]),
-            "unit": "nats per scan (negative ELBO)",
-        },
+        "losses": {**losses, "unit": "nats per scan (negative ELBO)"},
         "command": command,
         "notes": notes,
     }
     return pretrained.save(model, name, folder, details=details)
+
+
+def _snapshot(run_dir: str | os.PathLike, images_seen: int):
+    """A snapshot's model, the run's record, its position and its validation losses."""
+    config, record = run_config(run_dir)
+    model = snapshot_model(run_dir, images_seen)  # refuses a snapshot the run does not have
+    dataset = Path(record["dataset"]["folder"])
+    if not (dataset / "manifest.json").is_file():
+        raise RunError(f"the snapshot is scored on the run's dataset, which is gone from {dataset}")
+    loss, reconstruction, kl = validation_losses(model, config, dataset)
+    train_scans = int(record["dataset"]["splits"]["train"])
+    position = {"images_seen": images_seen, "epoch": images_seen // max(train_scans, 1)}
+    losses = {
+        "final_train": None,
+        "final_validation": loss,
+        "final_validation_reconstruction": reconstruction,
+        "final_validation_kl": kl,
+    }
+    return model, record, position, losses
 
 
 def _dataset_entry(dataset: dict[str, Any]) -> dict[str, Any]:

@@ -105,6 +105,15 @@ def train_vae(
     return session.result()
 
 
+def validation_losses(model, config: TrainingConfig, dataset: str | os.PathLike):
+    """``(loss, reconstruction, kl)`` of ``model``: the paper's negative ELBO and its parts
+    (nats per scan, unweighted) on the validation scans that a run of ``config`` on
+    ``dataset`` scores after every epoch."""
+    validation = load_split(dataset, "validation")
+    inputs = Inputs(config, validation)
+    return evaluate(model, config, inputs, _validation_subset(config, validation))
+
+
 def _validation_subset(config: TrainingConfig, validation: ScanDataset) -> np.ndarray:
     """The validation scans scored after every epoch (a seeded subset of the split)."""
     rng = seeds.stream(config.seed, seeds.VALIDATION_SUBSET)

@@ -164,6 +164,12 @@ def snapshot_model(run_dir: str | os.PathLike, images_seen: int):
 
 def _untrained_model(run_dir: str | os.PathLike):
     """A run folder's architecture, freshly initialised, and its ``config.json`` record."""
+    config, record = run_config(run_dir)
+    return build_for(config, record["dataset"]["lidar"]), record
+
+
+def run_config(run_dir: str | os.PathLike) -> tuple[TrainingConfig, dict[str, Any]]:
+    """A run folder's :class:`TrainingConfig` and its whole ``config.json`` record."""
     run_dir = Path(run_dir)
     record_path = run_dir / "config.json"
     if not record_path.is_file():
@@ -182,7 +188,7 @@ def _untrained_model(run_dir: str | os.PathLike):
             if k in known
         }
     )
-    return build_for(config, record["dataset"]["lidar"]), record
+    return config, record
 
 
 def trained_model(run_dir: str | os.PathLike):
