@@ -289,7 +289,7 @@ def model_card(name: str, meta: dict) -> str:
     ]
     unit = losses.get("unit", "")
     for key, value in losses.items():
-        if key != "unit":
+        if key != "unit" and value is not None:  # a snapshot has no epoch's train loss
             facts.append((key.replace("_", " "), f"{value:.1f} {unit}"))
     facts.append(
         (

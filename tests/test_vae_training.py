@@ -11,7 +11,7 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from lidar_nav_envs import pretrained  # noqa: E402
-from lidar_nav_envs.datasets import collect, preset  # noqa: E402
+from lidar_nav_envs.datasets import collect, load_split, preset, split_size  # noqa: E402
 from lidar_nav_envs.vae_training import (  # noqa: E402
     RunError,
     TrainingConfig,
@@ -451,9 +451,9 @@ def test_a_snapshot_exports_with_its_own_images_and_validation_losses(dataset, t
     sidecar = json.loads(
         export_pretrained(tmp_path / "run", "m8", tmp_path / "m", snapshot=8).read_text()
     )
-    train_scans = json.loads((tmp_path / "run" / "config.json").read_text())["dataset"]["splits"]
-    assert sidecar["training"]["images_seen"] == 8
-    assert sidecar["training"]["epochs_completed"] == 8 // train_scans["train"]
+    train_scans = len(load_split(dataset, "train"))
+    assert sidecar["training"]["images_seen"] == 8 and 0 < train_scans == split_size(dataset)
+    assert sidecar["training"]["epochs_completed"] == 8 // train_scans
     assert sidecar["losses"]["final_train"] is None
     loss, reconstruction, kl = validation_losses(
         snapshot_model(tmp_path / "run", 8), config, dataset

@@ -38,6 +38,7 @@ from lidar_nav_envs.datasets.folder import (
     ScanDataset,
     load_split,
     read_manifest,
+    split_size,
 )
 from lidar_nav_envs.datasets.recordings import (
     ImportSummary,
@@ -69,4 +70,5 @@ __all__ = [
     "load_split",
     "preset",
     "read_manifest",
+    "split_size",
 ]

@@ -157,6 +157,19 @@ def read_shard(path: Path, sha256: str) -> dict[str, np.ndarray]:
     return arrays
 
 
+def split_size(folder: str | os.PathLike, split: str = "train") -> int:
+    """How many scans one split of a collected dataset holds (from its manifest alone)."""
+    if split not in SPLITS:
+        raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
+    manifest = read_manifest(folder)
+    shards = manifest["shards"]
+    return sum(
+        int(shards[str(room)]["scans"])
+        for room in manifest["splits"].get(split, [])
+        if str(room) in shards
+    )
+
+
 def load_split(folder: str | os.PathLike, split: str = "train") -> ScanDataset:
     """Load one split of a collected dataset; fails clearly on missing or damaged shards."""
     if split not in SPLITS:

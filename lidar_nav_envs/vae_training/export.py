@@ -15,6 +15,7 @@ from typing import Any
 
 from lidar_nav_envs import pretrained
 from lidar_nav_envs._runtime import resolve_precision
+from lidar_nav_envs.datasets import split_size
 from lidar_nav_envs.io import read_csv_rows
 from lidar_nav_envs.vae_training.loop import validation_losses
 from lidar_nav_envs.vae_training.run_folder import (
@@ -87,8 +88,7 @@ def _snapshot(run_dir: str | os.PathLike, images_seen: int):
     if not (dataset / "manifest.json").is_file():
         raise RunError(f"the snapshot is scored on the run's dataset, which is gone from {dataset}")
     loss, reconstruction, kl = validation_losses(model, config, dataset)
-    train_scans = int(record["dataset"]["splits"]["train"])
-    position = {"images_seen": images_seen, "epoch": images_seen // max(train_scans, 1)}
+    position = {"images_seen": images_seen, "epoch": images_seen // max(split_size(dataset), 1)}
     losses = {
         "final_train": None,
         "final_validation": loss,
