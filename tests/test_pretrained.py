@@ -26,6 +26,7 @@ EXPECTED = {
     "range-vae-real-k16": ("ranges", 16, 1.0, "RealScanReplay-v0"),
     "range-vae-simple-k16-small-objects-x20": ("ranges", 16, 1.0, "SimpleRoom-v0"),
     "image-vae-simple-k16-small-objects-x1000": ("image", 16, 1.0, "SimpleRoom-v0"),
+    "range-vae-simple-k16-small-objects-x1000": ("ranges", 16, 1.0, "SimpleRoom-v0"),
     "range-vae-cluttered-k32-small-objects-x20": ("ranges", 32, 1.0, "ClutteredRoom-v0"),
 }
 ROOT = Path(__file__).resolve().parents[1]
