@@ -78,7 +78,13 @@ def _env_inputs(name: str, count: int = 6):
 
 @pytest.mark.parametrize("name", sorted(EXPECTED))
 def test_bundled_model_is_trained(name):
-    """On fresh env observations the bundled weights reconstruct far better than untrained ones."""
+    """On fresh env observations the bundled weights reconstruct far better than untrained ones:
+    the decoder's expectation (occupancy probabilities, or normalised mean ranges) at the
+    posterior mean is at most half as far from the input (squared error summed per input).
+
+    Not the likelihood: a likelihood weighted 1000 times on small objects (the ``x1000``
+    models) leaves the unweighted density of the range VAE badly calibrated (overconfident
+    beams) while its reconstruction is trained."""
     torch = pytest.importorskip("torch")
     from lidar_nav_envs.models import build_model
 
@@ -88,15 +94,17 @@ def test_bundled_model_is_trained(name):
     untrained = build_model(meta["architecture"], **meta["params"]).eval()
     x = torch.as_tensor(_env_inputs(name))
 
-    def nats(model) -> float:
+    def squared_error(model) -> float:
         with torch.inference_mode():
             mean, _ = model.encode(x)
-            target = model.prepare(x)
-            return -float(
-                model.reconstruction_log_likelihood(model.decoder_params(mean), target).mean()
-            )
+            expectation = model.decoder_params(mean)[0]
+            if kind == "image":
+                expectation = torch.sigmoid(expectation)  # the decoder's Bernoulli logits
+            error = (expectation - model.prepare(x)) ** 2
+            return float(error.flatten(1).sum(1).mean())
 
-    assert nats(trained) < nats(untrained) - 100.0
+    kind = EXPECTED[name][0]
+    assert squared_error(trained) < 0.5 * squared_error(untrained)
 
 
 def test_cli_lists_the_bundled_models(capsys):
