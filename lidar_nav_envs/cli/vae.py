@@ -238,6 +238,7 @@ def add_export_vae(commands) -> None:
         help="export the run's snapshot after this many images (train-vae --snapshot-every), "
         "scored on the run's validation scans (default: the run's checkpoint)",
     )
+    add_fast_cpu_option(export)
     export.set_defaults(run=_export_vae)
 
 

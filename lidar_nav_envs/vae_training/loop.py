@@ -109,9 +109,16 @@ def validation_losses(model, config: TrainingConfig, dataset: str | os.PathLike)
     """``(loss, reconstruction, kl)`` of ``model``: the paper's negative ELBO and its parts
     (nats per scan, unweighted) on the validation scans that a run of ``config`` on
     ``dataset`` scores after every epoch."""
+    import torch
+
     validation = load_split(dataset, "validation")
     inputs = Inputs(config, validation)
-    return evaluate(model, config, inputs, _validation_subset(config, validation))
+    if inputs.channels_last:  # as the run scored it (and faster on the CPU)
+        model.to(memory_format=torch.channels_last)
+    try:
+        return evaluate(model, config, inputs, _validation_subset(config, validation))
+    finally:
+        model.to(memory_format=torch.contiguous_format)
 
 
 def _validation_subset(config: TrainingConfig, validation: ScanDataset) -> np.ndarray:
