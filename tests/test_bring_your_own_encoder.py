@@ -50,6 +50,13 @@ def test_an_encoder_setup_comes_with_its_control_made_as_the_bundled_one_is():
     assert control_of("mine-pole-blind", names) is None
     assert control_of(LEARNED_CONTROL, names) is None
     assert control_of("range-vae", ["range-vae"]) is None
+    # the bundled image encoder that carries the pole has its own bundled control
+    image = "image-vae-small-objects"
+    assert EXTRA_SETUPS[image + "-pole-blind"] == pole_blind_control(EXTRA_SETUPS[image])
+    assert control_of(image, [image, image + "-pole-blind", LEARNED_CONTROL]) == (
+        image + "-pole-blind"
+    )
+    assert control_of(image, [image, LEARNED_CONTROL]) == LEARNED_CONTROL
 
 
 @pytest.mark.parametrize(

@@ -325,8 +325,8 @@ def add_experiment(commands) -> None:
         help="comma-separated setups: the paper's no-pretraining (always on stable-baselines3), "
         "range-vae, image-vae, image-beta-vae, oracle-observation, and "
         "range-vae-small-objects and image-vae-small-objects (encoders that carry the pole), "
-        "learned-pole-blind (the "
-        "same agent with the pole left out of the scans) (default: the paper's five)",
+        "learned-pole-blind and image-vae-small-objects-pole-blind (the same agents with the "
+        "pole left out of the scans) (default: the paper's five)",
     )
     experiment.add_argument(
         "--setup",

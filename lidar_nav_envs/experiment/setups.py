@@ -40,15 +40,19 @@ IMAGE_POLE_ENCODER = "image-vae-simple-k16-small-objects-x1000"
 """The bundled image VAE whose latent carries the target pole (a weighted likelihood)."""
 
 _POLE_SETUP: dict[str, Any] = {"observation": "latent", "encoder": POLE_ENCODER}
+_IMAGE_POLE_SETUP: dict[str, Any] = {"observation": "latent", "encoder": IMAGE_POLE_ENCODER}
 
 EXTRA_SETUPS: dict[str, dict[str, Any]] = {
     "range-vae-small-objects": _POLE_SETUP,
-    "image-vae-small-objects": {"observation": "latent", "encoder": IMAGE_POLE_ENCODER},
+    "image-vae-small-objects": _IMAGE_POLE_SETUP,
     "learned-pole-blind": pole_blind_control(_POLE_SETUP),
+    "image-vae-small-objects" + CONTROL_SUFFIX: pole_blind_control(_IMAGE_POLE_SETUP),
 }
-"""Beyond the paper: the latents of a range and an image VAE that carry the pole, and the
-learned pole-blind control (:func:`pole_blind_control` of the range one: what exploring the
-room alone achieves)."""
+"""Beyond the paper: the latents of a range and an image VAE that carry the pole, and their
+learned pole-blind controls (:func:`pole_blind_control`: what exploring the room alone
+achieves): ``learned-pole-blind`` of the range one, which every setup without a control of its
+own is compared with, and ``image-vae-small-objects-pole-blind`` of the image one, which
+:func:`control_of` pairs with ``image-vae-small-objects`` where an experiment has both."""
 
 SETUPS: dict[str, dict[str, Any]] = {**PAPER_SETUPS, **EXTRA_SETUPS}
 """Every named setup (``lidar-nav experiment --setups``)."""
