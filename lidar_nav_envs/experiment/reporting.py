@@ -14,7 +14,7 @@ import numpy as np
 
 from lidar_nav_envs import plotting
 from lidar_nav_envs.experiment.jobs import Job, seed_folders
-from lidar_nav_envs.experiment.setups import LEARNED_CONTROL, control_of
+from lidar_nav_envs.experiment.setups import CONTROL_SUFFIX, LEARNED_CONTROL, control_of
 from lidar_nav_envs.io import read_csv_rows, write_csv_rows, write_json, write_text
 
 SOLVED_SUCCESS = 0.9
@@ -256,14 +256,29 @@ def _plot(rows, setups, references, path: Path, title: str) -> None:
     if not plotting.plotting_available():
         return
     figure, axis = plotting.new_figure(figsize=(7.0, 4.2), dpi=120)
-    for setup in setups:
+    # one colour per setup: tab20's ten dark hues, then its light ones; the controls dashed
+    from matplotlib import colormaps  # plotting_available() said it is there
+
+    tab20 = colormaps["tab20"]
+
+    def colours(number: int):
+        return tab20((2 * number) % 20 + (number // 10) % 2)
+
+    for number, setup in enumerate(setups):
         mine = [r for r in rows if r["setup"] == setup]
         if not mine:
             continue
         epochs = sorted({r["epoch"] for r in mine})
         values = [[r["mean_reward"] for r in mine if r["epoch"] == e] for e in epochs]
         mean = [float(np.mean(v)) for v in values]
-        line = axis.plot(epochs, mean, label=f"{setup} ({len({r['seed'] for r in mine})} seeds)")
+        is_control = setup == LEARNED_CONTROL or setup.endswith(CONTROL_SUFFIX)
+        line = axis.plot(
+            epochs,
+            mean,
+            color=colours(number),
+            linestyle="--" if is_control else "-",
+            label=f"{setup} ({len({r['seed'] for r in mine})} seeds)",
+        )
         axis.fill_between(
             epochs,
             [min(v) for v in values],
