@@ -30,6 +30,11 @@ RANGE = TrainingConfig(
     checkpoint_every=1,
 )
 
+TINY_IMAGE = TrainingConfig(
+    model="image", latent_dim=4, epochs=1, max_images=4, batch_size=2, precision="fp32"
+)
+"""Four images of the paper's image VAE: enough to check that an option trains and is kept."""
+
 
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory):
@@ -393,16 +398,8 @@ def test_an_image_loss_option_is_for_the_image_vae_and_reaches_the_sidecar(
         TrainingConfig(model="range", **{option: value})
     with pytest.raises(ValueError, match=option):
         TrainingConfig(**{option: -1.0})
-    config = TrainingConfig(
-        model="image",
-        latent_dim=4,
-        epochs=1,
-        max_images=4,
-        batch_size=2,
-        precision="fp32",
-        small_object_weight=5.0,
-        kl_warmup_images=8,
-        **{option: value},
+    config = dataclasses.replace(
+        TINY_IMAGE, small_object_weight=5.0, kl_warmup_images=8, **{option: value}
     )
     result = train_vae(config, dataset, tmp_path / "run")
     assert result.images_seen == 4 and np.isfinite(result.final_train_loss)
@@ -413,15 +410,7 @@ def test_an_image_loss_option_is_for_the_image_vae_and_reaches_the_sidecar(
 def test_coordinate_channels_are_for_the_image_vae_and_reach_the_bundled_model(dataset, tmp_path):
     with pytest.raises(ValueError, match="coordinate_channels is a layout of the image VAE"):
         TrainingConfig(model="range", coordinate_channels=True)
-    config = TrainingConfig(
-        model="image",
-        latent_dim=4,
-        epochs=1,
-        max_images=4,
-        batch_size=2,
-        precision="fp32",
-        coordinate_channels=True,
-    )
+    config = dataclasses.replace(TINY_IMAGE, coordinate_channels=True)
     train_vae(config, dataset, tmp_path / "run")
     export_pretrained(tmp_path / "run", "m", tmp_path / "m")
     model = pretrained.load("m", folder=tmp_path / "m")
