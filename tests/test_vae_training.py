@@ -455,3 +455,9 @@ def test_a_snapshot_exports_with_its_own_images_and_validation_losses(dataset, t
         torch.testing.assert_close(exported[key], expected)
     with pytest.raises(RunError, match="no snapshot after 9 images"):
         export_pretrained(tmp_path / "run", "m9", tmp_path / "m", snapshot=9)
+    record_path = tmp_path / "run" / "config.json"
+    record = json.loads(record_path.read_text())
+    record["dataset"]["folder"] = str(tmp_path / "moved")
+    record_path.write_text(json.dumps(record))
+    with pytest.raises(RunError, match="the run's dataset, which is gone from .*moved"):
+        export_pretrained(tmp_path / "run", "m8", tmp_path / "again", snapshot=8)
