@@ -53,33 +53,59 @@ def _slab(origin, direction, half):
 
 
 @numba.njit(cache=True, nogil=True, inline="always", error_model="numpy")
-def _hit_box(ox, oy, dx, dy, boxes, box_cos, box_sin, j):
+def _box_distance(origin_x, origin_y, half_x, half_y, c, s, dx, dy):
+    """Distance along the world-frame unit vector ``(dx, dy)`` from a point at ``(origin_x,
+    origin_y)`` in a box's frame (yaw cosine ``c``, sine ``s``) to the box of half extents
+    ``half_x, half_y``; ``inf`` for a miss, 0 from inside. Selects, no branches (vectorises)."""
+    low_x, high_x = _slab(origin_x, dx * c + dy * s, half_x)
+    low_y, high_y = _slab(origin_y, -dx * s + dy * c, half_y)
+    t_enter = low_x if low_x > low_y else low_y
+    t_exit = high_x if high_x < high_y else high_y
+    hit = (t_exit >= t_enter) & (t_exit >= 0.0)
+    return (t_enter if t_enter > 0.0 else 0.0) if hit else math.inf
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _circle_distance(rel_x, rel_y, c, dx, dy):
+    """Distance along the unit vector ``(dx, dy)`` from ``(rel_x, rel_y)`` relative to a
+    circle's centre to the circle (``c`` = squared distance minus squared radius); ``inf`` for
+    a miss, 0 from inside. Selects, no branches (vectorises)."""
+    b = rel_x * dx + rel_y * dy
+    disc = b * b - c
+    root = math.sqrt(disc if disc > 0.0 else 0.0)
+    hit = (disc >= 0.0) & (-b + root >= 0.0)
+    near = -b - root
+    return (near if near > 0.0 else 0.0) if hit else math.inf
+
+
+@numba.njit(cache=True, nogil=True, inline="always", error_model="numpy")
+def _box_frame(ox, oy, boxes, box_cos, box_sin, j):
+    """The point ``(ox, oy)`` in box ``j``'s frame, its half extents and yaw cosine and sine."""
     c = box_cos[j]
     s = box_sin[j]
     rel_x = ox - boxes[j, 0]
     rel_y = oy - boxes[j, 1]
-    low_x, high_x = _slab(rel_x * c + rel_y * s, dx * c + dy * s, boxes[j, 2])
-    low_y, high_y = _slab(-rel_x * s + rel_y * c, -dx * s + dy * c, boxes[j, 3])
-    t_enter = max(low_x, low_y)
-    t_exit = min(high_x, high_y)
-    if t_exit >= t_enter and t_exit >= 0.0:
-        return max(t_enter, 0.0)
-    return math.inf
+    return rel_x * c + rel_y * s, -rel_x * s + rel_y * c, boxes[j, 2], boxes[j, 3], c, s
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _circle_frame(ox, oy, circles, j):
+    """The point ``(ox, oy)`` relative to circle ``j``'s centre and its ``c`` term."""
+    rel_x = ox - circles[j, 0]
+    rel_y = oy - circles[j, 1]
+    return rel_x, rel_y, rel_x * rel_x + rel_y * rel_y - circles[j, 2] * circles[j, 2]
+
+
+@numba.njit(cache=True, nogil=True, inline="always", error_model="numpy")
+def _hit_box(ox, oy, dx, dy, boxes, box_cos, box_sin, j):
+    origin_x, origin_y, half_x, half_y, c, s = _box_frame(ox, oy, boxes, box_cos, box_sin, j)
+    return _box_distance(origin_x, origin_y, half_x, half_y, c, s, dx, dy)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def _hit_circle(ox, oy, dx, dy, circles, j):
-    rel_x = ox - circles[j, 0]
-    rel_y = oy - circles[j, 1]
-    b = rel_x * dx + rel_y * dy
-    c = rel_x * rel_x + rel_y * rel_y - circles[j, 2] * circles[j, 2]
-    disc = b * b - c
-    if disc < 0.0:
-        return math.inf
-    root = math.sqrt(disc)
-    if -b + root < 0.0:
-        return math.inf
-    return max(-b - root, 0.0)
+    rel_x, rel_y, c = _circle_frame(ox, oy, circles, j)
+    return _circle_distance(rel_x, rel_y, c, dx, dy)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -125,46 +151,24 @@ def _wrap(angle):
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _box_span(ox, oy, world_x, world_y, boxes, box_cos, box_sin, j, low_k, high_k, out_t):
-    """:func:`_hit_box`'s distance for the beams ``low_k..high_k`` (world-frame unit vectors
-    ``world_x``, ``world_y``) into ``out_t[0:]``, in one loop without branches (vectorised); the
-    same arithmetic per beam, so the same values."""
-    c = box_cos[j]
-    s = box_sin[j]
-    rel_x = ox - boxes[j, 0]
-    rel_y = oy - boxes[j, 1]
-    origin_x = rel_x * c + rel_y * s
-    origin_y = -rel_x * s + rel_y * c
-    half_x = boxes[j, 2]
-    half_y = boxes[j, 3]
+    """:func:`_hit_box` for the beams ``low_k..high_k`` (world-frame unit vectors ``world_x``,
+    ``world_y``) into ``out_t[0:]``, in one loop that vectorises (the same values)."""
+    origin_x, origin_y, half_x, half_y, c, s = _box_frame(ox, oy, boxes, box_cos, box_sin, j)
     wx = world_x[low_k : high_k + 1]
     wy = world_y[low_k : high_k + 1]
     for q in range(high_k - low_k + 1):
-        dx = wx[q]
-        dy = wy[q]
-        low_x, high_x = _slab(origin_x, dx * c + dy * s, half_x)
-        low_y, high_y = _slab(origin_y, -dx * s + dy * c, half_y)
-        t_enter = low_x if low_x > low_y else low_y
-        t_exit = high_x if high_x < high_y else high_y
-        hit = (t_exit >= t_enter) & (t_exit >= 0.0)
-        out_t[q] = (t_enter if t_enter > 0.0 else 0.0) if hit else math.inf
+        out_t[q] = _box_distance(origin_x, origin_y, half_x, half_y, c, s, wx[q], wy[q])
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _circle_span(ox, oy, world_x, world_y, circles, m, low_k, high_k, out_t):
-    """:func:`_hit_circle`'s distance for the beams ``low_k..high_k`` into ``out_t[0:]``, as
+    """:func:`_hit_circle` for the beams ``low_k..high_k`` into ``out_t[0:]``, as
     :func:`_box_span` (the same values)."""
-    rel_x = ox - circles[m, 0]
-    rel_y = oy - circles[m, 1]
-    c = rel_x * rel_x + rel_y * rel_y - circles[m, 2] * circles[m, 2]
+    rel_x, rel_y, c = _circle_frame(ox, oy, circles, m)
     wx = world_x[low_k : high_k + 1]
     wy = world_y[low_k : high_k + 1]
     for q in range(high_k - low_k + 1):
-        b = rel_x * wx[q] + rel_y * wy[q]
-        disc = b * b - c
-        root = math.sqrt(disc if disc > 0.0 else 0.0)
-        hit = (disc >= 0.0) & (-b + root >= 0.0)
-        near = -b - root
-        out_t[q] = (near if near > 0.0 else 0.0) if hit else math.inf
+        out_t[q] = _circle_distance(rel_x, rel_y, c, wx[q], wy[q])
 
 
 @numba.njit(cache=True, nogil=True)
