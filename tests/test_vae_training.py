@@ -459,5 +459,5 @@ def test_a_snapshot_exports_with_its_own_images_and_validation_losses(dataset, t
     record = json.loads(record_path.read_text())
     record["dataset"]["folder"] = str(tmp_path / "moved")
     record_path.write_text(json.dumps(record))
-    with pytest.raises(RunError, match="the run's dataset, which is gone from .*moved"):
+    with pytest.raises(RunError, match=r"the run's dataset, which is gone from .*moved"):
         export_pretrained(tmp_path / "run", "m8", tmp_path / "again", snapshot=8)

@@ -14,7 +14,7 @@ import numpy as np
 
 from lidar_nav_envs import plotting
 from lidar_nav_envs.experiment.jobs import Job, seed_folders
-from lidar_nav_envs.experiment.setups import CONTROL_SUFFIX, LEARNED_CONTROL, control_of
+from lidar_nav_envs.experiment.setups import LEARNED_CONTROL, control_of, is_control
 from lidar_nav_envs.io import read_csv_rows, write_csv_rows, write_json, write_text
 
 SOLVED_SUCCESS = 0.9
@@ -271,12 +271,11 @@ def _plot(rows, setups, references, path: Path, title: str) -> None:
         epochs = sorted({r["epoch"] for r in mine})
         values = [[r["mean_reward"] for r in mine if r["epoch"] == e] for e in epochs]
         mean = [float(np.mean(v)) for v in values]
-        is_control = setup == LEARNED_CONTROL or setup.endswith(CONTROL_SUFFIX)
         line = axis.plot(
             epochs,
             mean,
             color=colours(number),
-            linestyle="--" if is_control else "-",
+            linestyle="--" if is_control(setup) else "-",
             label=f"{setup} ({len({r['seed'] for r in mine})} seeds)",
         )
         axis.fill_between(

@@ -182,11 +182,17 @@ def with_encoder_setups(
     return merged
 
 
+def is_control(setup: str) -> bool:
+    """Whether ``setup`` is a learned pole-blind control (:data:`LEARNED_CONTROL` or a name
+    ending in :data:`CONTROL_SUFFIX`)."""
+    return setup == LEARNED_CONTROL or setup.endswith(CONTROL_SUFFIX)
+
+
 def control_of(setup: str, names: Collection[str]) -> str | None:
     """The learned pole-blind control that ``setup`` is compared with in an experiment of the
     setups ``names``: its own (``NAME-pole-blind``, an :class:`EncoderSetup`'s) where there is
     one, else :data:`LEARNED_CONTROL` where the experiment has it; ``None`` for a control."""
-    if setup == LEARNED_CONTROL or setup.endswith(CONTROL_SUFFIX):
+    if is_control(setup):
         return None
     own = setup + CONTROL_SUFFIX
     if own in names:
