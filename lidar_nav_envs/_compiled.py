@@ -11,7 +11,8 @@ kernels share their inline helpers (slabs, box distances), so they stay together
 - :func:`inflate_into` mirrors :func:`lidar_nav_envs.geometry.inflate`;
 - :func:`flood_fill` mirrors :func:`lidar_nav_envs.geometry.connected_to` (as flat indices);
 - :func:`first_start_candidate` mirrors the candidate check of
-  :func:`lidar_nav_envs.task.sample_start_pose`;
+  :func:`lidar_nav_envs.task.sample_start_pose`; it and :func:`inflate_into` run for many rooms
+  in :func:`first_start_candidates` and :func:`inflate_rooms` (the native vector env's resets);
 - :func:`mark_within` mirrors :func:`lidar_nav_envs.geometry.within_distance`;
 - :func:`mark_beams` samples beams into an occupancy grid for
   :func:`lidar_nav_envs.occupancy_map.build_map`;
@@ -695,6 +696,35 @@ def first_start_candidate(
     return -1
 
 
+@numba.njit(cache=True, nogil=True)
+def inflate_rooms(
+    boxes, box_cos, box_sin, circles, margins, grown, slots, out_boxes, out_circles, source
+):
+    """:func:`inflate_into` for many rooms of one layout: room ``k``'s ``boxes[k]``,
+    ``box_cos[k]``, ``box_sin[k]`` and ``circles[k]`` (the same counts and ``margins`` for
+    every room) into slot ``slots[k]`` of the packed ``out_boxes``/``out_circles`` (which may be
+    wider), its pieces' sources into ``source[k]``."""
+    for k in range(boxes.shape[0]):
+        slot = slots[k]
+        inflate_into(
+            boxes[k], box_cos[k], box_sin[k], circles[k], margins, grown, out_boxes[slot],
+            out_circles[slot], source[k],
+        )  # fmt: skip
+
+
+@numba.njit(cache=True, nogil=True)
+def first_start_candidates(
+    points, boxes, box_cos, box_sin, circles, target, robot_radius, needed, min_target_gap, out
+):
+    """:func:`first_start_candidate` for many rooms of one layout: room ``k``'s candidates
+    ``points[k]`` against its ``boxes[k]`` and ``circles[k]``, the answer in ``out[k]``."""
+    for k in range(points.shape[0]):
+        out[k] = first_start_candidate(
+            points[k], boxes[k], box_cos[k], box_sin[k], circles[k], target, robot_radius,
+            needed, min_target_gap,
+        )  # fmt: skip
+
+
 def warm_up() -> None:
     """Compile (or load from numba's on-disk cache) every kernel."""
     d = np.empty(4)
@@ -734,6 +764,15 @@ def warm_up() -> None:
     first_start_candidate(
         np.zeros((2, 2)), boxes, np.ones(1), np.zeros(1), circles, 1, 0.1, 0.2, 0.5
     )
+    first_start_candidates(
+        np.zeros((1, 2, 2)), boxes[None], np.ones((1, 1)), np.zeros((1, 1)), circles[None], 1,
+        0.1, 0.2, 0.5, np.empty(1, dtype=np.int64),
+    )  # fmt: skip
+    inflate_rooms(
+        boxes[None], np.ones((1, 1)), np.zeros((1, 1)), circles[None], np.ones(2), grown,
+        np.zeros(1, dtype=np.int64), np.empty((1, 2, 5)), np.empty((1, 5, 3)),
+        np.empty((1, 7), dtype=np.int64),
+    )  # fmt: skip
     fill_interpolate(
         np.ones((1, 4), dtype=np.float32),
         np.float32(10.0),

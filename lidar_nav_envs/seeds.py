@@ -5,9 +5,14 @@ A user gives one integer ``seed``; each consumer draws from its own stream
 a consumer changes nobody else's numbers. The values are part of the project's results: bundled
 datasets, splits, benchmark subsets and figures were made with them, so changing one changes
 those results. Add a new stream instead of reusing one.
+
+:func:`uniform` is ``Generator.uniform`` without its argument handling (and :func:`scaled` its
+arithmetic), for the hot loops of room generation and start-pose sampling.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 
@@ -77,6 +82,20 @@ def stream(seed: int, name: int, *parts: int) -> np.random.Generator:
     return np.random.default_rng([int(seed), int(name), *(int(p) for p in parts)])
 
 
+def uniform(rng: np.random.Generator, low: Any, high: Any, size: Any = None) -> Any:
+    """``rng.uniform(low, high, size)``: the same draws and the same doubles (numpy computes
+    ``low + (high - low) * next_double`` for each number, in C order), without ``uniform``'s
+    argument handling, which costs more than the draws where they are few. ``low`` and
+    ``high``: floats, or float64 arrays broadcast against ``size``; ``size=None``: one float."""
+    return scaled(rng.random() if size is None else rng.random(size), low, high)
+
+
+def scaled(unit: Any, low: Any, high: Any) -> Any:
+    """Uniform numbers in ``[low, high)`` from ``rng.random()``'s numbers ``unit`` in
+    ``[0, 1)``: ``low + (high - low) * unit``, numpy's own formula (:func:`uniform`)."""
+    return low + (high - low) * unit
+
+
 __all__ = [
     "BASE_RATE_SAMPLE",
     "BENCHMARK_FIGURES",
@@ -95,5 +114,7 @@ __all__ = [
     "VALIDATION_SUBSET",
     "VECTOR_SENSOR_NOISE",
     "VIDEO_SAMPLES",
+    "scaled",
     "stream",
+    "uniform",
 ]

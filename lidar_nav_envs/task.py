@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from lidar_nav_envs._optional import compiled_kernels
 from lidar_nav_envs._validation import check_integer, check_number
@@ -33,6 +34,7 @@ from lidar_nav_envs.geometry import (
     signed_distances,
     within_distance,
 )
+from lidar_nav_envs.seeds import uniform
 from lidar_nav_envs.sim.base import LidarBackend, segment_direction
 from lidar_nav_envs.worlds.world import World, WorldGenerationError
 
@@ -191,6 +193,20 @@ def _reachable_cells(world: World, task: TaskConfig) -> tuple[Grid, IntArray]:
     return grid, connected_cells(free, seeds)
 
 
+START_BATCH = 64
+"""Start position candidates drawn (and checked) at a time by :func:`sample_start_pose`."""
+
+
+def start_area(bounds: ArrayLike, task: TaskConfig) -> tuple[FloatArray, FloatArray]:
+    """Where :func:`sample_start_pose` draws the start positions of a room whose free space is
+    connected: the interior ``bounds`` ``(x_min, y_min, x_max, y_max)`` (or an array of them,
+    ``(..., 4)``) shrunk by the robot radius plus ``start_clearance``; the corners ``(x, y)``
+    with the smallest and the largest coordinates, each ``(..., 2)`` (world frame, metres)."""
+    bounds = np.asarray(bounds, dtype=np.float64)
+    needed = task.robot_radius + task.start_clearance
+    return bounds[..., :2] + needed, bounds[..., 2:] - needed
+
+
 def sample_start_pose(world: World, task: TaskConfig, rng: np.random.Generator) -> FloatArray:
     """A random start pose ``(x, y, yaw)``: collision-free, away from the target, reachable.
 
@@ -199,18 +215,14 @@ def sample_start_pose(world: World, task: TaskConfig, rng: np.random.Generator) 
     free space, the position also lies in the region certified to reach the target. Raises
     :class:`WorldGenerationError` after ``max_start_attempts`` candidates.
     """
-    needed = task.robot_radius + task.start_clearance
-    x_min, y_min, x_max, y_max = world.bounds
     grid, cells = (None, None) if world.free_space_connected else _reachable_cells(world, task)
     if cells is not None and len(cells) == 0:
         raise WorldGenerationError("no start position in this room can reach the target pole")
-    batch = 64
-    for first in range(0, task.max_start_attempts, batch):
-        count = min(batch, task.max_start_attempts - first)
+    low, high = start_area(world.bounds, task)
+    for first in range(0, task.max_start_attempts, START_BATCH):
+        count = min(START_BATCH, task.max_start_attempts - first)
         if grid is None or cells is None:
-            points = rng.uniform(
-                (x_min + needed, y_min + needed), (x_max - needed, y_max - needed), size=(count, 2)
-            )
+            points = uniform(rng, low, high, (count, 2))
         else:
             chosen = grid.centres_at(cells[rng.integers(len(cells), size=count)])
             # Within a disc of radius cell/2 around a certified centre, so the short move to it
@@ -219,7 +231,7 @@ def sample_start_pose(world: World, task: TaskConfig, rng: np.random.Generator) 
         found = _first_start_candidate(world, task, points)
         if found >= 0:
             x, y = points[found]
-            return np.array([x, y, rng.uniform(-math.pi, math.pi)])
+            return np.array([x, y, uniform(rng, -math.pi, math.pi)])
     raise WorldGenerationError(
         f"no collision-free start pose at least {task.min_start_distance} m from the target "
         f"found in {task.max_start_attempts} attempts"

@@ -20,6 +20,7 @@ from lidar_nav_envs.wrappers import (
 from lidar_nav_envs._optional import compiled_kernels
 from lidar_nav_envs.agents import PoleBlindWalker
 from lidar_nav_envs.envs import LidarNavVectorEnv
+from lidar_nav_envs.envs.lidar_nav_env import LidarNavEnv
 from lidar_nav_envs.episodes import play_episodes
 from lidar_nav_envs.registration import SIMULATED_ENV_IDS as ENV_IDS
 from lidar_nav_envs.sensor import INVALID_RANGE, LidarConfig
@@ -307,3 +308,61 @@ def test_compiled_batched_noise_is_the_numpy_reference(std, dropout):
     assert np.array_equal(reference, compiled)
     valid = (reference > 0) & (exact <= lidar.max_range)
     assert np.all((reference[valid] >= lidar.min_range) & (reference[valid] <= lidar.max_range))
+
+
+def packed(venv) -> tuple[np.ndarray, ...]:
+    """The native vector env's packed rooms, each slot cut to its counts."""
+    base = venv.unwrapped
+    out = []
+    for layouts in (base._scenes, base._spaces):
+        for slot, (nb, nc) in enumerate(layouts.counts):
+            out += [layouts.boxes[slot, :nb], layouts.box_cos[slot, :nb]]
+            out += [layouts.box_sin[slot, :nb], layouts.circles[slot, :nc]]
+        out.append(layouts.counts)
+    pieces = base._spaces.counts.sum(axis=1)
+    out += [base._is_target[slot, :p] for slot, p in enumerate(pieces)]
+    return (*out, base._poses, base._room_seeds, base._target_shape[:, :3])
+
+
+@pytest.mark.skipif(compiled_kernels() is None, reason="the batched resets need numba")
+@pytest.mark.parametrize("target_in_scan", [True, False])
+def test_batched_simple_room_resets_pack_what_one_by_one_resets_pack(monkeypatch, target_in_scan):
+    kwargs = {"lidar": NOISELESS, "target_in_scan": target_in_scan}
+    batched = make_vec("SimpleRoom-v0", 12, **kwargs)
+    batched.reset(seed=21)
+    # the base class's: every sub-env one by one
+    monkeypatch.setattr(
+        type(batched.unwrapped), "_reset_in_batch", LidarNavVectorEnv._reset_in_batch
+    )
+    one_by_one = make_vec("SimpleRoom-v0", 12, **kwargs)
+    one_by_one.reset(seed=21)
+    assert batched.unwrapped._unloaded.all() and not one_by_one.unwrapped._unloaded.any()
+    for ours, theirs in zip(packed(batched), packed(one_by_one), strict=True):
+        assert np.array_equal(ours, theirs)
+    worlds = batched.unwrapped.get_attr("world")  # the rooms are built when read
+    assert not batched.unwrapped._unloaded.any()
+    assert all(a == b for a, b in zip(worlds, one_by_one.unwrapped.get_attr("world"), strict=True))
+
+
+@pytest.mark.skipif(compiled_kernels() is None, reason="the batched resets need numba")
+@pytest.mark.parametrize(
+    "task",
+    [{"min_start_distance": 3.5}, {"min_start_distance": 3.5, "max_start_attempts": 64}],
+    ids=["more candidates", "another room"],
+)
+def test_batched_resets_without_a_start_in_the_first_candidates_match_too(monkeypatch, task):
+    venv = make_vec("SimpleRoom-v0", 24, lidar=NOISELESS, task=task)
+    one_by_one = []
+    original = LidarNavEnv._begin_episode
+
+    def counted(self, seed, options):
+        if self in venv.unwrapped.envs:
+            one_by_one.append(seed)
+        return original(self, seed, options)
+
+    monkeypatch.setattr(LidarNavEnv, "_begin_episode", counted)
+    singles = [
+        gym.make("SimpleRoom-v0", backend="analytic", lidar=NOISELESS, task=task) for _ in range(24)
+    ]
+    assert_matches_single_envs(venv, singles, 5, 25, np.random.default_rng(3))
+    assert 0 < len(one_by_one) < 24  # some sub-envs fell back, most did not

@@ -6,8 +6,14 @@ import numpy as np
 import pytest
 
 from lidar_nav_envs.geometry import clearance, signed_distances
+from lidar_nav_envs.seeds import uniform
 from lidar_nav_envs.task import TaskConfig, sample_start_pose, target_gap
-from lidar_nav_envs.worlds import ClutteredRoomConfig, SimpleRoomConfig, WorldGenerationError
+from lidar_nav_envs.worlds import (
+    ClutteredRoomConfig,
+    SimpleRoomConfig,
+    WorldGenerationError,
+    rectangular_walls,
+)
 
 
 def test_simple_rooms_follow_the_paper():
@@ -117,3 +123,28 @@ def test_impossible_pole_density_fails_clearly():
     )
     with pytest.raises(WorldGenerationError, match="could not place pole"):
         config.generate(np.random.default_rng(0))
+
+
+def test_uniform_is_generator_uniform_number_for_number():
+    low, high = np.array([0.25, -3.0]), np.array([4.5, 2.0])
+    ours, numpy_own = np.random.default_rng(5), np.random.default_rng(5)
+    for _ in range(3):
+        assert uniform(ours, -np.pi, np.pi) == numpy_own.uniform(-np.pi, np.pi)
+        assert np.array_equal(uniform(ours, 4.0, 8.0, 2), numpy_own.uniform(4.0, 8.0, size=2))
+        assert np.array_equal(
+            uniform(ours, low, high, (7, 2)), numpy_own.uniform(low, high, size=(7, 2))
+        )
+    assert ours.random() == numpy_own.random()  # the same draws consumed
+
+
+def test_rectangular_walls_of_many_rooms_are_each_rooms_walls():
+    rng = np.random.default_rng(0)
+    bounds = np.column_stack([rng.uniform(-1, 1, (6, 2)), rng.uniform(2, 9, (6, 2))])
+    batch = rectangular_walls(bounds, 0.1)
+    assert batch.shape == (6, 4, 5)
+    for row, walls in zip(bounds, batch, strict=True):
+        assert np.array_equal(rectangular_walls(tuple(float(v) for v in row), 0.1), walls)
+    x_min, y_min, x_max, _ = bounds[0]
+    assert np.array_equal(
+        batch[0, 0], [(x_min + x_max) / 2, y_min - 0.05, (x_max - x_min) / 2 + 0.1, 0.05, 0.0]
+    )

@@ -131,7 +131,11 @@ class LidarNavEnv(gym.Env):
         if "world" in options and "room_seed" in options:
             raise ValueError("pass either options['world'] or options['room_seed'], not both")
 
-        world, room_seed, pose = self._draw_episode(options)
+        self._load_episode(*self._draw_episode(options))
+
+    def _load_episode(self, world: World, room_seed: int, pose: FloatArray) -> None:
+        """Start the episode in ``world`` (drawn from ``room_seed``, -1 for a given world) at
+        ``pose``: its configuration space, the backend's scene, the counters."""
         self._world, self._room_seed, self._pose = world, room_seed, pose
         self._space = configuration_space(world, self.task)
         self.backend.load(self._scene(world), self._space.primitives)
@@ -168,12 +172,20 @@ class LidarNavEnv(gym.Env):
             return world, -1
         room_seed = options.get("room_seed")
         if room_seed is None:
-            room_seed = int(self.np_random.integers(0, 2**63 - 1))
+            room_seed = self._draw_room_seed()
         elif isinstance(room_seed, bool) or not isinstance(room_seed, (int, np.integer)):
             raise TypeError(f"options['room_seed'] must be an int, got {room_seed!r}")
         elif room_seed < 0:
             raise ValueError(f"options['room_seed'] must be non-negative, got {room_seed}")
-        return self.room.generate(np.random.default_rng(int(room_seed))), int(room_seed)
+        return self.room_of(int(room_seed)), int(room_seed)
+
+    def _draw_room_seed(self) -> int:
+        """The next episode's room seed, from ``np_random``."""
+        return int(self.np_random.integers(0, 2**63 - 1))
+
+    def room_of(self, room_seed: int) -> World:
+        """The room that ``room_seed`` gives (``reset(options={"room_seed": ...})``'s room)."""
+        return self.room.generate(np.random.default_rng(room_seed))
 
     def step(self, action):
         if self._world is None or self._space is None:

@@ -181,6 +181,7 @@ class LidarNavVectorEnv(gym.vector.VectorEnv):
         self._targets_proposed = np.zeros(n, dtype=np.int64)
         self._room_seeds = np.full(n, -1, dtype=np.int64)
         self._autoreset = np.zeros(n, dtype=bool)
+        self._unloaded = np.zeros(n, dtype=bool)  # reset in a batch, room not yet built
         self._distances = np.full((n, self.lidar.num_beams), np.inf)
         self._scans: np.ndarray | None = None
         self._paths: list[PathSketch | None] = [None] * n
@@ -302,7 +303,11 @@ class LidarNavVectorEnv(gym.vector.VectorEnv):
     def _reset_envs(
         self, indices: np.ndarray, seeds: Sequence[int | None], options: dict[str, Any] | None
     ) -> None:
-        """New episodes for the sub-envs ``indices``, each drawn by the sub-env's own code."""
+        """New episodes for the sub-envs ``indices``, each drawn by the sub-env's own code (or
+        its numbers drawn so and the rest computed for all at once, where the room type has a
+        batched reset: :meth:`_reset_in_batch`)."""
+        if options is None and self._kernels is not None and len(indices):
+            indices, seeds = self._reset_in_batch(np.asarray(indices), list(seeds))
         for i, seed in zip(indices, seeds, strict=True):
             env = self.envs[i]
             env._begin_episode(seed, options)
@@ -311,6 +316,7 @@ class LidarNavVectorEnv(gym.vector.VectorEnv):
             self._room_seeds[i] = env._room_seed
             self._targets_proposed[i] = 0
             self._paths[i] = None
+            self._unloaded[i] = False
             obstacles, target = world.obstacles, world.target
             self._target_is_box[i] = target < obstacles.num_boxes
             if self._target_is_box[i]:
@@ -323,12 +329,27 @@ class LidarNavVectorEnv(gym.vector.VectorEnv):
                 self._scenes.set(i, scene)
                 self._spaces.set(i, space)
                 pieces = len(env._space.is_target)
-                if pieces > self._is_target.shape[1]:
-                    grown = np.zeros((self.num_envs, 2 * pieces), dtype=bool)
-                    grown[:, : self._is_target.shape[1]] = self._is_target
-                    self._is_target = grown
+                self._fit_is_target(pieces)
                 self._is_target[i, :pieces] = env._space.is_target
         self._synced = False
+
+    def _reset_in_batch(
+        self, indices: np.ndarray, seeds: list[int | None]
+    ) -> tuple[np.ndarray, list[int | None]]:
+        """Reset what of ``indices`` the room type can reset in one batch (the compiled
+        kernels in use, no reset options): each sub-env draws the numbers of its episode from
+        its own ``np_random`` as its ``reset`` would, the rooms, configuration spaces and start
+        checks are computed for all at once, and the sub-envs' own rooms are built only when
+        they are read (:meth:`_sync`). Returns the indices and seeds left to reset one by one;
+        here: all of them (a room type with a batched reset overrides this)."""
+        return indices, seeds
+
+    def _fit_is_target(self, pieces: int) -> None:
+        """Grow the padding of the configuration spaces' target flags to ``pieces``."""
+        if pieces > self._is_target.shape[1]:
+            grown = np.zeros((self.num_envs, 2 * pieces), dtype=bool)
+            grown[:, : self._is_target.shape[1]] = self._is_target
+            self._is_target = grown
 
     # -- the step ------------------------------------------------------------------------------
     def _check_actions(self, actions: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -450,6 +471,11 @@ class LidarNavVectorEnv(gym.vector.VectorEnv):
         """Write the robots' poses, counters, scans and paths back into the sub-envs."""
         if self._synced:
             return
+        for i in np.flatnonzero(self._unloaded):  # reset in a batch: build the rooms now
+            env = self.envs[i]
+            room_seed = int(self._room_seeds[i])
+            env._load_episode(env.room_of(room_seed), room_seed, self._poses[i].copy())
+        self._unloaded[:] = False
         for i, env in enumerate(self.envs):
             env._pose = self._poses[i].copy()
             env._targets_proposed = int(self._targets_proposed[i])

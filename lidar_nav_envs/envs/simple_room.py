@@ -2,9 +2,17 @@
 
 from __future__ import annotations
 
+import math
+
+import gymnasium as gym
+import numpy as np
+
 from lidar_nav_envs.envs.lidar_nav_env import LidarNavEnv
 from lidar_nav_envs.envs.lidar_nav_vector_env import LidarNavVectorEnv
+from lidar_nav_envs.seeds import scaled, uniform
+from lidar_nav_envs.task import START_BATCH, start_area
 from lidar_nav_envs.worlds.simple_room import SimpleRoomConfig
+from lidar_nav_envs.worlds.world import rectangular_walls
 
 
 class SimpleRoomEnv(LidarNavEnv):
@@ -84,6 +92,92 @@ class SimpleRoomEnv(LidarNavEnv):
 class SimpleRoomVectorEnv(LidarNavVectorEnv):
     """SimpleRoom-v0 as a native vector env: ``gymnasium.make_vec("SimpleRoom-v0", num_envs=N)``.
 
-    See :class:`~lidar_nav_envs.envs.LidarNavVectorEnv` (arguments, autoreset, seeding)."""
+    See :class:`~lidar_nav_envs.envs.LidarNavVectorEnv` (arguments, autoreset, seeding). Its
+    resets are batched: each sub-env draws its room's and start pose's numbers from its own
+    ``np_random`` (as :meth:`SimpleRoomEnv.reset` does), and the walls, configuration spaces
+    and start checks of all the rooms reset at once are computed together."""
 
     env_class = SimpleRoomEnv
+
+    def _reset_in_batch(
+        self, indices: np.ndarray, seeds: list[int | None]
+    ) -> tuple[np.ndarray, list[int | None]]:
+        room, task, kernels = self.room, self.task, self._kernels
+        if type(room) is not SimpleRoomConfig or kernels is None:
+            return indices, seeds
+        n, count = len(indices), min(START_BATCH, task.max_start_attempts)
+        draws, unit = np.empty((n, 4)), np.empty((n, count, 2))
+        room_seeds, states = np.empty(n, dtype=np.int64), []
+        for k, (i, seed) in enumerate(zip(indices, seeds, strict=True)):
+            env = self.envs[i]
+            if seed is not None:
+                gym.Env.reset(env, seed=seed)  # the seeding of the sub-env's own reset
+            states.append(env.np_random.bit_generator.state)
+            room_seeds[k] = env._draw_room_seed()
+            draws[k] = room.draw(np.random.default_rng(int(room_seeds[k])))
+            env.np_random.random(out=unit[k])  # sample_start_pose's first candidates
+        bounds = np.zeros((n, 4))
+        bounds[:, 2:] = draws[:, :2]
+        walls = rectangular_walls(bounds, room.wall_thickness)
+        poles = np.empty((n, 1, 3))
+        poles[:, 0, :2], poles[:, 0, 2] = draws[:, 2:], room.pole_diameter / 2
+        low, high = start_area(bounds, task)
+        points = scaled(unit, low[:, None], high[:, None])
+        # numpy's cosines and sines of the wall yaws, as the single env computes them
+        cos, sin = np.cos(walls[0, :, 4]), np.sin(walls[0, :, 4])
+        cos_n, sin_n = np.tile(cos, (n, 1)), np.tile(sin, (n, 1))
+        found = np.empty(n, dtype=np.int64)
+        target = len(cos)  # make_world's primitive index of the pole: after the walls
+        kernels.first_start_candidates(
+            points, walls, cos_n, sin_n, poles, target, task.robot_radius,
+            task.robot_radius + task.start_clearance, task.min_start_distance, found,
+        )  # fmt: skip
+        for k in np.flatnonzero(found < 0):  # no start in the first candidates: one by one
+            self.envs[indices[k]].np_random.bit_generator.state = states[k]
+        done = np.flatnonzero(found >= 0)
+        if len(done):
+            self._load_rooms(indices[done], room_seeds[done], walls[done], (cos, sin),
+                             poles[done], points[done, found[done]])  # fmt: skip
+        left = np.flatnonzero(found < 0)
+        return indices[left], [seeds[k] for k in left]
+
+    def _load_rooms(self, rows, room_seeds, walls, wall_trig, poles, starts) -> None:
+        """Start the sub-envs ``rows`` in the rooms of ``walls`` ``(R, 4, 5)`` and ``poles``
+        ``(R, 1, 3)`` at the positions ``starts`` ``(R, 2)``, each with its heading drawn
+        from its ``np_random`` as :func:`~lidar_nav_envs.task.sample_start_pose` does."""
+        task, n, nw = self.task, len(rows), walls.shape[1]
+        cos, sin = wall_trig
+        for k, i in enumerate(rows):
+            env = self.envs[i]
+            env._room_seed = int(room_seeds[k])
+            self._poses[i, :2] = starts[k]
+            self._poses[i, 2] = uniform(env.np_random, -math.pi, math.pi)
+            self._paths[i] = None
+        self._room_seeds[rows], self._targets_proposed[rows] = room_seeds, 0
+        self._unloaded[rows] = True
+        self._target_is_box[rows] = False
+        self._target_shape[rows, :3] = poles[:, 0]
+        self._target_position[rows] = poles[:, 0, :2]
+        scene = self._scenes
+        scene.fit(nw, 1)
+        scene.boxes[rows, :nw], scene.box_cos[rows, :nw], scene.box_sin[rows, :nw] = walls, cos, sin
+        seen = 1 if self.envs[0].target_in_scan else 0
+        scene.circles[rows, :seen] = poles[:, :seen]
+        scene.counts[rows] = nw, seen
+        # configuration_space's margins and inflate's grown boxes
+        margins = np.full(nw + 1, task.robot_radius)
+        margins[nw] += task.reach_distance
+        grown = np.flatnonzero(margins[:nw] > 0)
+        nb, nc = nw + len(grown), 4 * len(grown) + 1
+        space = self._spaces
+        space.fit(nb, nc)
+        source = np.empty((n, nb + nc), dtype=np.int64)
+        self._kernels.inflate_rooms(
+            walls, np.tile(cos, (n, 1)), np.tile(sin, (n, 1)), poles, margins, grown, rows,
+            space.boxes, space.circles, source,
+        )  # fmt: skip
+        yaws = space.boxes[rows[0], :nb, 4]
+        space.box_cos[rows, :nb], space.box_sin[rows, :nb] = np.cos(yaws), np.sin(yaws)
+        space.counts[rows] = nb, nc
+        self._fit_is_target(nb + nc)
+        self._is_target[rows, : nb + nc] = source == nw

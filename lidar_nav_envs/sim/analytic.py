@@ -51,15 +51,19 @@ class PackedLayouts:
         self.circles = np.zeros((count, 0, 3))
         self.counts = np.zeros((count, 2), dtype=np.int64)
 
+    def fit(self, boxes: int, circles: int) -> None:
+        """Grow the padding to hold ``boxes`` boxes and ``circles`` circles in each slot."""
+        if boxes > self.boxes.shape[1]:
+            self.boxes = _padded(self.boxes, boxes)
+            self.box_cos = _padded(self.box_cos, boxes)
+            self.box_sin = _padded(self.box_sin, boxes)
+        if circles > self.circles.shape[1]:
+            self.circles = _padded(self.circles, circles)
+
     def set(self, slot: int, layout: _Layout) -> None:
         """Copy ``layout`` into slot ``slot``."""
         nb, nc = len(layout.boxes), len(layout.circles)
-        if nb > self.boxes.shape[1]:
-            self.boxes = _padded(self.boxes, nb)
-            self.box_cos = _padded(self.box_cos, nb)
-            self.box_sin = _padded(self.box_sin, nb)
-        if nc > self.circles.shape[1]:
-            self.circles = _padded(self.circles, nc)
+        self.fit(nb, nc)
         self.boxes[slot, :nb] = layout.boxes
         self.box_cos[slot, :nb] = layout.box_cos
         self.box_sin[slot, :nb] = layout.box_sin

@@ -14,6 +14,7 @@ import numpy as np
 
 from lidar_nav_envs._validation import check_integer, check_interval, check_number
 from lidar_nav_envs.geometry import point_clearance
+from lidar_nav_envs.seeds import uniform
 from lidar_nav_envs.worlds.world import World, WorldGenerationError, make_world, rectangular_walls
 
 
@@ -162,7 +163,7 @@ class ClutteredRoomConfig:
         num_boxes, num_circles = len(walls), 0
         placed: list[tuple[float, float, float]] = []  # centre and bounding radius
         for k in range(num_poles):
-            diameter = _uniform(rng, *self.pole_diameter_range)
+            diameter = uniform(rng, *self.pole_diameter_range)
             square = rng.random() < self.square_pole_fraction
             half = diameter / 2
             bounding = half * _SQRT2 if square else half
@@ -186,7 +187,7 @@ class ClutteredRoomConfig:
                     "pole_density_range or pole_diameter_range"
                 )
             if square:
-                boxes[num_boxes] = centre[0], centre[1], half, half, _uniform(rng, 0.0, np.pi / 2)
+                boxes[num_boxes] = centre[0], centre[1], half, half, uniform(rng, 0.0, np.pi / 2)
                 num_boxes += 1
             else:
                 circles[num_circles] = centre[0], centre[1], half
@@ -201,26 +202,19 @@ class ClutteredRoomConfig:
         if choice < self.corner_probability:
             (px, py), (ix, iy) = corners[int(rng.integers(len(corners)))]
             base = bounding + self.min_gap
-            offset_x = base + _uniform(rng, 0.0, 0.3)
-            offset_y = base + _uniform(rng, 0.0, 0.3)
+            offset_x = base + uniform(rng, 0.0, 0.3)
+            offset_y = base + uniform(rng, 0.0, 0.3)
             return px + ix * offset_x, py + iy * offset_y
         if placed and choice < self.corner_probability + self.cluster_probability:
             x, y, other = placed[int(rng.integers(len(placed)))]
-            distance = other + bounding + self.min_gap + _uniform(rng, 0.0, 0.5)
-            angle = _uniform(rng, -np.pi, np.pi)
+            distance = other + bounding + self.min_gap + uniform(rng, 0.0, 0.5)
+            angle = uniform(rng, -np.pi, np.pi)
             return x + distance * np.cos(angle), y + distance * np.sin(angle)
         return (
-            _uniform(rng, bounding, bounds[2] - bounding),
-            _uniform(rng, bounding, bounds[3] - bounding),
+            uniform(rng, bounding, bounds[2] - bounding),
+            uniform(rng, bounding, bounds[3] - bounding),
         )
 
 
 _SQRT2 = math.sqrt(2.0)
 """The bounding radius of a square pole per half side (``np.sqrt(2.0)``, the same double)."""
-
-
-def _uniform(rng: np.random.Generator, low: float, high: float) -> float:
-    """``rng.uniform(low, high)`` for one number: the same draw and the same double
-    (numpy computes ``low + (high - low) * next_double``), without ``uniform``'s argument
-    handling, which costs more than the draw in the pole placement's loops."""
-    return low + (high - low) * rng.random()

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lidar_nav_envs._validation import check_interval, check_number
+from lidar_nav_envs.seeds import uniform
 from lidar_nav_envs.worlds.world import World, make_world, rectangular_walls
 
 
@@ -47,14 +48,26 @@ class SimpleRoomConfig:
 
     def generate(self, rng: np.random.Generator) -> World:
         """Draw a room: interior ``[0, w] x [0, h]``, pole uniform in the free interior."""
-        width, depth = rng.uniform(*self.size_range, size=2)
-        bounds = (0.0, 0.0, float(width), float(depth))
-        radius = self.pole_diameter / 2
-        margin = radius + self.pole_wall_gap
-        pole = [rng.uniform(margin, width - margin), rng.uniform(margin, depth - margin), radius]
+        return self.build(*self.draw(rng))
+
+    def draw(self, rng: np.random.Generator) -> tuple[float, float, float, float]:
+        """The random numbers of a room, as :meth:`generate` draws them: the interior's width
+        and depth and the pole centre ``(x, y)`` (world frame, metres)."""
+        width, depth = (float(v) for v in uniform(rng, *self.size_range, 2))
+        margin = self.pole_diameter / 2 + self.pole_wall_gap
+        return (
+            width,
+            depth,
+            uniform(rng, margin, width - margin),
+            uniform(rng, margin, depth - margin),
+        )
+
+    def build(self, width: float, depth: float, pole_x: float, pole_y: float) -> World:
+        """The room of :meth:`draw`'s numbers (metres)."""
+        bounds = (0.0, 0.0, width, depth)
         return make_world(
             walls=rectangular_walls(bounds, self.wall_thickness),
-            circles=[pole],
+            circles=[[pole_x, pole_y, self.pole_diameter / 2]],
             target=0,
             bounds=bounds,
             free_space_connected=True,

@@ -77,21 +77,21 @@ class World:
     __hash__ = None  # type: ignore[assignment]
 
 
-def rectangular_walls(bounds: tuple[float, float, float, float], thickness: float) -> FloatArray:
-    """Four wall boxes enclosing ``bounds`` from outside, overlapping at the corners."""
-    x_min, y_min, x_max, y_max = bounds
+def rectangular_walls(bounds: ArrayLike, thickness: float) -> FloatArray:
+    """Four wall boxes enclosing ``bounds`` ``(x_min, y_min, x_max, y_max)`` from outside,
+    overlapping at the corners: ``(4, 5)``; for an array of bounds ``(..., 4)``, ``(..., 4, 5)``."""
+    x_min, y_min, x_max, y_max = np.moveaxis(np.asarray(bounds, dtype=np.float64), -1, 0)
     cx, cy = (x_min + x_max) / 2, (y_min + y_max) / 2
     half_w = (x_max - x_min) / 2 + thickness
     half_h = (y_max - y_min) / 2 + thickness
     t = thickness / 2
-    return np.array(
-        [
-            [cx, y_min - t, half_w, t, 0.0],
-            [cx, y_max + t, half_w, t, 0.0],
-            [x_min - t, cy, half_h, t, np.pi / 2],
-            [x_max + t, cy, half_h, t, np.pi / 2],
-        ]
-    )
+    walls = np.empty((*np.shape(cx), 4, 5))
+    walls[..., :2, 0], walls[..., 2:, 1] = cx[..., None], cy[..., None]
+    walls[..., 0, 1], walls[..., 1, 1] = y_min - t, y_max + t
+    walls[..., 2, 0], walls[..., 3, 0] = x_min - t, x_max + t
+    walls[..., :2, 2], walls[..., 2:, 2] = half_w[..., None], half_h[..., None]
+    walls[..., 3], walls[..., :2, 4], walls[..., 2:, 4] = t, 0.0, np.pi / 2
+    return walls
 
 
 def make_world(
