@@ -445,6 +445,25 @@ def ray_cast(
     return distance, index
 
 
+def first_hits(
+    origin: ArrayLike, directions: ArrayLike, primitives: Primitives, max_distance: float
+) -> tuple[FloatArray, IntArray]:
+    """:func:`ray_cast` of rays from one ``origin`` ``(2,)`` along ``directions`` ``(R, 2)``
+    (world frame), compiled with numba where installed (the same hits; the distances agree with
+    :func:`ray_cast`'s within 1e-12 m)."""
+    kernels = compiled_kernels()
+    if kernels is None:
+        return ray_cast(origin, directions, primitives, max_distance)
+    rays = np.ascontiguousarray(directions, dtype=np.float64).reshape(-1, 2)
+    boxes = primitives.boxes
+    distances, indices = np.empty(len(rays)), np.empty(len(rays), dtype=np.int64)
+    kernels.cast_rays(
+        float(origin[0]), float(origin[1]), rays, boxes, np.cos(boxes[:, 4]),
+        np.sin(boxes[:, 4]), primitives.circles, float(max_distance), distances, indices,
+    )  # fmt: skip
+    return distances, indices
+
+
 @dataclass(frozen=True, eq=False)
 class InflatedPrimitives:
     """Primitives grown by per-primitive margins, remembering where each piece came from.

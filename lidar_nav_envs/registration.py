@@ -87,6 +87,8 @@ class VectorEnvFactory(EnvFactory):
         encoder: Any = None,
         **env_kwargs: Any,
     ):
+        if observation == "oracle":  # the native env computes the privileged state itself
+            env_kwargs = {**env_kwargs, "oracle": True}
         return self._build((num_envs,), env_kwargs, observation, encoder)
 
 

@@ -370,5 +370,7 @@ def test_the_rl_layer_hands_the_engine_the_native_env_where_the_setup_has_one():
     )
     envs.close()
     assert native_vector_env(replace(latent, observation="ranges", encoder=None)) is not None
-    assert native_vector_env(replace(latent, observation="oracle", encoder=None)) is None
+    oracle = native_vector_env(replace(latent, observation="oracle", encoder=None))(2)
+    assert oracle.unwrapped.oracle and oracle.single_observation_space.shape == (10,)
+    oracle.close()
     assert native_vector_env(replace(latent, backend="pybullet")) is None

@@ -15,6 +15,7 @@ from gymnasium.vector.utils import batch_space
 from lidar_nav_envs.wrappers import (
     OccupancyImageObservation,
     RangesObservation,
+    wrap_vector_observation,
 )
 
 from lidar_nav_envs._optional import compiled_kernels
@@ -198,9 +199,20 @@ def test_batched_wrappers_match_the_single_env_wrappers(env_id, observation, sin
         assert data_equivalence(sub_obs(obs, i), single.reset(seed=4 + i)[0], exact=True)
 
 
-def test_oracle_has_no_vector_form():
-    with pytest.raises(ValueError, match="vectorization_mode='sync'"):
-        make_vec("SimpleRoom-v0", 2, observation="oracle")
+@pytest.mark.parametrize("use_numba", [NUMBA, NUMPY])
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_the_native_oracle_is_the_single_envs_oracle(env_id, use_numba):
+    kwargs = {"lidar": NOISELESS, "observation": "oracle", "target_in_scan": False}
+    venv = make_vec(env_id, 3, use_numba=use_numba, **kwargs)
+    singles = [gym.make(env_id, backend="analytic", **kwargs) for _ in range(3)]
+    assert venv.single_observation_space == singles[0].observation_space
+    assert assert_matches_single_envs(venv, singles, 8, 30, np.random.default_rng(4)) >= 3
+
+
+def test_a_vector_env_of_scans_has_no_oracle_wrapper():
+    sync = gym.make_vec("SimpleRoom-v0", 2, vectorization_mode="sync", backend="analytic")
+    with pytest.raises(ValueError, match=r"observation='oracle'.*native vector env"):
+        wrap_vector_observation(sync, "oracle")
 
 
 @pytest.mark.slow
@@ -244,7 +256,7 @@ def same_step_rollout(venv, seed: int, steps: int) -> list:
     return record
 
 
-@pytest.mark.parametrize("observation", ["scan", "ranges"])
+@pytest.mark.parametrize("observation", ["scan", "ranges", "oracle"])
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_same_step_autoreset_is_sync_vector_envs(env_id, observation):
     """``autoreset_mode=SAME_STEP``: with the noise off, what gymnasium's ``SyncVectorEnv`` of

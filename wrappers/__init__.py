@@ -42,8 +42,9 @@ from lidar_nav_envs.wrappers.vector import ReportDeadWorkers, WorkerDiedError
 
 OBSERVATIONS = ("scan", "ranges", "image", "latent", "oracle")
 
-VECTOR_OBSERVATIONS = ("scan", "ranges", "image", "latent")
-"""The observations with a batched vector form (``"oracle"`` reads one env's world: none)."""
+VECTOR_OBSERVATIONS = ("scan", "ranges", "image", "latent", "oracle")
+"""The observations of the native vector envs: ``"oracle"`` computed by the env itself, the
+others by the batched wrappers (which any vector env of scans takes)."""
 
 
 def wrap_observation(env: gym.Env, observation: str = "scan", *, encoder: Any = None) -> gym.Env:
@@ -79,8 +80,9 @@ def wrap_vector_observation(
     env: gym.vector.VectorEnv, observation: str = "scan", *, encoder: Any = None
 ) -> gym.vector.VectorEnv:
     """Wrap a vector env of scans to observe ``observation`` (one of
-    :data:`VECTOR_OBSERVATIONS`; for ``"oracle"``, which reads one env's world, use
-    ``vectorization_mode="sync"``)."""
+    :data:`VECTOR_OBSERVATIONS`). ``"oracle"`` reads each sub-env's world, so only a native
+    vector env built with ``oracle=True`` observes it (``gymnasium.make_vec(id,
+    observation="oracle")``); it is returned as it is."""
     _check_encoder(observation, encoder)
     if observation == "latent":
         return LatentVectorObservation(env, encoder=encoder)
@@ -88,10 +90,11 @@ def wrap_vector_observation(
         return RangesVectorObservation(env)
     if observation == "image":
         return OccupancyImageVectorObservation(env)
-    if observation not in VECTOR_OBSERVATIONS:
+    if observation == "oracle" and not getattr(env.unwrapped, "oracle", False):
         raise ValueError(
-            f"observation={observation!r} has no vector form: use "
-            f"gymnasium.make_vec(..., vectorization_mode='sync', observation={observation!r})"
+            "observation='oracle' has no wrapper for a vector env of scans: use "
+            "gymnasium.make_vec(id, observation='oracle') (a native vector env), or "
+            "vectorization_mode='sync' (OracleObservation in each sub-env)"
         )
     return env
 

@@ -25,6 +25,7 @@ from lidar_nav_envs.rendering import PathSketch
 from lidar_nav_envs.sensor import LidarConfig
 from lidar_nav_envs.sim.analytic import AnalyticBackend, PackedLayouts
 from lidar_nav_envs.task import EVENTS, TaskConfig, target_gap
+from lidar_nav_envs.wrappers.oracle import oracle_space, oracle_state
 
 EVENT_NAMES = np.array(EVENTS, dtype=object)
 """Event names by event code (the order of :data:`lidar_nav_envs.task.EVENTS`)."""
@@ -61,7 +62,11 @@ class LidarNavVectorEnv(gym.vector.VectorEnv):
     ``use_numba`` is :class:`~lidar_nav_envs.sim.analytic.AnalyticBackend`'s: ``None`` uses
     numba where installed, ``False`` the numpy code of the sub-envs (slower, same results).
     ``autoreset_mode``: ``AutoresetMode.NEXT_STEP`` (the default) or ``AutoresetMode.SAME_STEP``
-    (or their values, ``"NextStep"``, ``"SameStep"``); see Autoreset.
+    (or their values, ``"NextStep"``, ``"SameStep"``); see Autoreset. ``oracle``: observe
+    :class:`~lidar_nav_envs.wrappers.OracleObservation`'s privileged state instead of the scan,
+    computed by the env itself (a wrapper could not give ``SAME_STEP``'s final observations:
+    their rooms are gone after the reset); no scan is cast then, so ``render`` draws no lidar
+    points. ``gymnasium.make_vec(id, observation="oracle", ...)`` builds it.
 
     ## Spaces
     ``single_observation_space`` and ``single_action_space`` are the single env's; the batched
@@ -116,8 +121,11 @@ class LidarNavVectorEnv(gym.vector.VectorEnv):
         max_episode_steps: int | None = None,
         use_numba: bool | None = None,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        oracle: bool = False,
     ) -> None:
         name = type(self).__name__
+        if oracle not in (True, False):
+            raise ValueError(f"{name}: oracle must be True or False, got {oracle!r}")
         modes = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
         if autoreset_mode not in modes and autoreset_mode not in [m.value for m in modes]:
             raise ValueError(
@@ -164,7 +172,12 @@ class LidarNavVectorEnv(gym.vector.VectorEnv):
         self.render_mode = render_mode
         self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
         self.use_numba = use_numba
-        self.single_observation_space = first.observation_space
+        self.oracle = bool(oracle)
+        self.single_observation_space = (
+            oracle_space(self.room.max_extent, self.lidar.max_range)
+            if self.oracle
+            else first.observation_space
+        )
         self.single_action_space = first.action_space
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
@@ -406,6 +419,9 @@ class LidarNavVectorEnv(gym.vector.VectorEnv):
         """Every robot's scan (and goal), the sensor noise drawn for all at once; with ``rows``,
         only those robots' (the others' taken from the observation ``previous``)."""
         rows = self._everyone if rows is None else rows
+        self._relative, self._gap = self._target_geometry()
+        if self.oracle:
+            return self._observe_oracle(rows, previous)
         if self._compiled_scan:
             origins = self._poses[:, :2]
             if self._mount.any():
@@ -427,10 +443,22 @@ class LidarNavVectorEnv(gym.vector.VectorEnv):
             scans = (previous["scan"] if self.goal_in_observation else previous).copy()
             scans[rows] = measured
         self._scans = scans
-        self._relative, self._gap = self._target_geometry()
         if not self.goal_in_observation:
             return scans
         return {"scan": scans, "goal": self._relative.astype(np.float32)}
+
+    def _observe_oracle(self, rows: np.ndarray, previous: np.ndarray | None) -> np.ndarray:
+        """The oracle observations of the robots ``rows`` (the others' from ``previous``),
+        each the single env's :func:`~lidar_nav_envs.wrappers.oracle.oracle_state`."""
+        envs = self._synced_envs()
+        out = np.empty(self.observation_space.shape, dtype=np.float32)
+        if previous is not None:
+            out[:] = previous
+        for i in rows:
+            out[i] = oracle_state(
+                self._relative[i], self._poses[i], envs[i].world.obstacles, self.lidar.max_range
+            )
+        return out
 
     def _target_geometry(self) -> tuple[np.ndarray, np.ndarray]:
         """Each target in its robot's frame ``(N, 2)`` and its gap to the robot's disc ``(N,)``."""

@@ -2,7 +2,7 @@
 (which this module hands the setup's envs, encoder, settings and run folders).
 
 The training envs are the setup's native vector env where it has one (analytic backend,
-``SimpleRoom-v0``/``ClutteredRoom-v0``, any observation but ``oracle``), a ``SyncVectorEnv``
+``SimpleRoom-v0``/``ClutteredRoom-v0``, any observation), a ``SyncVectorEnv``
 otherwise; evaluation always plays single envs. With sensor noise on, a run on the native env
 differs from the same run on ``SyncVectorEnv`` (both reproducible; see
 :func:`lidar_nav_envs.rl.envs.native_vector_env`).

@@ -89,8 +89,8 @@ def native_vector_env(config: AgentConfig) -> Callable[[int], gym.vector.VectorE
 
     ``native_vector_env(config)(n)`` is ``n`` :func:`scan_env` envs stepped as one native
     vector env (:class:`lidar_nav_envs.envs.LidarNavVectorEnv`, ``SAME_STEP`` autoreset): for
-    ``SimpleRoom-v0`` and ``ClutteredRoom-v0`` on the analytic backend with an observation that
-    has a vector form (all but ``oracle``). ``None`` otherwise (the engine then steps a
+    ``SimpleRoom-v0`` and ``ClutteredRoom-v0`` on the analytic backend (any observation; the
+    oracle's computed by the native env itself). ``None`` otherwise (the engine then steps a
     ``SyncVectorEnv`` of :func:`scan_env`). With the sensor noise off a run is the same on
     either; with noise on it is as reproducible but another run, since the native env draws
     the noise of a seed's envs from one generator (seeded from that seed's first env seed)
