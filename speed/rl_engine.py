@@ -15,7 +15,7 @@ In one process, one torch thread, fp32 (bf16 is emulated, hence slow, on CPUs wi
   ratio 1) and of the engine with the seeds stacked in one process, per seed and aggregated,
   with the engine's time split per env step (env, encoding, update, rest), its training envs
   a ``SyncVectorEnv`` (``sync``) or the native vector env (``native``, as ``lidar-nav train``
-  steps them where the setup has one; the oracle has none);
+  steps them on the analytic backend);
 - *solved*: wall-clock seconds until the deterministic policy succeeds in >= 0.9 of the 20
   evaluation episodes (every 2,000 env steps, as ``lidar-nav train``), per seed, on the oracle
   observation: today's path (``rl.train_agent``, one seed after the other) against the engine
@@ -290,7 +290,8 @@ def markdown(throughputs: list[Throughput], solved: list[Solved], command: str, 
             "frozen encoder, replay sampling plus gradient updates, and the rest (policy "
             "calls, noise, replay writes); env share: env ms of their sum. Training envs: "
             "`sync` a `SyncVectorEnv` of single envs, `native` the native vector env "
-            "(`lidar-nav train`'s where the setup has one; the oracle has none).",
+            "(`lidar-nav train`'s on the analytic backend; the oracle's computed by the env "
+            "itself).",
             "",
         ]
     if solved:

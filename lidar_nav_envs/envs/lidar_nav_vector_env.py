@@ -21,11 +21,11 @@ from gymnasium.vector.utils import batch_space
 from lidar_nav_envs import seeds as seed_streams
 from lidar_nav_envs._optional import compiled_kernels
 from lidar_nav_envs.envs.lidar_nav_env import LidarNavEnv
+from lidar_nav_envs.oracle import oracle_space, oracle_state
 from lidar_nav_envs.rendering import PathSketch
 from lidar_nav_envs.sensor import LidarConfig
 from lidar_nav_envs.sim.analytic import AnalyticBackend, PackedLayouts
 from lidar_nav_envs.task import EVENTS, TaskConfig, target_gap
-from lidar_nav_envs.wrappers.oracle import oracle_space, oracle_state
 
 EVENT_NAMES = np.array(EVENTS, dtype=object)
 """Event names by event code (the order of :data:`lidar_nav_envs.task.EVENTS`)."""
@@ -449,7 +449,7 @@ class LidarNavVectorEnv(gym.vector.VectorEnv):
 
     def _observe_oracle(self, rows: np.ndarray, previous: np.ndarray | None) -> np.ndarray:
         """The oracle observations of the robots ``rows`` (the others' from ``previous``),
-        each the single env's :func:`~lidar_nav_envs.wrappers.oracle.oracle_state`."""
+        each the single env's :func:`~lidar_nav_envs.oracle.oracle_state`."""
         envs = self._synced_envs()
         out = np.empty(self.observation_space.shape, dtype=np.float32)
         if previous is not None:
