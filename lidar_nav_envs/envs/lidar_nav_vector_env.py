@@ -98,6 +98,11 @@ class LidarNavVectorEnv(gym.vector.VectorEnv):
     ## Infos
     The single env's keys, batched as ``SyncVectorEnv`` batches them (``event`` an object
     array of names, ``robot_pose`` ``(N, 3)``, ...), each with its ``_key`` mask (all True).
+
+    ## Sub-envs
+    ``envs`` holds the sub-envs, whose state (pose, room, last scan, counters) the vector env
+    keeps in its own arrays while it steps: read it with ``get_attr``, ``call`` or ``render``,
+    which bring it up to date first, not from ``envs[i]`` directly.
     """
 
     metadata: ClassVar[dict[str, Any]] = {
