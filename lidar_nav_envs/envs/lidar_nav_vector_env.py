@@ -5,8 +5,8 @@ builds one (see :mod:`lidar_nav_envs.registration`). Sub-env ``i`` is a
 :class:`~lidar_nav_envs.envs.LidarNavEnv` of the same arguments, which draws its rooms and start
 poses from its own ``np_random`` (with its own code, or its own numbers and the rest batched
 where the room type has batched resets: SimpleRoom); the vector env moves every robot, casts
-every scan and builds rewards and infos for all of them in one compiled call each (numba, the ``[fast]``
-extra), or with the sub-envs' own numpy code where numba is missing.
+every scan and builds rewards and infos for all of them in one compiled call each (numba, the
+``[fast]`` extra), or with the sub-envs' own numpy code where numba is missing.
 """
 
 from __future__ import annotations
