@@ -94,10 +94,11 @@ def test_the_single_env_options_and_a_mounted_sensor_match_too():
     assert_matches_single_envs(venv, singles, 3, 12, np.random.default_rng(2))
 
 
+@pytest.mark.parametrize("observation", ["scan", "oracle"])
 @pytest.mark.parametrize("env_id", ENV_IDS)
-def test_the_vector_contract(env_id):
-    venv = make_vec(env_id, 4)
-    single = gym.make(env_id, backend="analytic")
+def test_the_vector_contract(env_id, observation):
+    venv = make_vec(env_id, 4, observation=observation)
+    single = gym.make(env_id, backend="analytic", observation=observation)
     assert isinstance(venv.unwrapped, LidarNavVectorEnv)
     assert venv.metadata["autoreset_mode"] is AutoresetMode.NEXT_STEP
     assert venv.num_envs == 4
