@@ -112,10 +112,17 @@ class ConfigurationSpace:
     is_target: np.ndarray
 
 
+def inflation_margins(count: int, target: int, task: TaskConfig) -> FloatArray:
+    """How far each of ``count`` obstacles grows in the configuration space (metres): the
+    robot radius, and for the obstacle ``target`` the reach distance besides."""
+    margins = np.full(count, task.robot_radius)
+    margins[target] += task.reach_distance
+    return margins
+
+
 def configuration_space(world: World, task: TaskConfig) -> ConfigurationSpace:
     """Inflate ``world`` for ``task``'s robot (see :func:`lidar_nav_envs.geometry.inflate`)."""
-    margins = np.full(len(world.obstacles), task.robot_radius)
-    margins[world.target] += task.reach_distance
+    margins = inflation_margins(len(world.obstacles), world.target, task)
     inflated = inflate(world.obstacles, margins)
     is_target = inflated.source == world.target
     is_target.setflags(write=False)

@@ -10,7 +10,7 @@ import numpy as np
 from lidar_nav_envs.envs.lidar_nav_env import LidarNavEnv
 from lidar_nav_envs.envs.lidar_nav_vector_env import LidarNavVectorEnv
 from lidar_nav_envs.seeds import scaled, uniform
-from lidar_nav_envs.task import START_BATCH, start_area
+from lidar_nav_envs.task import START_BATCH, inflation_margins, start_area
 from lidar_nav_envs.worlds.simple_room import SimpleRoomConfig
 from lidar_nav_envs.worlds.world import rectangular_walls
 
@@ -164,10 +164,8 @@ class SimpleRoomVectorEnv(LidarNavVectorEnv):
         seen = 1 if self.envs[0].target_in_scan else 0
         scene.circles[rows, :seen] = poles[:, :seen]
         scene.counts[rows] = nw, seen
-        # configuration_space's margins and inflate's grown boxes
-        margins = np.full(nw + 1, task.robot_radius)
-        margins[nw] += task.reach_distance
-        grown = np.flatnonzero(margins[:nw] > 0)
+        margins = inflation_margins(nw + 1, nw, task)  # as configuration_space's
+        grown = np.flatnonzero(margins[:nw] > 0)  # inflate's grown boxes
         nb, nc = nw + len(grown), 4 * len(grown) + 1
         space = self._spaces
         space.fit(nb, nc)
