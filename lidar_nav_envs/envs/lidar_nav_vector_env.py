@@ -325,7 +325,8 @@ class LidarNavVectorEnv(gym.vector.VectorEnv):
         """New episodes for the sub-envs ``indices``, each drawn by the sub-env's own code (or
         its numbers drawn so and the rest computed for all at once, where the room type has a
         batched reset: :meth:`_reset_in_batch`)."""
-        if options is None and self._kernels is not None and len(indices):
+        # the oracle reads every sub-env's room each step: build them at once, one by one
+        if options is None and self._kernels is not None and not self.oracle and len(indices):
             indices, seeds = self._reset_in_batch(np.asarray(indices), list(seeds))
         for i, seed in zip(indices, seeds, strict=True):
             env = self.envs[i]
@@ -455,14 +456,15 @@ class LidarNavVectorEnv(gym.vector.VectorEnv):
 
     def _observe_oracle(self, rows: np.ndarray, previous: np.ndarray | None) -> np.ndarray:
         """The oracle observations of the robots ``rows`` (the others' from ``previous``),
-        each the single env's :func:`~lidar_nav_envs.oracle.oracle_state`."""
-        envs = self._synced_envs()
+        each the single env's :func:`~lidar_nav_envs.oracle.oracle_state` (the rooms are the
+        sub-envs' own: the oracle's resets are not batched)."""
         out = np.empty(self.observation_space.shape, dtype=np.float32)
         if previous is not None:
             out[:] = previous
         for i in rows:
+            world = self.envs[i].world
             out[i] = oracle_state(
-                self._relative[i], self._poses[i], envs[i].world.obstacles, self.lidar.max_range
+                self._relative[i], self._poses[i], world.obstacles, self.lidar.max_range
             )
         return out
 
