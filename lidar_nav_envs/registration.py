@@ -93,15 +93,21 @@ class VectorEnvFactory(EnvFactory):
 
 
 def _check_keywords(env_cls: type, env_kwargs: dict[str, Any]) -> None:
-    """Name the unknown keyword arguments and the accepted ones, instead of a bare TypeError."""
+    """Refuse unknown keyword arguments with Python's own words, then name the accepted ones.
+
+    The message starts as Python's would (``SimpleRoomEnv.__init__() got an unexpected keyword
+    argument 'frameskip'``): other libraries parse it (TorchRL's ``GymEnv`` passes
+    ``frameskip=`` and drops it when the env refuses it in those words).
+    """
     parameters = inspect.signature(env_cls.__init__).parameters
     if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters.values()):
         return
     accepted = [n for n, p in parameters.items() if n != "self" and p.kind is not p.VAR_POSITIONAL]
-    unknown = sorted(set(env_kwargs) - set(accepted))
+    unknown = [name for name in env_kwargs if name not in accepted]
     if unknown:
+        refused = " and ".join(f"an unexpected keyword argument {name!r}" for name in unknown)
         raise TypeError(
-            f"{env_cls.__name__} got unknown keyword argument(s) {unknown}; it accepts "
+            f"{env_cls.__name__}.__init__() got {refused}; it accepts "
             f"{sorted(accepted)} plus observation= and encoder="
         )
 

@@ -233,6 +233,44 @@ def test_bad_constructor_arguments_name_the_problem():
         gym.make("SimpleRoom-v0", observation="pixels")
 
 
+@pytest.mark.parametrize(
+    ("env_id", "cls"),
+    [
+        ("SimpleRoom-v0", "SimpleRoomEnv"),
+        ("ClutteredRoom-v0", "ClutteredRoomEnv"),
+        ("RealScanReplay-v0", "RealScanReplayEnv"),
+    ],
+)
+@pytest.mark.parametrize("observation", ["scan", "image"])
+def test_unknown_keyword_gets_pythons_own_words(env_id, cls, observation):
+    """TorchRL's GymEnv passes frameskip= and drops it only when the TypeError says, as Python
+    does, "unexpected keyword argument 'frameskip'" (issue 41)."""
+    words = rf"{cls}\.__init__\(\) got an unexpected keyword argument 'frameskip'; it accepts"
+    with pytest.raises(TypeError, match=words):
+        gym.make(env_id, observation=observation, frameskip=4)
+    with pytest.raises(TypeError, match="'frameskip' and an unexpected keyword argument 'bogus'"):
+        gym.make(env_id, frameskip=4, bogus=1)
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_unknown_keyword_to_a_native_vector_env_gets_pythons_own_words(env_id):
+    words = r"VectorEnv\.__init__\(\) got an unexpected keyword argument 'frameskip'"
+    with pytest.raises(TypeError, match=words):
+        gym.make_vec(env_id, 2, vectorization_mode="vector_entry_point", frameskip=4)
+
+
+@pytest.mark.parametrize(
+    "wrapper",
+    ["RangesObservation", "OccupancyImageObservation", "LatentObservation", "OracleObservation"],
+)
+def test_unknown_keyword_to_a_wrapper_gets_pythons_own_words(wrapper):
+    from lidar_nav_envs import wrappers
+
+    env = gym.make("SimpleRoom-v0")
+    with pytest.raises(TypeError, match="got an unexpected keyword argument 'frameskip'"):
+        getattr(wrappers, wrapper)(env, frameskip=4)
+
+
 def test_goal_observation_is_the_target_in_the_robot_frame():
     env = gym.make("ClutteredRoom-v0", backend="analytic").unwrapped
     obs, info = env.reset(seed=2)

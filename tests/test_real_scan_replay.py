@@ -169,7 +169,8 @@ def test_render(env):
 
 
 def test_unknown_keyword_names_the_accepted_ones():
-    with pytest.raises(TypeError, match=r"unknown keyword argument\(s\) \['backend'\].*accepts"):
+    expected = r"RealScanReplayEnv.__init__\(\) got an unexpected keyword argument 'backend'"
+    with pytest.raises(TypeError, match=expected + "; it accepts"):
         gym.make("RealScanReplay-v0", backend="pybullet")
 
 

@@ -152,7 +152,7 @@ def test_bad_arguments_get_one_line_errors():
     assert "\n" not in str(error.value)
     with pytest.raises(ValueError, match="num_envs"):
         make_vec("SimpleRoom-v0", 0)
-    with pytest.raises(TypeError, match="unknown keyword"):
+    with pytest.raises(TypeError, match="got an unexpected keyword argument 'rooms'"):
         make_vec("SimpleRoom-v0", 2, rooms=None)
     venv = make_vec("SimpleRoom-v0", 2)
     with pytest.raises(gym.error.ResetNeeded):
