@@ -75,8 +75,14 @@ class ScanTransform:
 
     def _single_space(self, scan_space: spaces.Box) -> gym.Space:
         if self._is_dict:
-            return spaces.Dict({self.output_key: scan_space, **self._others})
+            space = spaces.Dict({self.output_key: scan_space, **self._others})
+            self._keys = tuple(space.spaces)  # gymnasium's Dict sorts them
+            return space
         return scan_space
+
+    def _in_space_order(self, out: dict[str, Any]) -> dict[str, Any]:
+        """``out`` with the output space's key order (the env's and the vector env's)."""
+        return {key: out[key] for key in self._keys}
 
     def transform_scans(self, scans: np.ndarray) -> np.ndarray:
         """``(N, num_beams)`` scans -> ``(N, *scan_space_out.shape)``."""
@@ -88,7 +94,7 @@ class ScanTransform:
             return self.transform_scans(observations)
         out = {k: v for k, v in observations.items() if k != "scan"}
         out[self.output_key] = self.transform_scans(observations["scan"])
-        return out
+        return self._in_space_order(out)
 
 
 class ScanObservationWrapper(ScanTransform, gym.ObservationWrapper):
@@ -109,7 +115,7 @@ class ScanObservationWrapper(ScanTransform, gym.ObservationWrapper):
             return self.transform_scans(observation[None])[0]
         out = {k: v for k, v in observation.items() if k != "scan"}
         out[self.output_key] = self.transform_scans(observation["scan"][None])[0]
-        return out
+        return self._in_space_order(out)
 
 
 class BatchObservationWrapper(gym.vector.VectorWrapper):

@@ -239,7 +239,7 @@ class BatchedLatentObservation:
             return self.pipeline(observations, self.rng)
         out = {k: v for k, v in observations.items() if k != "scan"}
         out["latent"] = self.pipeline(observations["scan"], self.rng)
-        return out
+        return {key: out[key] for key in self.single_observation_space.spaces}  # its order
 
     def encode_each(self, observations: list[Any]) -> list[Any]:
         """Single observations (e.g. terminal ones) -> their latent observations, in one batch."""

@@ -82,7 +82,8 @@ class LidarNavEnv(gym.Env):
         if goal_in_observation:
             extent = math.ceil(self.room.max_extent)
             goal_space = spaces.Box(-extent, extent, shape=(2,), dtype=np.float32)
-            self.observation_space = spaces.Dict({"scan": scan_space, "goal": goal_space})
+            # gymnasium's Dict sorts its keys (goal, scan): the observations keep that order
+            self.observation_space = spaces.Dict({"goal": goal_space, "scan": scan_space})
         else:
             self.observation_space = scan_space
 
@@ -264,7 +265,7 @@ class LidarNavEnv(gym.Env):
         self._last_scan = scan
         if not self.goal_in_observation:
             return scan
-        return {"scan": scan, "goal": self._target_relative().astype(np.float32)}
+        return {"goal": self._target_relative().astype(np.float32), "scan": scan}
 
     def _sensor_origin(self) -> FloatArray:
         """Where the lidar is (world frame, metres)."""

@@ -452,7 +452,7 @@ class LidarNavVectorEnv(gym.vector.VectorEnv):
         self._scans = scans
         if not self.goal_in_observation:
             return scans
-        return {"scan": scans, "goal": self._relative.astype(np.float32)}
+        return {"goal": self._relative.astype(np.float32), "scan": scans}  # the space's order
 
     def _observe_oracle(self, rows: np.ndarray, previous: np.ndarray | None) -> np.ndarray:
         """The oracle observations of the robots ``rows`` (the others' from ``previous``),
