@@ -13,12 +13,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
-
 from lidar_nav_envs import plotting
 from lidar_nav_envs.episodes import evaluate_references
 from lidar_nav_envs.io import write_json
+from lidar_nav_envs.registration import SIMULATED_ENV_IDS
 from lidar_nav_envs.rl.config import AgentConfig
+from lidar_nav_envs.rl.evaluation import reference_env
 
 
 @dataclass(frozen=True)
@@ -66,8 +66,10 @@ def reference_levels(config: AgentConfig, run_dir: Path) -> dict[str, dict[str, 
 
 
 def reference_evaluations(config: AgentConfig) -> dict[str, dict[str, Any]]:
-    """The reference agents on the run's evaluation episodes (same seeds, same limit)."""
-    env = gym.make(config.env_id, backend=config.backend)
+    """The reference agents on the run's evaluation episodes (same seeds, same limit), on the
+    run's lidar backend (an env that replays recordings has none)."""
+    backend = config.backend if config.env_id in SIMULATED_ENV_IDS else None
+    env = reference_env(config.env_id, backend)
     try:
         evaluations = evaluate_references(env, episodes=config.eval_episodes, seed=config.eval_seed)
     finally:
