@@ -28,6 +28,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from lidar_nav_envs.global_rngs import global_rngs_kept
 from lidar_nav_envs.rl.config import AgentConfig, TrainingRunError, read_agent_config
 from lidar_nav_envs.rl.envs import frozen_encoder, make_env
 
@@ -172,6 +173,9 @@ def load_agent(run_dir: str | os.PathLike, *, trust_pickle: bool = False) -> Age
     it was saved) loads its ``model.zip``, which unpickles and could run code: only with
     ``trust_pickle=True``, for runs you made yourself. Nothing else is unpickled.
 
+    Loading leaves the caller's global generators (Python's, numpy's, torch's) as they were:
+    rebuilding a stable-baselines3 agent seeds them, building networks draws from them.
+
     Raises:
         TrainingRunError (a ``ValueError``): the folder holds no trained agent; the message
             says what it holds and what to load instead.
@@ -184,10 +188,11 @@ def load_agent(run_dir: str | os.PathLike, *, trust_pickle: bool = False) -> Age
             f"seed's folder beside it (e.g. {folder.parent / f'seed-{seeds[0] if seeds else 0}'})"
         )
     config = read_agent_config(folder)
-    encoder = frozen_encoder(config)
-    if config.engine == "batched":
-        return _load_batched(folder, config, encoder)
-    return _load_sb3(folder, config, encoder, trust_pickle)
+    with global_rngs_kept():
+        encoder = frozen_encoder(config)
+        if config.engine == "batched":
+            return _load_batched(folder, config, encoder)
+        return _load_sb3(folder, config, encoder, trust_pickle)
 
 
 def _record(path: Path) -> dict[str, Any]:

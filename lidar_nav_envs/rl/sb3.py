@@ -18,6 +18,7 @@ import numpy as np
 
 from lidar_nav_envs.agents import policy_agent
 from lidar_nav_envs.episodes import EVALUATION_COLUMNS, evaluate, evaluation_row
+from lidar_nav_envs.global_rngs import global_rngs_kept
 from lidar_nav_envs.io import atomic_write, read_csv_rows, write_csv_rows
 from lidar_nav_envs.progress import Bar, progress_bar
 from lidar_nav_envs.rl.config import (
@@ -37,7 +38,12 @@ POLICY_WEIGHTS = "policy.safetensors"
 def build_agent(
     config: AgentConfig, venv, *, tensorboard_log: str | None = None, device: str = "auto"
 ):
-    """The SB3 TD3 agent for the setup (``device``: torch's; ``"auto"`` as SB3's)."""
+    """The SB3 TD3 agent for the setup (``device``: torch's; ``"auto"`` as SB3's).
+
+    stable-baselines3 seeds the global generators (Python's, numpy's, torch's) with
+    ``config.seed`` here, and training draws from them; wrap the agent's life in
+    :func:`global_rngs_kept` to leave the caller's as they were (the package's callers do).
+    """
     from stable_baselines3 import TD3
     from stable_baselines3.common.noise import NormalActionNoise
 
@@ -90,7 +96,28 @@ def train_with_sb3(
     device: str,
     trust_pickle: bool,
 ) -> RunResult:
-    """Train (or resume) one seed with stable-baselines3's TD3."""
+    """Train (or resume) one seed with stable-baselines3's TD3 (the global generators, which
+    stable-baselines3 seeds and draws from, are the caller's again afterwards)."""
+    with global_rngs_kept():
+        return _train_with_sb3(
+            config,
+            run_dir,
+            resume=resume,
+            progress=progress,
+            device=device,
+            trust_pickle=trust_pickle,
+        )
+
+
+def _train_with_sb3(
+    config: AgentConfig,
+    run_dir: str | os.PathLike,
+    *,
+    resume: bool,
+    progress: bool,
+    device: str,
+    trust_pickle: bool,
+) -> RunResult:
     from lidar_nav_envs._runtime import resolve_device
 
     run_dir = open_run(config, run_dir, resume=resume)
@@ -302,12 +329,14 @@ def trained_steps(run_dir: Path) -> int | None:
 def rebuilt_agent(config: AgentConfig, weights: Path | None = None, *, encoder: Any = None):
     """stable-baselines3's TD3 of ``config`` on the CPU, its policy's weights read from
     ``weights`` (a ``policy.safetensors``; ``None``: the initial weights that ``config.seed``
-    fixes). Nothing is unpickled. ``encoder``: the setup's frozen encoder, where resolved."""
+    fixes). Nothing is unpickled. ``encoder``: the setup's frozen encoder, where resolved.
+    The caller's global generators are left as they were."""
     # a small replay buffer: allocated from numpy, it leaves torch's initial weights alone
     config = replace(config, buffer_size=min(config.buffer_size, 1_000))
     venv = make_vec_env(config, encoder)
     try:
-        model = build_agent(config, venv, device="cpu")
+        with global_rngs_kept():
+            model = build_agent(config, venv, device="cpu")
     finally:
         venv.close()
     if weights is not None:
