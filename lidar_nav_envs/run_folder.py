@@ -8,6 +8,10 @@ writes. :func:`open_run_folder` is the one check both trainers (TD3 agents in
 - a resumed run needs a folder whose ``config.json`` describes the same run: the same record,
   compared through the job's ``identity`` (which may upgrade old spellings of names), except for
   the budget fields ``may_change`` (a resumed run may train on to a new budget).
+
+Where the job gives its ``machine`` (:func:`lidar_nav_envs._runtime.machine_record`),
+``config.json`` also lists under ``machines`` what ran each session (started or resumed) on a
+machine unlike the last; that list is no part of the run's identity.
 """
 
 from __future__ import annotations
@@ -18,10 +22,14 @@ from collections.abc import Callable, Collection
 from pathlib import Path
 from typing import Any
 
+from lidar_nav_envs._runtime import machines_after
 from lidar_nav_envs.io import write_json
 
 CONFIG_FILE = "config.json"
 """The file of a run folder that records its configuration."""
+
+MACHINES = "machines"
+"""The key of ``config.json`` listing the machine records of the sessions that trained the run."""
 
 Identity = Callable[[dict[str, Any]], dict[str, Any]]
 """``identity(record) -> dict``: the part of a record that says which run it is."""
@@ -43,7 +51,8 @@ def _same_run(
     may_change: Collection[str],
 ) -> bool:
     def fixed(record: dict[str, Any]) -> dict[str, Any]:
-        return {k: v for k, v in identity(record).items() if k not in may_change}
+        described = {k: v for k, v in record.items() if k != MACHINES}
+        return {k: v for k, v in identity(described).items() if k not in may_change}
 
     expected = fixed(wanted)
     try:
@@ -88,6 +97,7 @@ def open_run_folder(
     identity: Identity = dict,
     may_change: Collection[str] = (),
     error: type[Exception] = RunFolderError,
+    machine: dict[str, Any] | None = None,
 ) -> Path:
     """Open a new run folder or resume one, refusing a folder that holds another configuration.
 
@@ -99,12 +109,15 @@ def open_run_folder(
         identity: the part of a record that must match on resume (default: all of it).
         may_change: fields of ``identity(record)`` a resumed run may change (its budget).
         error: the exception type raised (a ``ValueError`` subclass of the calling job).
+        machine: this session's machine record, appended to the record's ``machines`` (those
+            of the earlier sessions of a resumed run are kept).
 
     Returns:
         ``run_dir`` as a ``Path``, with ``config.json`` holding ``record``.
     """
     run_dir = Path(run_dir)
     wanted = _as_json(record)
+    recorded: dict[str, Any] = {}
     if resume:
         recorded = read_record(run_dir, error=error)
         if not _same_run(recorded, wanted, identity, may_change):
@@ -118,9 +131,18 @@ def open_run_folder(
             f"{run_dir} is not empty: pass resume=True (--resume) to continue that run, or "
             "choose a new folder"
         )
+    if machine is not None:
+        wanted[MACHINES] = machines_after(recorded.get(MACHINES), _as_json(machine))
     run_dir.mkdir(parents=True, exist_ok=True)
     write_json(run_dir / CONFIG_FILE, wanted)
     return run_dir
 
 
-__all__ = ["CONFIG_FILE", "RunFolderError", "holds_run", "open_run_folder", "read_record"]
+__all__ = [
+    "CONFIG_FILE",
+    "MACHINES",
+    "RunFolderError",
+    "holds_run",
+    "open_run_folder",
+    "read_record",
+]

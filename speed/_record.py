@@ -17,23 +17,21 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from lidar_nav_envs._runtime import OPT_OUT_VARIABLE, fast_environment
+from lidar_nav_envs._runtime import (
+    OPT_OUT_VARIABLE,
+    cpu_description,
+    fast_environment,
+    machine_record,
+)
 from lidar_nav_envs.io import write_json, write_text
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def machine() -> str:
-    """CPU model, core count and Python version."""
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
+    """CPU model, core count and Python version (the tables' line; the JSON holds the whole
+    :func:`lidar_nav_envs._runtime.machine_record`)."""
+    cpu = cpu_description()["model"]
     return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}"
 
 
@@ -94,6 +92,11 @@ def write_results(output: str | os.PathLike, table: str, command: str, **figures
     write_text(output.with_suffix(".md"), table)
     write_json(
         output.with_suffix(".json"),
-        {"date": dt.date.today().isoformat(), "machine": machine(), "command": command, **figures},
+        {
+            "date": dt.date.today().isoformat(),
+            "machine": machine_record(),
+            "command": command,
+            **figures,
+        },
     )
     print(f"written to {output}.md and .json")

@@ -85,7 +85,8 @@ class LatentPipeline:
         lidar: the sensor that made the scans.
         output: ``"mean"`` (the posterior mean, default), ``"sample"`` (mean + std * N(0, 1),
             drawn from the given generator) or ``"mean_std"`` (both, concatenated).
-        precision: ``"fp32"`` (default) or ``"bf16"`` for torch encoders (faster on the CPU).
+        precision: ``"fp32"`` (default) or ``"bf16"`` for torch encoders (see
+            :class:`LatentObservation`).
     """
 
     def __init__(
@@ -148,8 +149,10 @@ class LatentObservation(ScanObservationWrapper, gym.utils.RecordConstructorArgs)
         output: ``"mean"`` (default), ``"sample"`` (drawn from the env's ``np_random``) or
             ``"mean_std"``.
         lidar: the sensor (default: the env's ``lidar`` attribute).
-        precision: ``"fp32"`` (default) or ``"bf16"`` for torch encoders (about 4x faster on
-            CPUs with AMX; latents differ by about 1e-3).
+        precision: ``"fp32"`` (default, on every machine) or ``"bf16"`` for torch encoders
+            (about 4x faster on CPUs with AMX, slower where torch emulates bf16; latents differ
+            by about 0.005, up to about 0.03: docs/reliability.md). An agent trained on bf16
+            latents sees them again through its own ``policy.make_env()``.
 
     Observation: ``Box(-inf, inf, (k,) or (2k,), float32)``; in a ``Dict`` the key becomes
     ``"latent"``. For vector envs use :class:`LatentVectorObservation`, which encodes all

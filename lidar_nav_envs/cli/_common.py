@@ -70,6 +70,16 @@ def renamed(flag: str, renames: dict[str, str]) -> Callable[[str], str]:
     return convert
 
 
+def precision(text: str) -> str:
+    """``fp32`` or ``bf16`` (``auto``, which picked bf16 by the CPU, is refused in one line)."""
+    from lidar_nav_envs._runtime import check_precision
+
+    try:
+        return check_precision(text, "precision")
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
+
+
 def bundled_name(text: str) -> str:
     """A bundled model's name (an old name is refused with the new one)."""
     from lidar_nav_envs.pretrained import RENAMED_MODELS, list_models

@@ -21,6 +21,7 @@ from lidar_nav_envs.cli._common import (
     add_ray_address,
     bundled_name,
     known_env_id,
+    precision,
     renamed,
     set_torch_threads,
 )
@@ -108,6 +109,15 @@ def _add_agent_arguments(parser: argparse.ArgumentParser) -> None:
         help="torch device of the networks: auto (a GPU where torch sees one), cpu, cuda",
     )
     parser.add_argument(
+        "--encoder-precision",
+        type=precision,
+        default=defaults.encoder_precision,
+        metavar="{fp32,bf16}",
+        help="the frozen encoder's precision (--obs latent): fp32, or bf16 autocast (faster on "
+        "CPUs with AMX or AVX512-BF16, slower where torch emulates it, and another run than "
+        "fp32); recorded, and used again wherever the run loads (default: fp32 on every machine)",
+    )
+    parser.add_argument(
         "--goal",
         action="store_true",
         help="also observe the pole's position (robot frame, metres) beside the input: a "
@@ -146,6 +156,7 @@ def _agent_config(args: argparse.Namespace, **fields: Any):
         goal_in_observation=args.goal,
         target_in_scan=not args.hide_target,
         engine=args.engine,
+        encoder_precision=args.encoder_precision,
         **fields,
     )
 
@@ -326,7 +337,10 @@ def add_experiment(commands) -> None:
         "range-vae, image-vae, image-beta-vae, oracle-observation, and "
         "range-vae-small-objects and image-vae-small-objects (encoders that carry the pole), "
         "learned-pole-blind and image-vae-small-objects-pole-blind (the same agents with the "
-        "pole left out of the scans) (default: the paper's five)",
+        "pole left out of the scans) (default: range-vae-small-objects,learned-pole-blind,"
+        "range-vae,image-vae: the latent that carries the pole, its learned control and the "
+        "paper's two VAEs, all on the batched engine; no-pretraining trains at a few env steps "
+        "per second and runs only when named)",
     )
     experiment.add_argument(
         "--setup",
@@ -388,14 +402,14 @@ def _print_task_result(summary: dict) -> None:
 
 def _experiment(args: argparse.Namespace) -> int:
     from lidar_nav_envs.experiment import (
-        PAPER_SETUPS,
+        DEFAULT_SETUPS,
         SETUPS,
         EncoderSetup,
         run_experiment,
         with_encoder_setups,
     )
 
-    setups = {name: dict(SETUPS[name]) for name in args.setups or list(PAPER_SETUPS)}
+    setups = {name: dict(SETUPS[name]) for name in args.setups or DEFAULT_SETUPS}
     given = dict(args.setup_steps)
     encoder_setups = [
         EncoderSetup(name, encoder, total_steps=given.get(name))

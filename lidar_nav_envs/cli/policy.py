@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 
 from lidar_nav_envs.cli._common import POSITIVE, existing_folder
 
@@ -63,4 +64,7 @@ def _export_policy(args: argparse.Namespace) -> int:
         f"{done.max_abs_diff_torch:.3g} m, max |onnxruntime - policy on the env's "
         f"observations| = {done.max_abs_diff_policy:.3g} m"
     )
+    note = json.loads(done.sidecar_path.read_text())["precision"].get("note")
+    if note:
+        print(note)
     return 0

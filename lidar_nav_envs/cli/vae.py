@@ -17,6 +17,7 @@ from lidar_nav_envs.cli._common import (
     add_fast_cpu_option,
     add_ray_address,
     existing_folder,
+    precision,
     renamed,
     set_torch_threads,
 )
@@ -24,7 +25,7 @@ from lidar_nav_envs.cli._common import (
 COMMANDS: dict[str, tuple[str, str]] = {
     "train-vae": (
         "Train an occupancy-image VAE or a range VAE on a collected dataset (seeded and "
-        "resumable; bf16 where the CPU computes it natively, else fp32). Export the run with "
+        "resumable; fp32 unless --precision bf16). Export the run with "
         "'lidar-nav export-vae'.",
         "lidar-nav train-vae --model range --dataset data/simple --run-dir runs/range-vae "
         "--latent-dim 16",
@@ -60,10 +61,11 @@ def _add_vae_budget_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lr", type=POSITIVE_NUMBER, default=1e-3, help="Adam's step size")
     parser.add_argument(
         "--precision",
-        default="auto",
-        choices=["auto", "bf16", "fp32"],
-        help="auto: bf16 autocast where the CPU has it natively (AMX, AVX512-BF16), else fp32 "
-        "(emulated bf16 is 3-30x slower)",
+        type=precision,
+        default="fp32",
+        metavar="{fp32,bf16}",
+        help="fp32, or bf16 autocast: faster on CPUs with AMX or AVX512-BF16, 3-30x slower "
+        "where torch emulates it, and another run than fp32 (default: fp32 on every machine)",
     )
 
 

@@ -162,9 +162,19 @@ def _evaluate(args: argparse.Namespace) -> int:
             "intervals": INTERVAL_METHODS,
             "evaluation": played.summary(),
             "references": {name: ev.summary() for name, ev in references.items()},
+            "machine": _machine_of(agent),
         }
         print(f"written to {write_json(args.out, record)}")
     return 0
+
+
+def _machine_of(agent: Any) -> dict[str, Any]:
+    """What ran an evaluation: a trained agent's at the precision its run recorded."""
+    from lidar_nav_envs._runtime import machine_record
+    from lidar_nav_envs.rl.config import run_precision
+
+    config = getattr(agent, "config", None)
+    return machine_record(precision=run_precision(config) if config is not None else None)
 
 
 # -- rollout ----------------------------------------------------------------------------------

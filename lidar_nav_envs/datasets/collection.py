@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from lidar_nav_envs import seeds
+from lidar_nav_envs._runtime import machine_record, machines_after
 from lidar_nav_envs._validation import check_integer, check_number
 from lidar_nav_envs.cluster import JobOutput, run_jobs
 from lidar_nav_envs.datasets.folder import (
@@ -257,8 +258,10 @@ def collect(
     folder = Path(folder)
     manifest_path = folder / "manifest.json"
     shards: dict[str, dict[str, Any]] = {}
+    earlier = None  # the machines of the earlier sessions
     if manifest_path.exists():
         existing = read_manifest(folder)
+        earlier = existing.get("machines")
         if existing["collection"] != _as_json(asdict(config)):
             raise DatasetError(
                 f"{manifest_path} was collected with another configuration; choose a new folder "
@@ -280,6 +283,7 @@ def collect(
         "lidar": _lidar_config(config.env_id),
         "splits": config.room_splits(),
         "shards": shards,
+        "machines": machines_after(earlier, machine_record()),
     }
 
     def save() -> None:

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from lidar_nav_envs import seeds
+from lidar_nav_envs._runtime import machine_record
 from lidar_nav_envs._validation import check_integer
 from lidar_nav_envs.datasets import ScanDataset
 from lidar_nav_envs.encoder_eval.errors import EncoderError
@@ -436,6 +437,7 @@ def bench_encoders(
         },
         "figure_scans": list(settings.figure_scans),
         "command": command,
+        "machine": machine_record(precision=_one_precision(resolved)),
         "files": {
             "markdown": str(out / "results.md"),
             "csv": str(out / "results.csv"),
@@ -446,6 +448,12 @@ def bench_encoders(
     results = jsonable(results)
     write_report(out, results)
     return results
+
+
+def _one_precision(resolved: Sequence[tuple[str, Encoder]]) -> str | None:
+    """The encoders' precision where they share one (torch encoders: theirs; others fp32)."""
+    found = {str(getattr(encoder, "precision", "fp32")) for _, encoder in resolved}
+    return found.pop() if len(found) == 1 else None
 
 
 __all__ = [

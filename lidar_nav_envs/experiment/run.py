@@ -12,10 +12,16 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+from lidar_nav_envs._runtime import machine_record
 from lidar_nav_envs.cluster import DEFAULT_RETRIES, JobOutput, run_jobs
 from lidar_nav_envs.experiment.jobs import Job, finished, plan
 from lidar_nav_envs.experiment.reporting import report
-from lidar_nav_envs.experiment.setups import PAPER_SETUPS, EncoderSetup, with_encoder_setups
+from lidar_nav_envs.experiment.setups import (
+    DEFAULT_SETUPS,
+    SETUPS,
+    EncoderSetup,
+    with_encoder_setups,
+)
 from lidar_nav_envs.experiment.training import run_job
 from lidar_nav_envs.io import write_json
 from lidar_nav_envs.progress import progress_bar
@@ -46,7 +52,8 @@ def run_experiment(
     """Plan, run (skipping finished jobs, resuming the others) and report the experiment.
 
     ``setups``: named setups (:data:`~lidar_nav_envs.experiment.SETUPS`-like overrides of
-    ``base``; default: :data:`~lidar_nav_envs.experiment.PAPER_SETUPS`, ``{}`` for none);
+    ``base``; default: those of :data:`~lidar_nav_envs.experiment.DEFAULT_SETUPS`, ``{}`` for
+    none);
     ``encoder_setups``: setups of one's own encoders, each trained with its learned
     pole-blind control beside ``setups`` (:class:`~lidar_nav_envs.experiment.EncoderSetup`);
     ``experiment.json`` records each one's encoder spec, and a setup that ``out`` holds
@@ -64,7 +71,9 @@ def run_experiment(
     without it such a seed is refused by name).
     """
     out = Path(out)
-    setups = with_encoder_setups(PAPER_SETUPS if setups is None else setups, encoder_setups)
+    if setups is None:
+        setups = {name: SETUPS[name] for name in DEFAULT_SETUPS}
+    setups = with_encoder_setups(setups, encoder_setups)
     if not setups:
         raise ValueError("the experiment names no setup: give setups and/or encoder_setups")
     base = base or AgentConfig()
@@ -95,6 +104,8 @@ def run_experiment(
             "workers": workers,
             "ray_address": ray_address,
             "storage": jobs[0].storage if jobs and jobs[0].storage else None,
+            # the driver's; each seed's config.json lists the machines that trained it
+            "machine": machine_record(precision=base.encoder_precision),
         },
     )
     bar = (

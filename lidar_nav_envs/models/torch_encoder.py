@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from lidar_nav_envs._runtime import resolve_precision
+from lidar_nav_envs._runtime import check_precision
 
 
 class TorchEncoder:
@@ -17,11 +17,10 @@ class TorchEncoder:
     Args:
         module: the torch module (put in eval mode; its parameters are not changed).
         device: where to run it (default: the device of its first parameter, else CPU).
-        precision: ``"fp32"`` (default: float32 latents) or ``"bf16"``: autocast to bfloat16,
-            about 3x faster on CPUs with AMX; latents then differ from fp32 by about 1e-3.
-            ``"auto"``: bf16 where the CPU computes it natively (AMX or AVX512-BF16), else fp32
-            (emulated bf16 is 3-30x slower than fp32). ``self.precision`` holds the resolved
-            choice.
+        precision: ``"fp32"`` (default: float32 latents) or ``"bf16"`` (only when asked for):
+            autocast to bfloat16, about 3x faster on CPUs with AMX and 3-30x slower where torch
+            emulates it; bf16 latents of the bundled encoders differ from fp32 by about 0.005
+            on average and up to about 0.03 (docs/reliability.md). Never chosen by the CPU.
 
     Image encoders run in the channels-last memory format (``module`` is converted in place):
     in fp32 on one CPU core 1.5-2.6x faster than the default format (``speed/image_encoding.py``),
@@ -34,7 +33,7 @@ class TorchEncoder:
         device: str | torch.device | None = None,
         precision: str = "fp32",
     ) -> None:
-        precision = resolve_precision(precision)  # raises on an unknown value
+        precision = check_precision(precision, "TorchEncoder precision")
         self.module = module.eval()
         if device is None:
             first = next(module.parameters(), None)

@@ -14,6 +14,12 @@ from typing import Any, Literal
 
 import gymnasium as gym
 
+from lidar_nav_envs._runtime import (
+    RETIRED_PRECISION,
+    RETIRED_PRECISION_RECORD,
+    check_precision,
+    machine_record,
+)
 from lidar_nav_envs._validation import check_integer, check_number, refuse_renamed
 from lidar_nav_envs.run_folder import RunFolderError, holds_run, open_run_folder
 
@@ -48,9 +54,10 @@ class AgentConfig:
         env_id: a registered id (``SimpleRoom-v0``, ``ClutteredRoom-v0``).
         observation: one of :data:`OBSERVATIONS` (see :mod:`lidar_nav_envs.rl`).
         encoder: the frozen encoder for ``"latent"`` (a bundled name or ``module:attribute``).
-        encoder_precision: ``"auto"`` (default: bf16 where the CPU computes it natively, about
-            4x faster encoding with AMX; fp32 elsewhere, where bf16 is emulated and slower),
-            ``"bf16"`` or ``"fp32"``, for torch encoders; training and evaluation use the same.
+        encoder_precision: ``"fp32"`` (default, on every machine) or ``"bf16"`` (only when
+            asked for: about 4x faster encoding with AMX, slower where torch emulates it, and
+            another run: latents differ by about 0.005), for torch encoders. The run records it;
+            loading, evaluating and exporting the run use the same on any machine.
         target_in_scan: ``False`` leaves the target pole out of every scan (the env option of
             the same name; it is still reached and rewarded): the *learned pole-blind control*,
             an agent that can only learn to explore the room. An encoder carries usable pole
@@ -84,7 +91,7 @@ class AgentConfig:
     env_id: str = "SimpleRoom-v0"
     observation: Observation = "latent"
     encoder: str | None = "range-vae-simple-k16-small-objects-x20"
-    encoder_precision: str = "auto"
+    encoder_precision: str = "fp32"
     target_in_scan: bool = True
     goal_in_observation: bool = False
     latent_dim: int | None = None
@@ -117,6 +124,7 @@ class AgentConfig:
                 f"{name}: observation 'latent' needs an encoder (a bundled name "
                 "such as 'image-vae-simple-k16' or 'module:attribute')"
             )
+        check_precision(self.encoder_precision, f"{name}.encoder_precision")
         if self.env_id not in gym.registry:
             raise ValueError(
                 f"{name}.env_id {self.env_id!r} is not registered; known ids "
@@ -213,6 +221,8 @@ def read_agent_config(run_dir: str | os.PathLike) -> AgentConfig:
         record = run_identity(json.loads(path.read_text()))
     except (json.JSONDecodeError, AttributeError, TypeError) as error:
         raise TrainingRunError(f"{path} is not a run record: {error}") from error
+    if record.get("encoder_precision") == RETIRED_PRECISION:
+        raise TrainingRunError(f"{path} {RETIRED_PRECISION_RECORD} (its encoder_precision)")
     if record.get("observation") is None:
         raise TrainingRunError(
             f"{folder} is not an agent's run folder: its config.json records no observation (a "
@@ -227,7 +237,8 @@ def read_agent_config(run_dir: str | os.PathLike) -> AgentConfig:
 
 def open_run(config: AgentConfig, run_dir: str | os.PathLike, *, resume: bool) -> Path:
     """Open ``run_dir`` for a new run of ``config``, or resume the run of ``config`` it holds
-    (only :data:`BUDGET_FIELDS` may differ); ``config.json`` then records ``config``."""
+    (only :data:`BUDGET_FIELDS` may differ); ``config.json`` then records ``config``, and under
+    ``machines`` what ran (:func:`lidar_nav_envs._runtime.machine_record`)."""
     return open_run_folder(
         run_dir,
         recorded_config(config),
@@ -235,4 +246,12 @@ def open_run(config: AgentConfig, run_dir: str | os.PathLike, *, resume: bool) -
         identity=run_identity,
         may_change=BUDGET_FIELDS,
         error=TrainingRunError,
+        machine=machine_record(precision=run_precision(config)),
     )
+
+
+def run_precision(config: AgentConfig) -> str:
+    """The precision of the torch computations that feed a run's numbers: the frozen
+    encoder's (``encoder_precision``) for ``"latent"``; fp32 otherwise (the networks, and an
+    end-to-end encoder, always train in fp32)."""
+    return config.encoder_precision if config.observation == "latent" else "fp32"

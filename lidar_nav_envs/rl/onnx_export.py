@@ -17,7 +17,9 @@ metres in the robot frame (x forward, y left), in ``[-2, 2]^2``.
 
 The export is checked: seeded env scans go through onnxruntime and through the torch modules,
 and through the loaded policy on the env's own observations; the largest differences are
-printed and recorded. Needs ``pip install 'lidar-nav-envs[onnx]'``.
+printed and recorded. The graph computes in fp32; the sidecar's ``precision`` says so beside the
+precision the agent trained with (its run record's, which the loaded policy uses on any
+machine), and ``machine`` what ran the check. Needs ``pip install 'lidar-nav-envs[onnx]'``.
 """
 
 from __future__ import annotations
@@ -29,7 +31,9 @@ from typing import Any
 
 import numpy as np
 
+from lidar_nav_envs._runtime import machine_record
 from lidar_nav_envs.io import atomic_write, write_json
+from lidar_nav_envs.rl.config import run_precision
 from lidar_nav_envs.rl.policy import AgentPolicy, load_agent
 
 OPSET = 18
@@ -277,6 +281,28 @@ def _sensor_inputs(
     return inputs
 
 
+def _policy_precision(policy: AgentPolicy) -> str:
+    """The precision the loaded policy computes in (its frozen encoder's; otherwise fp32)."""
+    return str(getattr(policy.encoder, "precision", "fp32"))
+
+
+def _precision_entry(policy: AgentPolicy) -> dict[str, str]:
+    """The sidecar's ``precision``: what the ONNX graph computes, what the agent trained with
+    (its run record), and what the check's policy computed (the same: the run's own)."""
+    trained = run_precision(policy.config)
+    entry = {
+        "onnx_graph": "fp32",
+        "agent_trained_with": trained,
+        "policy_in_check": _policy_precision(policy),
+    }
+    if trained != "fp32":
+        entry["note"] = (
+            f"the graph computes in fp32 where the agent trained on {trained} latents: "
+            "check.max_abs_diff_onnx_vs_policy measures what that changes"
+        )
+    return entry
+
+
 def _sidecar(
     policy: AgentPolicy,
     out: Path,
@@ -328,11 +354,9 @@ def _sidecar(
             "max_range": float(lidar.max_range),
             "fov_deg": float(getattr(lidar, "fov_deg", 360.0)),
         },
-        "encoder_precision": "fp32 (the agent trained with "
-        f"{getattr(policy.encoder, 'precision', 'fp32')} latents)"
-        if config.observation == "latent"
-        else None,
+        "precision": _precision_entry(policy),
         "check": check,
+        "machine": machine_record(precision=_policy_precision(policy)),
         "command": command,
     }
     if image is not None:

@@ -11,11 +11,13 @@ encoder batch for all their observations (terminal ones included), one replay wr
 (``seeds x eval_episodes`` envs in lockstep, episode ``i`` reset with ``eval_seed + i``, the
 same episodes as :func:`lidar_nav_envs.episodes.evaluate`), then a checkpoint is written.
 
-A run folder ``run_dir`` holds ``engine.json`` (what was run) and ``checkpoint.safetensors``
-(networks, Adam moments, replay buffers, counters and generator states of all seeds, written
-atomically; no pickle); each seed's ``evaluations.csv`` (the columns of ``lidar-nav train``)
-goes to its seed folder: ``run_dir/seed-<k>`` by default, or where ``seed_folders`` says (one
-seed may share ``run_dir`` itself, as ``lidar-nav train`` does).
+A run folder ``run_dir`` holds ``engine.json`` (what was run, and under ``machines`` what ran it:
+:func:`lidar_nav_envs._runtime.machine_record`, one per session on a machine unlike the last)
+and ``checkpoint.safetensors`` (networks, Adam moments, replay buffers, counters and generator
+states of all seeds, written atomically; no pickle); each seed's ``evaluations.csv`` (the
+columns of ``lidar-nav train``) goes to its seed folder: ``run_dir/seed-<k>`` by default, or
+where ``seed_folders`` says (one seed may share ``run_dir`` itself, as ``lidar-nav train``
+does).
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ import gymnasium as gym
 import numpy as np
 
 from lidar_nav_envs import seeds as seed_streams
+from lidar_nav_envs._runtime import check_precision, machine_record, machines_after
 from lidar_nav_envs.episodes import EVALUATION_COLUMNS, Evaluation, evaluation_row, play_episodes
 from lidar_nav_envs.io import atomic_write, read_csv_rows, write_csv_rows, write_json
 from lidar_nav_envs.td3.config import Schedule, TD3Config
@@ -151,7 +154,9 @@ def train_seeds(
     )
     if len(folders) != len(seeds):
         raise EngineRunError(f"{len(seeds)} seeds need as many seed folders, got {len(folders)}")
-    _open_run(run_dir, seeds, td3, schedule, description, resume, folders)
+    precision = check_precision(encoder_precision, "encoder_precision") if encoder else "fp32"
+    machine = machine_record(precision=precision, device=str(device))
+    _open_run(run_dir, seeds, td3, schedule, description, resume, folders, machine)
     trainer = _Trainer(
         make_env, make_vector_env, seeds, td3, schedule, encoder, encoder_precision, device
     )
@@ -174,6 +179,7 @@ def _open_run(
     description: dict[str, Any] | None,
     resume: bool,
     folders: list[Path],
+    machine: dict[str, Any],
 ) -> None:
     record = json.loads(
         json.dumps(
@@ -186,10 +192,13 @@ def _open_run(
         )
     )
     path = run_dir / "engine.json"
+    earlier = None
     if resume:
         if not path.exists():
             raise EngineRunError(f"nothing to resume in {run_dir}: no engine.json")
-        if _without_budget(json.loads(path.read_text())) != _without_budget(record):
+        recorded = json.loads(path.read_text())
+        earlier = recorded.pop("machines", None)
+        if _without_budget(recorded) != _without_budget(record):
             raise EngineRunError(
                 f"{run_dir} holds a run with another configuration or seeds (only the budget, "
                 "total_steps, may change on resume)"
@@ -202,6 +211,7 @@ def _open_run(
                 f"{run_dir} holds a run already ({used[0].name}): resume that run "
                 "(resume=True) or choose a new folder"
             )
+    record["machines"] = machines_after(earlier, machine)
     run_dir.mkdir(parents=True, exist_ok=True)
     write_json(path, record)
 

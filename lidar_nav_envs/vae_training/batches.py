@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from lidar_nav_envs._runtime import resolve_precision
 from lidar_nav_envs.datasets import ScanDataset
 from lidar_nav_envs.vae_training.config import TrainingConfig
 
@@ -92,11 +91,10 @@ def noise_generator(seed: int, *parts: int):
 
 
 def autocast(config: TrainingConfig):
-    """bf16 autocast on the CPU where ``config`` resolves to bf16; a no-op context otherwise."""
+    """bf16 autocast on the CPU where ``config`` asks for bf16; a no-op context otherwise."""
     import torch
 
-    bf16 = resolve_precision(config.precision) == "bf16"
-    return torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16)
+    return torch.autocast("cpu", dtype=torch.bfloat16, enabled=config.precision == "bf16")
 
 
 def evaluate(

@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Literal
 
-from lidar_nav_envs._runtime import PRECISION_CHOICES
+from lidar_nav_envs._runtime import PRECISION_CHOICES, check_precision
 from lidar_nav_envs._validation import check_integer, check_number, refuse_renamed
 
 ModelKind = Literal["image", "range"]
@@ -36,9 +36,9 @@ class TrainingConfig:
         batch_size: images per optimiser step.
         learning_rate: Adam's step size.
         seed: initialisation, data order and latent noise.
-        precision: ``"auto"`` (bf16 where the CPU computes it natively, else fp32), ``"bf16"``
-            (autocast, the fast path on CPUs with AMX; emulated and 3-30x slower elsewhere) or
-            ``"fp32"``.
+        precision: ``"fp32"`` (default) or ``"bf16"`` (autocast, only when asked for: the fast
+            path on CPUs with AMX, emulated and 3-30x slower elsewhere; another run than fp32).
+            Never chosen by the CPU; ``"auto"`` (before 0.1.0) is refused.
         channels_last: channels-last memory format for the image VAE.
         validation_scans: at most this many validation scans are scored per epoch.
         checkpoint_every: also checkpoint every this many batches within an epoch.
@@ -90,7 +90,7 @@ class TrainingConfig:
     batch_size: int = 32
     learning_rate: float = 1e-3
     seed: int = 0
-    precision: str = "auto"
+    precision: str = "fp32"
     channels_last: bool = True
     validation_scans: int = 2000
     checkpoint_every: int = 200
@@ -108,10 +108,7 @@ class TrainingConfig:
         refuse_renamed(f"{name}.model", self.model, RENAMED_MODEL_KINDS)
         if self.model not in MODEL_KINDS:
             raise ValueError(f"{name}.model must be one of {MODEL_KINDS}, got {self.model!r}")
-        if self.precision not in PRECISIONS:
-            raise ValueError(
-                f"{name}.precision must be one of {PRECISIONS}, got {self.precision!r}"
-            )
+        check_precision(self.precision, f"{name}.precision")
         check_integer(name, "latent_dim", self.latent_dim, low=1, high=4096)
         check_number(name, "beta", self.beta, low=0.0, high=1e4)
         check_integer(name, "epochs", self.epochs, low=1, high=10**6)

@@ -9,14 +9,14 @@ torch is imported only when a model is exported.
 from __future__ import annotations
 
 import os
-import platform
 from pathlib import Path
 from typing import Any
 
 from lidar_nav_envs import pretrained
-from lidar_nav_envs._runtime import resolve_precision
+from lidar_nav_envs._runtime import machine_record
 from lidar_nav_envs.datasets import split_size
 from lidar_nav_envs.io import read_csv_rows
+from lidar_nav_envs.run_folder import MACHINES
 from lidar_nav_envs.vae_training.loop import validation_losses
 from lidar_nav_envs.vae_training.run_folder import (
     RunError,
@@ -72,7 +72,7 @@ def export_pretrained(
     details = {
         "beta": record["training"]["beta"],
         "dataset": _dataset_entry(record["dataset"]),
-        "training": _training_entry(record["training"], position),
+        "training": _training_entry(record, position),
         "losses": {**losses, "unit": "nats per scan (negative ELBO)"},
         "command": command,
         "notes": notes,
@@ -109,16 +109,17 @@ def _dataset_entry(dataset: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def _training_entry(training: dict[str, Any], position: dict[str, Any]) -> dict[str, Any]:
-    """The sidecar's ``training``: the budget spent, the settings and the machine."""
-    import torch
-
+def _training_entry(record: dict[str, Any], position: dict[str, Any]) -> dict[str, Any]:
+    """The sidecar's ``training``: the budget spent, the settings, and what ran: the run's own
+    precision and the machines that trained it (as its ``config.json`` records them; ``None``
+    for runs made before it recorded them), and the machine that exported it."""
+    training = record["training"]
     return {
         "images_seen": int(position["images_seen"]),
         "epochs_completed": int(position["epoch"]),
         "batch_size": training["batch_size"],
         "learning_rate": training["learning_rate"],
-        "precision": resolve_precision(training["precision"]),
+        "precision": training["precision"],
         "seed": training["seed"],
         "init_from": training.get("init_from"),
         "small_object_weight": training.get("small_object_weight", 1.0),
@@ -126,5 +127,6 @@ def _training_entry(training: dict[str, Any], position: dict[str, Any]) -> dict[
         "soft_target_px": training.get("soft_target_px", 0.0),
         "focal_gamma": training.get("focal_gamma", 0.0),
         "kl_warmup_images": training.get("kl_warmup_images", 0),
-        "machine": f"{platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}",
+        "machines": record.get(MACHINES),
+        "exported_on": machine_record(),
     }

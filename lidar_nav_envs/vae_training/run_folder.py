@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from lidar_nav_envs._runtime import RETIRED_PRECISION, RETIRED_PRECISION_RECORD, machine_record
 from lidar_nav_envs._validation import refuse_renamed
 from lidar_nav_envs.io import atomic_write
 from lidar_nav_envs.run_folder import RunFolderError, open_run_folder, read_record
@@ -64,7 +65,8 @@ def open_run(
     resume: bool,
 ) -> Path:
     """Open ``run_dir`` for a new run of ``config`` on ``dataset``, or resume the run it holds
-    (same configuration and collection; only :data:`BUDGET_FIELDS` may change)."""
+    (same configuration and collection; only :data:`BUDGET_FIELDS` may change); its
+    ``config.json`` lists what ran under ``machines`` (the precision, threads, numba, CPU)."""
     return open_run_folder(
         run_dir,
         _run_record(config, dataset, manifest),
@@ -72,6 +74,7 @@ def open_run(
         identity=_run_identity,
         may_change=BUDGET_FIELDS,
         error=RunError,
+        machine=machine_record(precision=config.precision),
     )
 
 
@@ -181,12 +184,11 @@ def run_config(run_dir: str | os.PathLike) -> tuple[TrainingConfig, dict[str, An
             "VAE training (an agent's run folder?)"
         )
     known = {f.name for f in fields(TrainingConfig)}
+    training = _upgraded_training(record["training"])
+    if training.get("precision") == RETIRED_PRECISION:
+        raise RunError(f"{record_path} {RETIRED_PRECISION_RECORD}")
     config = TrainingConfig(
-        **{
-            k: (tuple(v) if isinstance(v, list) else v)
-            for k, v in _upgraded_training(record["training"]).items()
-            if k in known
-        }
+        **{k: (tuple(v) if isinstance(v, list) else v) for k, v in training.items() if k in known}
     )
     return config, record
 
