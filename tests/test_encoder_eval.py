@@ -381,20 +381,24 @@ def cli(dataset, encoders, out, *options):
     return code
 
 
+SUCCESS_CURVES = {0: [0.1, 0.9, 0.2, 0.4, 0.6, 0.6, 0.6], 1: [0.1, 0.2, 0.8, 0.8, 0.8, 0.8, 0.8]}
+"""Two seeds' evaluation success rates, epoch by epoch (late success 0.48 and 0.8)."""
+
+
 def write_experiment(folder, encoder):
     """A fake RL experiment: two seeds of one latent setup plus a setup without an encoder."""
     setups = {
-        "raw-vae": {"observation": "latent", "encoder": encoder},
-        "no-pretraining": {"observation": "raw", "encoder": None},
+        "range-vae": {"observation": "latent", "encoder": encoder},
+        "no-pretraining": {"observation": "range-encoder", "encoder": None},
     }
     folder.mkdir()
     (folder / "experiment.json").write_text(json.dumps({"setups": setups, "seeds": [0, 1]}))
     for setup in setups:
-        for seed, final in ((0, 0.6), (1, 0.8)):
+        for seed, curve in SUCCESS_CURVES.items():
             run = folder / setup / f"seed-{seed}"
             run.mkdir(parents=True)
-            rows = ["epoch,steps,mean_reward,success_rate", "1,2000,0.1,0.10"]
-            rows.append(f"2,4000,0.5,{final}")
+            rows = ["epoch,steps,mean_reward,success_rate"]
+            rows += [f"{e},{2000 * e},0.0,{s}" for e, s in enumerate(curve, start=1)]
             (run / "evaluations.csv").write_text("\n".join(rows) + "\n")
     references = {
         "random": {"success_rate": 0.0, "mean_reward": -0.5},
@@ -452,17 +456,19 @@ def test_cli_benchmarks_models_and_user_encoders_end_to_end(tiny, tmp_path, caps
         (names[1], names[2]),
     }
     assert "different image geometries" in printed
-    # RL: mean of the seeds' last success (0.6, 0.8), relative to pole-blind 0.2 / oracle 0.9.
-    assert rvae["rl"]["success"] == pytest.approx(0.7)
-    assert rvae["rl"]["relative"] == pytest.approx(0.5 / 0.7)
-    assert rvae["rl"]["setup"] == "raw-vae" and rvae["rl"]["seeds"] == 2
+    # RL: the experiment's late success (the mean of each seed's last 5 evaluations: 0.48, 0.8)
+    assert rvae["rl"]["success"] == pytest.approx(0.64)
+    assert set(rvae["rl"]) == {"setup", "seeds", "success"}
+    assert rvae["rl"]["setup"] == "range-vae" and rvae["rl"]["seeds"] == 2
+    assert "RL late success" in printed and "late success" in printed
     assert ivae["rl"] is None
 
     with (out / "results.csv").open() as handle:
         rows = list(csv.DictReader(handle))
     assert [row["encoder"] for row in rows] == names
     assert rows[3]["fp_mean"] == "" and rows[2]["fp_mean"] == "0.0"
-    assert float(rows[0]["rl_success"]) == pytest.approx(0.7)
+    assert float(rows[0]["rl_success"]) == pytest.approx(0.64)
+    assert "rl_relative" not in rows[0]
     assert int(rows[0]["active_dims"]) == rvae["latent_activity"]["active"]
 
 
@@ -498,18 +504,25 @@ def test_bench_takes_objects_a_success_mapping_and_max_scans(tiny, tmp_path):
     assert results["dataset"]["scans"] == {"train": 5, "validation": 5, "test": 5}
     first, second = results["encoders"]
     assert first["name"] == "NearestRangeEncoder"
-    assert first["rl"]["success"] == 0.5 and first["rl"]["relative"] is None
+    assert first["rl"] == {"setup": None, "seeds": None, "success": 0.5}
     assert second["rl"] is None
     assert len(results["per_scan"]["test_encoder_eval:tiny_range_vae"]["fp"]) == 5
     assert results["welch"] == []
     assert "No pair of encoders" in (tmp_path / "out" / "results.md").read_text()
 
 
-def test_read_rl_experiment_takes_the_last_epoch_of_each_seed(tmp_path):
+def test_read_rl_experiment_takes_the_experiments_late_success_of_each_seed(tmp_path):
     write_experiment(tmp_path / "exp", "image-vae-simple-k16")
     experiment = read_rl_experiment(tmp_path / "exp")
     entry = experiment["encoders"]["image-vae-simple-k16"]
-    assert entry["per_seed"] == {"seed-0": 0.6, "seed-1": 0.8}
+    assert entry["per_seed"] == pytest.approx({"seed-0": 0.48, "seed-1": 0.8})
+    # the one figure of the package: the experiment's summary gives the same late successes
+    from lidar_nav_envs.experiment.reporting import summarize_setup
+
+    curves = list(SUCCESS_CURVES.values())
+    summary = summarize_setup(curves, [[0.0] * len(c) for c in curves])
+    assert list(entry["per_seed"].values()) == summary["late_success"]
+    assert entry["success"] == pytest.approx(summary["late_success_mean"])
     assert experiment["setups"]["no-pretraining"]["encoder"] is None
     assert experiment["references"]["pole-blind"]["success_rate"] == 0.2
 

@@ -197,6 +197,29 @@ def test_experiment_with_two_setups_and_two_seeds(tmp_path):
     assert len(curve) == 2 * 2 * 2  # setups x seeds x epochs
 
 
+def test_the_experiments_default_is_fast_and_has_the_learned_control(monkeypatch, tmp_path):
+    """``lidar-nav experiment`` with no --setups: the pole latent, its learned control and the
+    paper's two VAEs, all on the batched engine (no-pretraining only when named)."""
+    from lidar_nav_envs import experiment
+    from lidar_nav_envs.cli import main
+
+    assert experiment.LEARNED_CONTROL in experiment.DEFAULT_SETUPS
+    assert "no-pretraining" not in experiment.DEFAULT_SETUPS
+    for name in experiment.DEFAULT_SETUPS:
+        config = experiment.setup_config(AgentConfig(), experiment.SETUPS[name])
+        assert config.engine == "batched", name
+    chosen = {}
+
+    def planned(out, *, setups, **kwargs):
+        chosen.update(setups)
+        raise SystemExit(0)
+
+    monkeypatch.setattr(experiment, "run_experiment", planned)
+    with pytest.raises(SystemExit):
+        main(["experiment", "--seeds", "3", "--out", str(tmp_path), "--no-fast-cpu"])
+    assert tuple(chosen) == experiment.DEFAULT_SETUPS
+
+
 def test_goal_beside_the_latent(tmp_path):
     config = AgentConfig(
         observation="latent", encoder=ENCODER, goal_in_observation=True, engine="sb3", **TINY

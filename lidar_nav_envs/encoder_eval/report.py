@@ -20,6 +20,7 @@ from lidar_nav_envs.encoder_eval.latents import ACTIVITY_THRESHOLD
 from lidar_nav_envs.encoder_eval.probes import FALLBACK_LAMBDA, PROBE_TARGETS, RIDGE_LAMBDAS
 from lidar_nav_envs.encoder_eval.reconstruction import RECONSTRUCTION_METRICS
 from lidar_nav_envs.io import write_json, write_text
+from lidar_nav_envs.success import LATE_EPOCHS
 
 METRIC_DEFINITIONS = {
     "latent": "z = the posterior MEAN of the encoder (not a posterior sample)",
@@ -56,10 +57,10 @@ METRIC_DEFINITIONS = {
     ),
     **{target.key: target.definition for target in PROBE_TARGETS},
     "rl_success": (
-        "mean over seeds of the last evaluation's success_rate of the experiment setup whose "
-        "agent used this encoder"
+        f"late success (the mean success_rate of a seed's last {LATE_EPOCHS} evaluations, the "
+        "experiment's figure), mean over the seeds of the experiment setup whose agent used "
+        "this encoder"
     ),
-    "rl_relative": "(success - pole_blind) / (scripted_oracle - pole_blind)",
 }
 """The definitions written into ``results.json`` and ``results.md``."""
 
@@ -76,7 +77,6 @@ CSV_COLUMNS = (
     "rl_setup",
     "rl_seeds",
     "rl_success",
-    "rl_relative",
 )
 """Columns of ``results.csv`` (one row per encoder; empty cells where not available)."""
 
@@ -164,12 +164,12 @@ def _table_lines(results: Mapping[str, Any]) -> list[str]:
         + ("active dims | " if counted else "")
         + "FP (mean ± std) | FN | MSE (sum over pixels) | "
         + probe_headings
-        + "RL success | RL (s − blind)/(oracle − blind) |",
+        + "RL late success |",
         "|---|---|---:|"
         + ("---:|" if counted else "")
         + "---:|---:|---:|"
         + "---:|---:|" * len(PROBE_TARGETS)
-        + "---:|---:|",
+        + "---:|",
     ]
     for entry in results["encoders"]:
         rl = entry.get("rl") or {}
@@ -182,7 +182,7 @@ def _table_lines(results: Mapping[str, Any]) -> list[str]:
             + (f"{_number(active_dims(entry), 'd')} | " if counted else "")
             + f"{_mean_std(entry['fp'])} | {_mean_std(entry['fn'])} | {_mean_std(entry['mse'])} | "
             + probes
-            + f"{_number(rl.get('success'), '.2f')} | {_number(rl.get('relative'), '.2f')} |"
+            + f"{_number(rl.get('success'), '.2f')} |"
         )
     return lines
 
@@ -239,8 +239,12 @@ def _rl_lines(results: Mapping[str, Any], definitions: Mapping[str, str]) -> lis
         "",
         f"RL: {definitions['rl_success']} ({rl['source']}"
         + (f": {rows}" if rows else "")
-        + f"); relative: {definitions['rl_relative']}"
-        + (f"; references: {named}" if references else "; no reference agents recorded")
+        + ")"
+        + (
+            f"; reference agents on the same episodes: {named}"
+            if references
+            else "; no reference agents recorded"
+        )
         + ".",
     ]
 
@@ -352,7 +356,6 @@ def _csv_row(entry: Mapping[str, Any], test_scans: int) -> dict[str, Any]:
         "rl_setup": rl.get("setup"),
         "rl_seeds": rl.get("seeds"),
         "rl_success": rl.get("success"),
-        "rl_relative": rl.get("relative"),
     }
     for target in PROBE_TARGETS:
         for part in ("r2", "rmse_m", "lambda"):

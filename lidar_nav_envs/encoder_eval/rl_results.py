@@ -1,8 +1,9 @@
 """RL results beside the encoder benchmark: reading an experiment folder's success rates.
 
 Optional: an experiment folder of :mod:`lidar_nav_envs.experiment` (or a mapping encoder name ->
-final success rate) adds the agent's success rate and ``(success - pole_blind) / (oracle -
-pole_blind)`` (the reference agents' success rates, when known) beside each encoder.
+success rate) adds the agent's *late success* beside each encoder: the experiment's own figure
+(:func:`lidar_nav_envs.success.late_success`, a seed's mean success over its last
+:data:`~lidar_nav_envs.success.LATE_EPOCHS` evaluations), the mean over the setup's seeds.
 """
 
 from __future__ import annotations
@@ -19,14 +20,16 @@ import numpy as np
 
 from lidar_nav_envs.encoder_eval.errors import BenchmarkError
 from lidar_nav_envs.io import read_csv_rows
+from lidar_nav_envs.success import LATE_EPOCHS, late_success
 
 
-def _final_success(path: Path) -> float | None:
+def _late_success(path: Path) -> float | None:
+    """The late success of one seed's ``evaluations.csv`` (``None`` without an evaluation)."""
     rows = [row for row in read_csv_rows(path) if row.get("success_rate") not in (None, "")]
     if not rows:
         return None
-    last = max(rows, key=lambda row: int(row["epoch"]))
-    return float(last["success_rate"])
+    rows.sort(key=lambda row: int(row["epoch"]))
+    return late_success([float(row["success_rate"]) for row in rows])
 
 
 def _is_control(config: Mapping[str, Any] | None, base: Mapping[str, Any]) -> bool:
@@ -40,7 +43,7 @@ def _setup_results(folder: Path, setup: str, config: Mapping[str, Any] | None) -
     for run in sorted((folder / setup).glob("seed-*")):
         evaluations = run / "evaluations.csv"
         if evaluations.exists():
-            success = _final_success(evaluations)
+            success = _late_success(evaluations)
             if success is not None:
                 per_seed[run.name] = success
     return {
@@ -66,16 +69,18 @@ def _references(folder: Path) -> dict[str, Any]:
 
 
 def read_rl_experiment(folder: str | os.PathLike) -> dict[str, Any]:
-    """Final success rates per encoder of an RL experiment (:mod:`lidar_nav_envs.experiment`).
+    """Late success per encoder of an RL experiment (:mod:`lidar_nav_envs.experiment`).
 
     ``experiment.json`` maps setups to agent configs; a setup whose ``encoder`` is set (e.g.
     ``{"observation": "latent", "encoder": "image-vae-simple-k16"}``, or a setup of one's own
     encoder, ``lidar-nav experiment --setup NAME=ENCODER``) belongs to that encoder spec,
     except a learned pole-blind control (``target_in_scan`` false), whose agent never saw the
     pole.
-    A setup's success is the mean over its seeds of the last evaluation's ``success_rate``
-    (the row with the highest epoch of ``<folder>/<setup>/seed-*/evaluations.csv``). The
-    reference agents come from ``summary.json`` (else the first run's ``references.json``).
+    A setup's success is the mean over its seeds of their late success, the experiment's
+    figure (:func:`~lidar_nav_envs.success.late_success`: the mean ``success_rate`` of the last
+    :data:`~lidar_nav_envs.success.LATE_EPOCHS` epochs of
+    ``<folder>/<setup>/seed-*/evaluations.csv``). The reference agents come from
+    ``summary.json`` (else the first run's ``references.json``).
 
     Returns:
         ``{"encoders": {encoder: {"setup", "success", "seeds", "per_seed"}}, "setups": {...}
@@ -113,21 +118,6 @@ def read_rl_experiment(folder: str | os.PathLike) -> dict[str, Any]:
     }
 
 
-def relative_success(success: float, references: Mapping[str, Any]) -> float:
-    """``(success - pole_blind) / (scripted_oracle - pole_blind)``; NaN where not defined."""
-
-    def rate(name: str) -> float:
-        value = references.get(name, {})
-        return (
-            float(value.get("success_rate", math.nan)) if isinstance(value, Mapping) else math.nan
-        )
-
-    blind, oracle = rate("pole-blind"), rate("scripted-oracle")
-    if not (oracle > blind) or math.isnan(success):
-        return math.nan
-    return (success - blind) / (oracle - blind)
-
-
 @dataclass(frozen=True)
 class RLLookup:
     """The RL results the benchmark shows beside its encoders.
@@ -149,12 +139,7 @@ class RLLookup:
         rl = self.by_encoder.get(label)
         if rl is None:
             return None
-        return {
-            "setup": rl["setup"],
-            "seeds": rl["seeds"],
-            "success": rl["success"],
-            "relative": relative_success(rl["success"], self.references),
-        }
+        return {"setup": rl["setup"], "seeds": rl["seeds"], "success": rl["success"]}
 
 
 def rl_lookup(rl_results: str | os.PathLike | Mapping[str, float] | None) -> RLLookup:
@@ -178,4 +163,4 @@ def rl_lookup(rl_results: str | os.PathLike | Mapping[str, float] | None) -> RLL
     )
 
 
-__all__ = ["RLLookup", "read_rl_experiment", "relative_success", "rl_lookup"]
+__all__ = ["LATE_EPOCHS", "RLLookup", "read_rl_experiment", "rl_lookup"]

@@ -52,6 +52,7 @@ from lidar_nav_envs.experiment.reporting import (
 from lidar_nav_envs.experiment.run import EXPERIMENT_RECORD, run_experiment
 from lidar_nav_envs.experiment.setups import (
     CONTROL_SUFFIX,
+    DEFAULT_SETUPS,
     EXTRA_SETUPS,
     IMAGE_POLE_ENCODER,
     LEARNED_CONTROL,
@@ -69,6 +70,7 @@ from lidar_nav_envs.experiment.training import SEED_FILES, run_job
 
 __all__ = [
     "CONTROL_SUFFIX",
+    "DEFAULT_SETUPS",
     "ENGINE_RECORD",
     "EXPERIMENT_RECORD",
     "EXTRA_SETUPS",

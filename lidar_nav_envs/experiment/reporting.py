@@ -16,13 +16,7 @@ from lidar_nav_envs import plotting
 from lidar_nav_envs.experiment.jobs import Job, seed_folders
 from lidar_nav_envs.experiment.setups import LEARNED_CONTROL, control_of, is_control
 from lidar_nav_envs.io import read_csv_rows, write_csv_rows, write_json, write_text
-
-SOLVED_SUCCESS = 0.9
-"""An epoch counts as solved when the evaluation success rate reaches this."""
-
-LATE_EPOCHS = 5
-"""The summary's *late success*: a seed's mean success over its last this many epochs (less
-noisy than the last evaluation alone, whose standard error is about 0.1 on 20 episodes)."""
+from lidar_nav_envs.success import LATE_EPOCHS, SOLVED_SUCCESS, late_success
 
 
 def _curves(jobs: Sequence[Job]) -> list[dict[str, Any]]:
@@ -66,7 +60,7 @@ def summarize_setup(
         final.append(rewards[-1] if rewards else math.nan)
     solved = [s for s in solved_at if s is not None]
     final_success = [success[-1] for success in success_by_seed if success]
-    late_success = [float(np.mean(s[-LATE_EPOCHS:])) for s in success_by_seed if s]
+    late = [late_success(s) for s in success_by_seed if s]
     return {
         "seeds": len(success_by_seed),
         "seeds_solved": len(solved),
@@ -77,8 +71,8 @@ def summarize_setup(
         "final_reward_max": float(np.max(final)) if final else math.nan,
         "final_success": final_success,
         "final_success_mean": float(np.mean(final_success)) if final_success else math.nan,
-        "late_success": late_success,
-        "late_success_mean": float(np.mean(late_success)) if late_success else math.nan,
+        "late_success": late,
+        "late_success_mean": float(np.mean(late)) if late else math.nan,
         "forgetting_drops": drops,
     }
 

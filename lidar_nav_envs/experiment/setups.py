@@ -57,6 +57,17 @@ own is compared with, and ``image-vae-small-objects-pole-blind`` of the image on
 SETUPS: dict[str, dict[str, Any]] = {**PAPER_SETUPS, **EXTRA_SETUPS}
 """Every named setup (``lidar-nav experiment --setups``)."""
 
+DEFAULT_SETUPS: tuple[str, ...] = (
+    "range-vae-small-objects",
+    "learned-pole-blind",
+    "range-vae",
+    "image-vae",
+)
+"""What the experiment trains when no setup is named: the latent that carries the pole, the
+learned control every other setup is compared with, and the paper's range and image VAEs, all on
+the batched engine (the end-to-end ``no-pretraining``, on stable-baselines3 at a few env steps
+per second, only when named)."""
+
 LEARNED_CONTROL = "learned-pole-blind"
 """The bundled control: every setup without a control of its own is compared with it, where an
 experiment has it."""

@@ -19,6 +19,7 @@ from lidar_nav_envs.io import write_json
 from lidar_nav_envs.registration import SIMULATED_ENV_IDS
 from lidar_nav_envs.rl.config import AgentConfig
 from lidar_nav_envs.rl.evaluation import reference_env
+from lidar_nav_envs.success import LATE_EPOCHS, late_success
 
 
 @dataclass(frozen=True)
@@ -33,6 +34,8 @@ class RunResult:
     best_success_rate: float
     references: dict[str, dict[str, Any]]
     steps_per_second: float
+    late_success_rate: float = math.nan
+    """The run's late success (:func:`lidar_nav_envs.success.late_success`)."""
 
 
 def run_result(
@@ -52,6 +55,7 @@ def run_result(
         best_success_rate=max(float(r["success_rate"]) for r in rows),
         references=references,
         steps_per_second=steps_per_second,
+        late_success_rate=late_success([float(r["success_rate"]) for r in rows]),
     )
 
 
@@ -137,9 +141,6 @@ def update_learning_curve(
 
 def summarize(result: RunResult) -> str:
     """A few lines for the terminal: the agent beside the reference agents."""
-    # the benchmark's formula, imported here so that importing the RL layer leaves it out
-    from lidar_nav_envs.encoder_eval.rl_results import relative_success
-
     refs = result.references
 
     def rate(name: str) -> float:
@@ -147,12 +148,12 @@ def summarize(result: RunResult) -> str:
 
     blind, oracle = rate("pole-blind"), rate("scripted-oracle")
     limit = refs.get("pole-blind", {}).get("max_targets", "?")
-    relative = relative_success(result.final_success_rate, refs)
     return (
         f"after {result.steps} steps: success {result.final_success_rate:.2f} "
-        f"(best {result.best_success_rate:.2f}), mean reward {result.final_mean_reward:+.2f}\n"
+        f"(best {result.best_success_rate:.2f}; late success {result.late_success_rate:.2f}, "
+        f"the mean of the last {LATE_EPOCHS} evaluations), "
+        f"mean reward {result.final_mean_reward:+.2f}\n"
         f"reference agents on the same seeded {limit}-target episodes: random "
-        f"{rate('random'):.2f}, pole-blind {blind:.2f}, scripted oracle {oracle:.2f}; "
-        f"(success - pole-blind) / (oracle - pole-blind) = {relative:.2f}\n"
+        f"{rate('random'):.2f}, pole-blind {blind:.2f}, scripted oracle {oracle:.2f}\n"
         f"{result.steps_per_second:.0f} env steps/s; run in {result.run_dir}"
     )
