@@ -107,6 +107,22 @@ def test_a_resumed_run_trains_on_to_a_new_budget_and_nothing_else_may_change(eng
         train_agent(replace(longer, batch_size=16), tmp_path / "run", resume=True, progress=False)
 
 
+@pytest.mark.parametrize("engine", ["batched", "sb3"])
+def test_resuming_from_a_budget_between_epoch_ends_keeps_every_epoch_end(engine, tmp_path):
+    """Regression: 300 steps with epochs of 200, resumed to 900, evaluated at 200, 300, 600,
+    800, 900 (400 skipped). Now at the epoch ends and the last step, as an uninterrupted run
+    to 900 (here a tenth of those budgets): the earlier budget's final evaluation gives way."""
+    budget = {**TINY, "epoch_steps": 20, "learning_starts": 20, "total_steps": 30}
+    config = AgentConfig(observation="oracle", encoder=None, engine=engine, **budget)
+    train_agent(config, tmp_path / "run", progress=False)
+    assert [int(r["steps"]) for r in rows(tmp_path / "run")] == [20, 30]
+    longer = replace(config, total_steps=90)
+    train_agent(longer, tmp_path / "run", resume=True, progress=False, trust_pickle=True)
+    logged = rows(tmp_path / "run")
+    assert [int(r["steps"]) for r in logged] == [20, 40, 60, 80, 90]
+    assert [int(r["epoch"]) for r in logged] == [1, 2, 3, 4, 5]
+
+
 def test_bad_arguments_fail_before_training(tmp_path):
     with pytest.raises(ValueError, match="not registered"):
         AgentConfig(env_id="SimpleRom-v0")

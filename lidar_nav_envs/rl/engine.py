@@ -53,8 +53,8 @@ def train_with_engine(
             lambda: scan_env(config),
             run_dir,
             seeds=[c.seed for c in configs],
-            td3=_shared_fields(TD3Config, config),
-            schedule=_shared_fields(Schedule, config),
+            td3=shared_fields(TD3Config, config),
+            schedule=shared_fields(Schedule, config),
             encoder=frozen_encoder(config),
             encoder_precision=config.encoder_precision,
             resume=resume,
@@ -79,7 +79,7 @@ def train_with_engine(
     ]
 
 
-def _shared_fields(cls: type, config: AgentConfig) -> Any:
+def shared_fields(cls: type, config: AgentConfig) -> Any:
     """A ``cls`` (the engine's TD3Config or Schedule) holding ``config``'s values of the fields
     both have; its own defaults for the rest."""
     names = {f.name for f in fields(cls)} & {f.name for f in fields(AgentConfig)}

@@ -28,8 +28,10 @@ from lidar_nav_envs.rl.config import (
     open_run,
     read_agent_config,
 )
+from lidar_nav_envs.rl.engine import shared_fields
 from lidar_nav_envs.rl.envs import frozen_encoder, make_env, make_vec_env
 from lidar_nav_envs.rl.runs import RunResult, reference_levels, run_result, update_learning_curve
+from lidar_nav_envs.td3.config import Schedule
 
 POLICY_WEIGHTS = "policy.safetensors"
 """A stable-baselines3 run's policy weights (safetensors), saved beside ``model.zip``."""
@@ -140,7 +142,11 @@ def _train_with_sb3(
             model=model,
             eval_env=eval_env,
             references=references,
-            rows=read_csv_rows(run_dir / "evaluations.csv") if resume else [],
+            rows=_schedule(config).resumed_evaluations(
+                read_csv_rows(run_dir / "evaluations.csv"), int(model.num_timesteps)
+            )
+            if resume
+            else [],
         )
         session.run(resume=resume, progress=progress)
     finally:
@@ -187,12 +193,13 @@ class _SB3Training:
     bar: Bar | None = None
     started_at: float = field(default_factory=time.perf_counter)
     started_steps: int = 0
+    last_steps: int = 0
 
     def run(self, *, resume: bool, progress: bool) -> None:
         """Learn up to the budget, then evaluate the last steps if no epoch end covered them."""
         from lidar_nav_envs.sb3_adapters import StepCallback
 
-        self.started_steps = int(self.model.num_timesteps)
+        self.started_steps = self.last_steps = int(self.model.num_timesteps)
         self.started_at = time.perf_counter()
         if progress:
             self.bar = progress_bar(
@@ -220,7 +227,8 @@ class _SB3Training:
         """After every vector step: advance the bar; evaluate when an epoch has ended."""
         if self.bar is not None:
             self.bar.update(steps - self.bar.n)
-        if steps // self.config.epoch_steps > len(self.rows):
+        before, self.last_steps = self.last_steps, steps
+        if _schedule(self.config).epoch_ends(before, steps):
             self.evaluate()
         return True
 
@@ -266,6 +274,12 @@ class _SB3Training:
             references=self.references,
             steps_per_second=self.steps_per_second(),
         )
+
+
+def _schedule(config: AgentConfig) -> Schedule:
+    """The run's budget and evaluations as the batched engine's :class:`Schedule` (one rule for
+    where both engines evaluate)."""
+    return shared_fields(Schedule, config)
 
 
 def load_agent_encoder(run_dir: str | os.PathLike, *, initial: bool = False):

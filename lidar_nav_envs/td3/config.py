@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 from lidar_nav_envs._validation import check_integer, check_number
 
@@ -116,3 +118,32 @@ class Schedule:
             ("eval_seed", 0),
         ):
             check_integer(name, field_name, getattr(self, field_name), low=low, high=10**12)
+
+    def epoch_ends(self, before: int, after: int) -> bool:
+        """Whether the env steps from ``before`` to ``after`` (per seed) pass an epoch end, a
+        multiple of ``epoch_steps``: where a run evaluates, whether or not it was resumed."""
+        return after // self.epoch_steps > before // self.epoch_steps
+
+    def resumed_evaluations(
+        self, rows: Sequence[dict[str, Any]], steps: int
+    ) -> list[dict[str, Any]]:
+        """The rows of ``evaluations.csv`` that a run resumed at ``steps`` env steps keeps.
+
+        Rows past ``steps`` go (written after the state the run resumes from). Where training
+        goes on (``steps < total_steps``), the earlier budget's final evaluation goes too when
+        it fell between two epoch ends (300 steps with epochs of 200): the resumed run then
+        evaluates at every epoch end and at its last step, as an uninterrupted run to the new
+        budget does (200, 400, 600, 800, 900 for 900 steps), and row ``k`` is epoch ``k`` for
+        every seed (the experiment aligns seeds' curves by epoch). That final evaluation
+        measured an agent the resumed run trains on from; its steps were never an epoch end.
+        """
+
+        def at(row: dict[str, Any]) -> int:
+            return int(float(row["steps"]))
+
+        kept = [dict(row) for row in rows if at(row) <= steps]
+        if kept and steps < self.total_steps:
+            before = at(kept[-2]) if len(kept) > 1 else 0
+            if not self.epoch_ends(before, at(kept[-1])):
+                kept.pop()
+        return kept

@@ -164,7 +164,10 @@ def train_seeds(
     try:
         if resume and (run_dir / CHECKPOINT).exists():
             trainer.load(run_dir)
-        trainer.rows = [read_csv_rows(f / "evaluations.csv")[: trainer.epochs] for f in folders]
+        trainer.rows = [
+            schedule.resumed_evaluations(read_csv_rows(f / "evaluations.csv"), trainer.steps)
+            for f in folders
+        ]
         with torch.random.fork_rng(devices=[]):
             return trainer.run(run_dir, progress)
     finally:
@@ -278,7 +281,7 @@ class _Trainer:
         self.replay_rngs = [seed_streams.stream(s, seed_streams.TD3_REPLAY) for s in seeds]
         self.steps = 0  # env steps per seed
         self.vector_steps = 0
-        self.epochs = 0  # evaluations done (the checkpoint's)
+        self.epochs = 0  # evaluations done in all sessions (the checkpoint's; seeds resets)
         self.rows: list[list[dict[str, Any]]] = []
         self.folders: list[Path] = []
         self.on_evaluation: Callable[[int, list[dict[str, Any]]], None] | None = None
@@ -377,7 +380,7 @@ class _Trainer:
     def run(self, run_dir: Path, progress: bool) -> EngineResult:
         from lidar_nav_envs.progress import progress_bar
 
-        total, epoch_steps = self.schedule.total_steps, self.schedule.epoch_steps
+        total = self.schedule.total_steps
         bar = (
             progress_bar(total, initial=self.steps, description="train TD3", unit="step")
             if progress
@@ -398,9 +401,9 @@ class _Trainer:
                 self._train()
             if bar is not None:
                 bar.update(self.td3.num_envs)
-            if self.steps // epoch_steps > self.epochs:
+            if self.schedule.epoch_ends(self.steps - self.td3.num_envs, self.steps):
                 self._evaluate_and_save(run_dir, bar)
-        if self.epochs == 0 or int(self.rows[0][-1]["steps"]) < self.steps:
+        if not self.rows[0] or int(self.rows[0][-1]["steps"]) < self.steps:
             self._evaluate_and_save(run_dir, bar)
         if bar is not None:
             bar.close()
