@@ -12,8 +12,10 @@ import pytest
 from conftest import NOISELESS
 from gymnasium.utils.env_checker import check_env as gym_check_env
 from gymnasium.utils.env_checker import data_equivalence
+from lidar_nav_envs.wrappers import OBSERVATIONS, VECTOR_OBSERVATIONS
 
 import lidar_nav_envs
+from lidar_nav_envs import registration
 from lidar_nav_envs.registration import SIMULATED_ENV_IDS as ENV_IDS
 
 ALL_IDS = [*ENV_IDS, *(f"{lidar_nav_envs.NAMESPACE}/{i}" for i in ENV_IDS)]
@@ -233,30 +235,66 @@ def test_bad_constructor_arguments_name_the_problem():
         gym.make("SimpleRoom-v0", observation="pixels")
 
 
-@pytest.mark.parametrize(
-    ("env_id", "cls"),
-    [
-        ("SimpleRoom-v0", "SimpleRoomEnv"),
-        ("ClutteredRoom-v0", "ClutteredRoomEnv"),
-        ("RealScanReplay-v0", "RealScanReplayEnv"),
-    ],
-)
-@pytest.mark.parametrize("observation", ["scan", "image"])
+ENV_CLASSES = {
+    env_id: getattr(registration, entry_point.split(":")[1]).env_class.split(":")[1]
+    for env_id, entry_point in registration.ENTRY_POINTS.items()
+}
+"""Every registered id (RealScanReplay-v0 too) -> the name of its env class."""
+
+
+def observed(observation: str) -> dict[str, str]:
+    """The ``observation=`` keywords (and the bundled encoder a latent needs) for ``make``."""
+    if observation == "latent":
+        return {"observation": observation, "encoder": "range-vae-simple-k16"}
+    return {"observation": observation}
+
+
+# The keywords are refused before the env is built, so RealScanReplay-v0 reads no recording
+# here (and needs neither the `real` extra nor its data); a latent loads no encoder.
+@pytest.mark.parametrize(("env_id", "cls"), ENV_CLASSES.items())
+@pytest.mark.parametrize("observation", OBSERVATIONS)
 def test_unknown_keyword_gets_pythons_own_words(env_id, cls, observation):
     """TorchRL's GymEnv passes frameskip= and drops it only when the TypeError says, as Python
     does, "unexpected keyword argument 'frameskip'" (issue 41)."""
-    words = rf"{cls}\.__init__\(\) got an unexpected keyword argument 'frameskip'; it accepts"
+    words = rf"{cls}\.__init__\(\) got an unexpected keyword argument 'frameskip'; it accepts \["
     with pytest.raises(TypeError, match=words):
-        gym.make(env_id, observation=observation, frameskip=4)
+        gym.make(env_id, **observed(observation), frameskip=4)
     with pytest.raises(TypeError, match="'frameskip' and an unexpected keyword argument 'bogus'"):
-        gym.make(env_id, frameskip=4, bogus=1)
+        gym.make(env_id, **observed(observation), frameskip=4, bogus=1)
+
+
+@pytest.mark.parametrize("env_id", registration.ENV_IDS)
+@pytest.mark.parametrize("mode", ["sync", "async"])
+@pytest.mark.parametrize("observation", ["scan", "latent"])
+def test_unknown_keyword_to_a_vector_env_of_single_envs_gets_pythons_own_words(
+    env_id, mode, observation
+):
+    """``make_vec``'s sync and async modes build each sub-env with ``gymnasium.make``: the
+    refusal reaches the caller in the same words, naming what is accepted."""
+    cls = ENV_CLASSES[env_id]
+    words = rf"{cls}\.__init__\(\) got an unexpected keyword argument 'frameskip'; it accepts \["
+    with pytest.raises(TypeError, match=words):
+        gym.make_vec(
+            f"lidar_nav_envs:{env_id}",
+            2,
+            vectorization_mode=mode,
+            **observed(observation),
+            frameskip=4,
+        )
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
-def test_unknown_keyword_to_a_native_vector_env_gets_pythons_own_words(env_id):
-    words = r"VectorEnv\.__init__\(\) got an unexpected keyword argument 'frameskip'"
+@pytest.mark.parametrize("observation", VECTOR_OBSERVATIONS)
+def test_unknown_keyword_to_a_native_vector_env_gets_pythons_own_words(env_id, observation):
+    words = r"VectorEnv\.__init__\(\) got an unexpected keyword argument 'frameskip'; it accepts"
     with pytest.raises(TypeError, match=words):
-        gym.make_vec(env_id, 2, vectorization_mode="vector_entry_point", frameskip=4)
+        gym.make_vec(
+            env_id,
+            2,
+            vectorization_mode="vector_entry_point",
+            **observed(observation),
+            frameskip=4,
+        )
 
 
 @pytest.mark.parametrize(
