@@ -15,7 +15,7 @@ It writes ``results.md`` / ``.csv`` / ``.json``, ``reconstructions.png`` and ``e
 with the loader's message. The CLI does the same for named encoders::
 
     lidar-nav bench-encoders --dataset data/simple \\
-        --encoders image-vae-simple-k16,range-vae-simple-k16 --out results/encoders/simple
+        --encoders image-vae-simple-k16,range-vae-simple-k16 --out runs/encoders/simple
 """
 
 from __future__ import annotations
@@ -91,7 +91,9 @@ class PCARangeEncoder:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--dataset", default="data/example-simple", help="dataset folder")
-    parser.add_argument("--out", default="results/encoders/example")
+    parser.add_argument(
+        "--out", default="runs/encoders/example", help="results folder (default: %(default)s)"
+    )
     parser.add_argument("--max-scans", type=int, default=None, help="at most per split")
     parser.add_argument("--latent-dim", type=int, default=16)
     args = parser.parse_args()

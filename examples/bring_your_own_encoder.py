@@ -9,8 +9,9 @@ called without arguments), importable wherever this file's folder is on the path
    encoder as a setup of its own (``fourier``, an
    :class:`~lidar_nav_envs.experiment.EncoderSetup`), trained beside the bundled ``range-vae``
    and with its own learned pole-blind control ``fourier-pole-blind`` (the same encoder, the
-   target pole left out of the scans): 2 seeds x 4,000 env steps by default, about two minutes
-   per setup on one CPU core;
+   target pole left out of the scans): 3 setups (``range-vae``, ``fourier``,
+   ``fourier-pole-blind``) x 2 seeds x 4,000 env steps by default, an evaluation of 10 episodes
+   every 1,000 steps, about two minutes per setup on one CPU core (six for the three);
 2. benchmarks the encoder beside ``range-vae-simple-k16`` on a small dataset it collects
    (:func:`lidar_nav_envs.encoder_eval.bench_encoders`: reconstruction FP / FN / MSE, the
    pole metrics, the linear probes) with the experiment's RL success in the same table;
@@ -18,19 +19,22 @@ called without arguments), importable wherever this file's folder is on the path
 
 Run from the repository root::
 
-    .venv/bin/python examples/bring_your_own_encoder.py --out results/byo-encoder
+    .venv/bin/python examples/bring_your_own_encoder.py --out runs/byo-encoder
 
 The same from the shell (``PYTHONPATH`` makes the encoder importable)::
 
     export PYTHONPATH=examples
     lidar-nav experiment --setups range-vae \\
         --setup fourier=bring_your_own_encoder:FourierRangeEncoder \\
-        --seeds 2 --steps 4000 --out results/byo-encoder/experiment
-    lidar-nav bench-encoders --dataset results/byo-encoder/data \\
+        --seeds 2 --steps 4000 --epoch-steps 1000 --eval-episodes 10 \\
+        --out runs/byo-encoder/experiment
+    lidar-nav collect --preset simple --rooms 12 --trajectories 4 --max-steps 20 \\
+        --out runs/byo-encoder/data
+    lidar-nav bench-encoders --dataset runs/byo-encoder/data \\
         --encoders bring_your_own_encoder:FourierRangeEncoder,range-vae-simple-k16 \\
-        --rl-results results/byo-encoder/experiment --out results/byo-encoder/encoders
+        --rl-results runs/byo-encoder/experiment --out runs/byo-encoder/encoders
 
-A low-pass encoder keeps the room's shape and loses the 0.1 m target pole (a few beams wide):
+A low-pass encoder keeps the room's shape and loses the 0.2 m target pole (a few beams wide):
 expect its agent to do no better than its pole-blind control.
 """
 
@@ -176,7 +180,9 @@ def bring_your_own_encoder(out: Path, budget: Budget = Budget()) -> dict:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default="results/byo-encoder", help="the results' folder")
+    parser.add_argument(
+        "--out", default="runs/byo-encoder", help="the results' folder (default: %(default)s)"
+    )
     parser.add_argument("--steps", type=int, default=STATED_AGENT.total_steps, help="per seed")
     args = parser.parse_args(argv)
     agent = replace(STATED_AGENT, total_steps=args.steps)

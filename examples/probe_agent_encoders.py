@@ -13,7 +13,7 @@ Run from the repository root, e.g. on the experiment's three seeds::
     .venv/bin/python examples/probe_agent_encoders.py --dataset runs/data-simple \\
         --runs runs/experiment-latent/no-pretraining --max-scans 1000 \\
         --with range-vae-simple-k16,range-vae-simple-k16-small-objects-x20 \\
-        --out results/encoders/simple-pole-no-pretraining
+        --out runs/encoders/simple-pole-no-pretraining
 
 ``--runs`` takes run folders, or a setup folder of an experiment (its ``seed-*`` folders). One
 run folder alone also works with the CLI, without the initial reference:

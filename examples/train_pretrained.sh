@@ -2,7 +2,7 @@
 # Reproduce the bundled encoders in pretrained/ (CPU; the budgets are those recorded in each
 # model's sidecar). Every step resumes where it stopped when re-run.
 set -euo pipefail
-DATA=${DATA:-data}
+DATA=${DATA:-data/pretrained}  # its own folders: data/simple is the benchmark's (other walks)
 RUNS=${RUNS:-runs}
 MAIN_IMAGES=${MAIN_IMAGES:-100000}    # image-vae-simple-k16 (the main job's encoder): images seen
 IMAGE_IMAGES=${IMAGE_IMAGES:-16000}   # the other image VAEs: images seen in training
