@@ -95,10 +95,12 @@ nav:
       - Trained agents: agents.md
       - Benchmarking an encoder: benchmarking.md
       - Your encoder in the experiment: bring-your-own-encoder.md
+      - RL libraries: rl-libraries.md
       - Real recordings: real-recordings.md
       - Past one machine (Ray): ray.md
   - Results:
       - About the results: results/index.md
+      - The words of the results: vocabulary.md
       - The main job: results/main-job.md
       - Encoders and the pole: results/pole.md
       - The paper's experiment: results/experiment.md

@@ -11,6 +11,11 @@ build time, so that it cannot drift from the code and the results.
   from the JSON sidecars in ``pretrained/`` (read through ``lidar_nav_envs.pretrained``).
 - ``<!-- generated: cli-reference -->``: every ``lidar-nav`` command, its description, example
   and flags with their help and defaults, from ``lidar_nav_envs.cli.build_parser()``.
+- ``<!-- generated: quickstart -->``: the README's first code block (set-up and the main job,
+  then the tests), so the quick start stands in one place.
+- ``<!-- generated: reference-agents -->``: the reference agents' success rates with their 95 %
+  intervals, the episodes and seed, and the command that measured them, from the records
+  ``lidar-nav evaluate --out`` wrote in ``results/reference_agents/``.
 - ``<!-- pole-curve PATH -->``: the table of a ``pole_curve.csv`` written by ``lidar-nav
   pole-curve`` (one column per weight snapshot), so a study that goes on shows its latest rows.
 - Pages that other work adds (:data:`PENDING_PAGES`) are left out of the navigation while their
@@ -23,6 +28,7 @@ The generating functions take and return plain strings (no mkdocs import at modu
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import re
 from pathlib import Path
@@ -35,7 +41,7 @@ API_TREE = ROOT / "build" / "docs-api"
 with ``wrappers/`` and ``pretrained/`` inside it (``package-dir`` in pyproject.toml maps them
 there; griffe, which reads the source without importing it, does not follow that mapping)."""
 MAPPED = {"wrappers": "wrappers", "pretrained": "pretrained"}
-PENDING_PAGES = frozenset({"vector-env.md"})
+PENDING_PAGES = frozenset({"vector-env.md", "rl-libraries.md"})
 """Pages listed in the navigation that are written elsewhere; left out until they exist."""
 
 INCLUDE = re.compile(r"^<!--\s*include\s+(?P<path>\S+)(?:\s+shift=(?P<shift>\d))?\s*-->\s*$", re.M)
@@ -113,7 +119,12 @@ def expand(markdown: str, where: str = "a page") -> str:
         return shift_headings(path.read_text(), int(match["shift"] or 2))
 
     def generated(match: re.Match) -> str:
-        makers = {"bundled-models": bundled_models, "cli-reference": cli_reference}
+        makers = {
+            "bundled-models": bundled_models,
+            "cli-reference": cli_reference,
+            "quickstart": quickstart,
+            "reference-agents": reference_agents,
+        }
         if match["name"] not in makers:
             raise ValueError(f"{where}: unknown generated section {match['name']!r}")
         return makers[match["name"]]()
@@ -142,6 +153,62 @@ def shift_headings(markdown: str, levels: int) -> str:
 
 def _cell(text: Any) -> str:
     return " ".join(str(text).split()).replace("|", "\\|")
+
+
+# --- the quick start and the reference agents ---------------------------------------------
+
+README = ROOT / "README.md"
+REFERENCE_AGENTS = ROOT / "results" / "reference_agents"
+REFERENCE_ORDER = ("random", "pole-blind", "scripted-oracle")
+REFERENCE_NAMES = {
+    "random": "random",
+    "pole-blind": "pole-blind walker",
+    "scripted-oracle": "scripted oracle",
+}
+
+
+def quickstart(readme: str | None = None) -> str:
+    """The first fenced block of the README (its quick start), fence included."""
+    text = README.read_text() if readme is None else readme
+    match = re.search(r"^```[^\n]*\n.*?^```\s*$", text, re.M | re.S)
+    if match is None:
+        raise ValueError("README.md has no code block to take the quick start from")
+    return match.group(0) + "\n"
+
+
+def _rate(value: float) -> str:
+    """A rate to two decimals, halves rounded up (0.295 of 200 episodes is 0.30, not 0.29)."""
+    return f"{math.floor(value * 100 + 0.5 + 1e-9) / 100:.2f}"
+
+
+def reference_agents(folder: Path = REFERENCE_AGENTS) -> str:
+    """One row per ``lidar-nav evaluate --out`` record in ``folder``: each reference agent's
+    success rate and 95 % interval on the record's episodes, then the commands."""
+    import json
+
+    paths = sorted(folder.glob("*.json"), key=lambda path: ("Simple" not in path.name, path.name))
+    records = [json.loads(path.read_text()) for path in paths]
+    if not records:
+        raise FileNotFoundError(f"no reference-agent records in {folder}")
+    header = " | ".join(REFERENCE_NAMES[name] for name in REFERENCE_ORDER)
+    lines = [
+        f"| env (episodes, seed) | {header} |",
+        "|---|" + "---:|" * len(REFERENCE_ORDER),
+    ]
+    for record in records:
+        rates = []
+        for name in REFERENCE_ORDER:
+            row = record["references"][name]
+            low, high = row["success_interval"]
+            rates.append(f"{_rate(row['success_rate'])} [{_rate(low)}, {_rate(high)}]")
+        lines.append(
+            f"| `{record['env_id']}` ({record['episodes']} episodes from seed "
+            f"{record['seed']:,}, {record['backend']}) | " + " | ".join(rates) + " |"
+        )
+    lines += ["", "Measured with:", "", "```bash"]
+    lines += [record["command"] for record in records]
+    lines += ["```", ""]
+    return "\n".join(lines)
 
 
 # --- pole curves ----------------------------------------------------------------------------

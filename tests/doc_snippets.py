@@ -11,8 +11,10 @@ FENCE = re.compile(r"^(?P<fence>`{3,}|~{3,})(?P<info>[^`\n]*)$")
 MARKER = re.compile(r"^<!--\s*(norun|slow)\s*-->\s*$")
 
 
-def python_blocks(text: str, kind: str = "fast") -> list[str]:
-    """The python blocks of ``kind`` (``"fast"``: unmarked; ``"slow"``: marked slow)."""
+def fenced_blocks(text: str) -> list[tuple[str, str, str]]:
+    """``(language, marker, body)`` of each top-level fenced block of a Markdown file, in order:
+    ``marker`` is ``"norun"`` or ``"slow"`` where that comment stands on the line before the
+    fence, else ``"fast"``."""
     blocks, lines = [], text.splitlines(keepends=True)
     i, previous = 0, ""
     while i < len(lines):
@@ -31,8 +33,43 @@ def python_blocks(text: str, kind: str = "fast") -> list[str]:
             i += 1
         i += 1
         marker = MARKER.match(previous)
-        block_kind = marker[1] if marker else "fast"
-        if info.split(" ")[0] == "python" and block_kind == kind:
-            blocks.append("".join(body))
+        blocks.append((info.split(" ")[0], marker[1] if marker else "fast", "".join(body)))
         previous = ""
     return blocks
+
+
+def python_blocks(text: str, kind: str = "fast") -> list[str]:
+    """The python blocks of ``kind`` (``"fast"``: unmarked; ``"slow"``: marked slow)."""
+    return [
+        body
+        for language, marker, body in fenced_blocks(text)
+        if (language, marker) == ("python", kind)
+    ]
+
+
+SHELL = frozenset({"bash", "sh", "shell", "console"})
+ASSIGNMENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*=")
+
+
+def shell_commands(text: str) -> list[list[str]]:
+    """The commands of the top-level ``bash`` blocks of a Markdown file, in order, each as its
+    argv (continued lines joined, comments dropped, a leading ``VAR=value`` left out, a line of
+    several commands split at ``&&`` and ``;``); blocks marked ``<!-- norun -->`` left out."""
+    import shlex
+
+    commands = []
+    for language, marker, body in fenced_blocks(text):
+        if language not in SHELL or marker == "norun":
+            continue
+        for line in body.replace("\\\n", " ").splitlines():
+            command: list[str] = []
+            for word in [*shlex.split(line, comments=True), ";"]:
+                if word in ("&&", ";", "||"):
+                    while command and ASSIGNMENT.match(command[0]):
+                        command.pop(0)
+                    if command:
+                        commands.append(command)
+                    command = []
+                else:
+                    command.append(word)
+    return commands

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from doc_snippets import python_blocks
+from doc_snippets import python_blocks, shell_commands
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
@@ -37,18 +37,18 @@ def _files_for_snippets(folder: Path) -> None:
     np.savetxt(folder / "my_log.csv", rows, delimiter=",")  # x, y, yaw and 360 ranges per row
 
 
+def _python(args: list[str], folder: Path) -> subprocess.CompletedProcess:
+    """This interpreter run on ``args`` in ``folder``, without the test run's PYTHONPATH."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    return subprocess.run(
+        [sys.executable, *args], cwd=folder, env=env, capture_output=True, text=True, timeout=600
+    )
+
+
 def _run_blocks(page: Path, blocks: list[str], folder: Path) -> None:
     _files_for_snippets(folder)
     (folder / "blocks.py").write_text("\n\n".join(blocks))
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    done = subprocess.run(
-        [sys.executable, "blocks.py"],
-        cwd=folder,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+    done = _python(["blocks.py"], folder)
     where = page.relative_to(ROOT)
     assert done.returncode == 0, f"the python blocks of {where} failed:\n{done.stderr[-3000:]}"
 
@@ -162,3 +162,304 @@ def test_the_site_builds_strictly(tmp_path):
     assert "range-vae-simple-k16-small-objects-x20" in models and "sha256" in models
     assert "lidar-nav train-vae" in (site / "cli" / "index.html").read_text()
     assert "Observation Space" in (site / "environments" / "index.html").read_text()
+
+
+# --- the shell commands of each page, walked in order ----------------------------------------
+
+WRITES = {"--out", "--storage"}
+"""Flags naming what a command writes (``--run-dir`` too for the training commands)."""
+TRAINERS = {"train", "train-vae"}
+REFERENCE_AGENTS = {"random", "pole-blind", "scripted-oracle"}
+PATH_TYPES = {"existing_folder", "_agent_spec"}
+"""The CLI's argument types that check a folder exists: the walk reads their flags as folders
+the command reads and checks them against what the page wrote before."""
+MADE_ELSEWHERE = re.compile(r"<!--\s*made elsewhere:\s*(?P<paths>[^>]*?)\s*-->")
+"""``<!-- made elsewhere: PATH ... -->``: folders a page reads that another page or a script
+makes (the page says which, in its prose)."""
+
+
+def _walking_parser():
+    """The CLI's parser with its folder checks left to the walk: ``(parser, reads)``, ``reads``
+    the destinations of each command's folder-reading flags (those of :data:`PATH_TYPES`, and
+    every ``--dataset`` and ``--rl-results``)."""
+    import argparse
+
+    from lidar_nav_envs.cli import build_parser
+
+    parser = build_parser()
+    (sub,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    reads: dict[str, list[str]] = {}
+    for name, command in sub.choices.items():
+        for action in command._actions:
+            if getattr(action.type, "__name__", "") in PATH_TYPES:
+                action.type = None
+                reads.setdefault(name, []).append(action.dest)
+            elif action.dest in ("dataset", "rl_results"):
+                reads.setdefault(name, []).append(action.dest)
+    return parser, reads
+
+
+def _lidar_nav(command: list[str]) -> list[str] | None:
+    """The argv after ``lidar-nav`` (run as ``lidar-nav`` or ``.venv/bin/lidar-nav``)."""
+    return command[1:] if Path(command[0]).name == "lidar-nav" else None
+
+
+def _example(command: list[str]) -> list[str] | None:
+    """``[script, *argv]`` of ``python examples/X.py ...`` (any python), else None."""
+    if Path(command[0]).name.startswith("python") and len(command) > 1:
+        if command[1].startswith("examples/"):
+            return command[1:]
+    return None
+
+
+def _values(argv: list[str], flags: set[str]) -> list[str]:
+    found = []
+    for i, word in enumerate(argv):
+        name, _, inline = word.partition("=")
+        if name in flags:
+            value = inline or (argv[i + 1] if i + 1 < len(argv) else "")
+            found.extend(v for v in value.split(",") if v)
+    return found
+
+
+def _covered(path: str, written: list[str], committed: Path) -> bool:
+    """``path`` is a folder (or inside one, or holds one) that an earlier command wrote, or is
+    committed in the repository."""
+    parts = Path(path).parts
+    for made in written:
+        other = Path(made).parts
+        if parts[: len(other)] == other or other[: len(parts)] == parts:
+            return True
+    return (committed / path).exists()
+
+
+@pytest.fixture(scope="module")
+def example_help():
+    helps: dict[str, str] = {}
+
+    def get(script: str) -> str:
+        if script not in helps:
+            done = _python([script, "--help"], ROOT)
+            assert done.returncode == 0, f"{script} --help failed:\n{done.stderr[-2000:]}"
+            helps[script] = done.stdout
+        return helps[script]
+
+    return get
+
+
+def walk_shell_commands(text: str, example_help, committed: Path = ROOT) -> list[str]:
+    """What is wrong with the shell commands of a page's bash blocks, walked in order: every
+    ``lidar-nav`` command parses with the real parser, every ``python examples/X.py`` exists
+    and takes the flags given, and every folder a command reads was written by an earlier
+    command of the page, is in ``committed`` (the repository) or is named as made elsewhere."""
+    import contextlib
+    import io
+
+    parser, folder_flags = _walking_parser()
+    problems = []
+    written = [p for match in MADE_ELSEWHERE.finditer(text) for p in match["paths"].split()]
+    for command in shell_commands(text):
+        shown = " ".join(command)
+        argv, example = _lidar_nav(command), _example(command)
+        if argv is not None:
+            if "--help" in argv or "-h" in argv:
+                continue
+            errors = io.StringIO()
+            try:
+                with contextlib.redirect_stderr(errors):
+                    args = parser.parse_args(argv)
+            except SystemExit:
+                last = errors.getvalue().strip().splitlines()[-1:]
+                problems.append(f"`{shown}` does not parse: {last}")
+                continue
+            reads = []
+            for dest in folder_flags.get(argv[0], []):
+                value = getattr(args, dest, None)
+                values = value if isinstance(value, list) else [value]
+                reads += [
+                    f"data/{v}" if dest == "dataset" and v in ("simple", "cluttered") else v
+                    for v in values
+                    if v is not None and v not in REFERENCE_AGENTS
+                ]
+            problems += [
+                f"`{shown}` reads {path}, which no earlier command on the page writes "
+                "(or mark it <!-- made elsewhere: PATH --> and say where it is made)"
+                for path in reads
+                if not _covered(path, written, committed)
+            ]
+            written += _values(argv, WRITES)
+            if argv[0] in TRAINERS:
+                written += _values(argv, {"--run-dir"})
+        elif example is not None:
+            script, *flags = example
+            if not (ROOT / script).is_file():
+                problems.append(f"`{shown}`: there is no {script}")
+                continue
+            if script.endswith(".py"):
+                usage = example_help(script)
+                problems += [
+                    f"`{shown}`: {script} takes no {flag.partition('=')[0]}"
+                    for flag in flags
+                    if flag.startswith("--") and flag.partition("=")[0] not in usage
+                ]
+            written += _values(flags, WRITES)
+    return problems
+
+
+SHELL_PAGES = [p for p in PAGES if shell_commands(p.read_text())]
+
+
+ELSEWHERE_OWNED = {
+    "docs/benchmarking.md": "its pole-curve example reads runs/my-vae, made by no command there",
+}
+"""Pages whose walk fails on a part being rewritten in another change (issue 41)."""
+
+
+@pytest.mark.parametrize("page", SHELL_PAGES, ids=_ids(SHELL_PAGES))
+def test_the_shell_commands_of_a_page_run_in_order(page, example_help, request):
+    where = page.relative_to(ROOT).as_posix()
+    if where in ELSEWHERE_OWNED:
+        request.applymarker(pytest.mark.xfail(reason=ELSEWHERE_OWNED[where], strict=False))
+    problems = walk_shell_commands(page.read_text(), example_help)
+    assert not problems, f"{where}:\n" + "\n".join(problems)
+
+
+def test_the_shell_walk_catches_a_bad_flag_and_an_unmade_folder(tmp_path, example_help):
+    unmade = "lidar-nav bench-encoders --dataset data/never-made --encoders x --out o"
+    for bad in (
+        "lidar-nav train --no-such-flag 1",
+        unmade,
+        "python examples/train_td3.py --no-such-flag 3",
+        "python examples/no_such_example.py",
+    ):
+        assert walk_shell_commands(f"```bash\n{bad}\n```\n", example_help, tmp_path), bad
+    made = f"<!-- made elsewhere: data/never-made -->\n```bash\n{unmade}\n```\n"
+    assert walk_shell_commands(made, example_help, tmp_path) == []
+    walked = "```bash\nlidar-nav collect --out data/x\n" + unmade.replace("never-made", "x")
+    assert walk_shell_commands(walked + "\n```\n", example_help, tmp_path) == []
+
+
+# --- what the examples write, the extras, the figures in prose --------------------------------
+
+
+def test_the_examples_never_write_into_the_committed_results():
+    """An example's default ``--out`` and the commands its docstring shows write under runs/ or
+    outputs/ (ignored by git), never into results/, which holds the committed results."""
+    for script in sorted((ROOT / "examples").iterdir()):
+        if script.name == "encoder_board.py":  # its own owner's: it writes the board's results
+            continue
+        text = script.read_text()
+        for found in re.findall(r"(?:--out|DATA=\$\{DATA:-|RUNS=\$\{RUNS:-)[ =]?\"?(\S+)", text):
+            assert not found.startswith("results/"), f"examples/{script.name} writes {found}"
+        for found in re.findall(r'"--out",\s*(?:\w+=[^,]+,\s*)*default="([^"]+)"', text):
+            assert not found.startswith("results/"), f"examples/{script.name} writes {found}"
+
+
+def _extras() -> dict[str, list[str]]:
+    import tomllib
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    return project["optional-dependencies"]
+
+
+def test_the_install_page_lists_every_extra_and_what_it_brings():
+    """install.md's table of extras has a row for every extra of pyproject.toml, naming each of
+    its distributions (the README links to it rather than repeating it)."""
+    rows = {}
+    for line in (DOCS / "install.md").read_text().splitlines():
+        cells = [cell.strip() for cell in line.strip().strip("|").split("|")]
+        if len(cells) == 3 and cells[0].startswith("`"):
+            for name in re.findall(r"`([\w-]+)`", cells[0]):
+                rows[name] = cells[1].replace("\\", "").lower()
+    for extra, requirements in _extras().items():
+        assert extra in rows, f"docs/install.md has no row for the extra {extra!r}"
+        if extra == "all":
+            continue
+        for requirement in requirements:
+            name = re.split(r"[<>=\[ ;]", requirement)[0].lower()
+            assert name in rows[extra], f"docs/install.md: the {extra!r} row leaves out {name}"
+    readme = (ROOT / "README.md").read_text()
+    assert "docs/install.md" in readme and "| `sb3` |" not in readme
+
+
+def test_the_quick_start_stands_in_one_place():
+    """The README's first block is the quick start; the docs show it generated from there, and
+    no page types both of its commands again."""
+    quickstart = shell_commands(_hooks().quickstart())
+    assert quickstart == [["make", "demo"], [".venv/bin/python", "-m", "pytest"]]
+    for page in DOCS.rglob("*.md"):
+        commands = shell_commands(page.read_text())
+        repeated = all(command in commands for command in quickstart)
+        assert not repeated, f"{page.relative_to(ROOT)} repeats the quick start"
+
+
+def test_the_reference_agents_table_is_the_evaluate_records():
+    """training.md's table of the reference agents is generated from the records of
+    ``lidar-nav evaluate --out`` in results/reference_agents/, with their seed and command."""
+    import json
+
+    table = _hooks().reference_agents()
+    assert "<!-- generated: reference-agents -->" in (DOCS / "training.md").read_text()
+    for path in sorted((ROOT / "results" / "reference_agents").glob("*.json")):
+        record = json.loads(path.read_text())
+        assert f"--seed {record['seed']}" in record["command"]
+        assert record["command"] in table
+        assert f"seed {record['seed']:,}" in table
+        oracle = record["references"]["scripted-oracle"]["success_rate"]
+        assert f"{oracle:.2f} [" in table
+    assert "0.30 [0.24, 0.36]" in table  # 59 of 200: halves round up
+
+
+def _summary(folder: str) -> dict:
+    import json
+
+    return json.loads((ROOT / "results" / folder / "summary.json").read_text())["summary"]
+
+
+def _mean(values) -> float:
+    return float(np.mean(values))
+
+
+def _steps(folder: str, setup: str) -> int:
+    return _summary(folder)[setup]["against_learned_control"]["steps"][-1]
+
+
+def _solved_steps(folder: str, setup: str) -> str:
+    epochs = _summary(folder)[setup]["epochs_until_solved"]
+    return f"{min(epochs) * 2000:,}-{max(epochs) * 2000:,}"
+
+
+def _figures() -> list[tuple[str, str]]:
+    """``(page, text)``: figures in prose, written from the results files they come from; each
+    text must stand in its page as written (line breaks aside)."""
+    latent, ten = "experiment_latent", "experiment_latent_10seeds"
+    s, t = _summary(latent), _summary(ten)
+    image_control = _mean(s["image-vae"]["against_learned_control"]["control_late_success"])
+    range_control = _mean(s["range-vae"]["against_learned_control"]["control_late_success"])
+    assert round(image_control, 2) == round(range_control, 2)  # "at the same steps": one figure
+    readme = (
+        f"late success {s['range-vae']['late_success_mean']:.2f} after "
+        f"{_steps(latent, 'range-vae'):,} env steps, {s['image-vae']['late_success_mean']:.2f} "
+        f"and {s['image-beta-vae']['late_success_mean']:.2f} after "
+        f"{_steps(latent, 'image-vae'):,}, against the control's {image_control:.2f} at the same "
+        f"steps, {s['range-vae']['seeds']} seeds each"
+    )
+    pole = t["range-vae-small-objects"]
+    carried = (
+        f"late success {pole['late_success_mean']:.2f} after "
+        f"{_steps(ten, 'range-vae-small-objects'):,} steps, {pole['seeds_solved']} of "
+        f"{pole['seeds']} seeds solved"
+    )
+    pace = (
+        f"solved after {_solved_steps(ten, 'image-vae-small-objects')} steps on each of "
+        f"{t['image-vae-small-objects']['seeds']} seeds, against "
+        f"{_solved_steps(ten, 'range-vae-small-objects')}"
+    )
+    assert t["image-vae-small-objects"]["seeds_solved"] == t["image-vae-small-objects"]["seeds"]
+    return [("README.md", readme), ("README.md", carried), ("README.md", pace)]
+
+
+def test_the_figures_in_prose_are_those_of_the_results():
+    for page, text in _figures():
+        prose = " ".join((ROOT / page).read_text().split())
+        assert text in prose, f"{page} does not say, as the results do: {text!r}"
