@@ -28,7 +28,6 @@ The generating functions take and return plain strings (no mkdocs import at modu
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import re
 from pathlib import Path
@@ -176,11 +175,6 @@ def quickstart(readme: str | None = None) -> str:
     return match.group(0) + "\n"
 
 
-def _rate(value: float) -> str:
-    """A rate to two decimals, halves rounded up (0.295 of 200 episodes is 0.30, not 0.29)."""
-    return f"{math.floor(value * 100 + 0.5 + 1e-9) / 100:.2f}"
-
-
 def reference_agents(folder: Path = REFERENCE_AGENTS) -> str:
     """One row per ``lidar-nav evaluate --out`` record in ``folder``: each reference agent's
     success rate and 95 % interval on the record's episodes, then the commands."""
@@ -200,7 +194,7 @@ def reference_agents(folder: Path = REFERENCE_AGENTS) -> str:
         for name in REFERENCE_ORDER:
             row = record["references"][name]
             low, high = row["success_interval"]
-            rates.append(f"{_rate(row['success_rate'])} [{_rate(low)}, {_rate(high)}]")
+            rates.append(f"{row['success_rate']:.2f} [{low:.2f}, {high:.2f}]")  # as evaluate prints
         lines.append(
             f"| `{record['env_id']}` ({record['episodes']} episodes from seed "
             f"{record['seed']:,}, {record['backend']}) | " + " | ".join(rates) + " |"

@@ -405,9 +405,9 @@ def test_the_reference_agents_table_is_the_evaluate_records():
         assert f"--seed {record['seed']}" in record["command"]
         assert record["command"] in table
         assert f"seed {record['seed']:,}" in table
-        oracle = record["references"]["scripted-oracle"]["success_rate"]
-        assert f"{oracle:.2f} [" in table
-    assert "0.30 [0.24, 0.36]" in table  # 59 of 200: halves round up
+        for row in record["references"].values():
+            low, high = row["success_interval"]
+            assert f"{row['success_rate']:.2f} [{low:.2f}, {high:.2f}]" in table
 
 
 def _summary(folder: str) -> dict:
