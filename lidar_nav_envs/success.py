@@ -1,8 +1,9 @@
-"""The words of an agent's success, in one place: *solved* and *late success*.
+"""The words of an agent's success, in one place: *solved*, *late success*, *success area*.
 
 An evaluation (after every epoch of a training run) plays seeded episodes and records their
-success rate; a run's curve is its evaluations in order. The experiment's report
-(:mod:`lidar_nav_envs.experiment.reporting`) and the encoder benchmark's RL column
+success rate; a run's curve is its evaluations in order (:func:`success_area`: the area under
+it). The experiment's report
+(:mod:`lidar_nav_envs.experiment.reporting`), the encoder board and the benchmark's RL column
 (:mod:`lidar_nav_envs.encoder_eval.rl_results`) both score a run with :func:`late_success`, so
 the package names one figure for an agent (``docs/design.md``'s vocabulary).
 """
@@ -28,4 +29,12 @@ def late_success(success: Sequence[float]) -> float:
     return float(np.mean(values[-LATE_EPOCHS:])) if values else float("nan")
 
 
-__all__ = ["LATE_EPOCHS", "SOLVED_SUCCESS", "late_success"]
+def success_area(success: Sequence[float]) -> float:
+    """The area under a run's success curve over its budget, scaled to ``[0, 1]``: the mean of
+    all its evaluation success rates (evaluations every epoch, equally spaced); NaN without
+    any. It credits learning early, where late success credits where a run ends."""
+    values = [float(value) for value in success]
+    return float(np.mean(values)) if values else float("nan")
+
+
+__all__ = ["LATE_EPOCHS", "SOLVED_SUCCESS", "late_success", "success_area"]

@@ -1,0 +1,322 @@
+"""Make the encoder board's population and its agent runs (the maintainers' script).
+
+The board (``results/board``) is a population of SimpleRoom-v0 encoders, each with the paper's
+latent-only TD3 agent trained on it at one budget and seed count, so that cheap metrics of the
+encoders can be checked against what the agent does. This script makes it, one *item* at a
+time, in the order of :data:`ITEMS`; every item is resumable and skipped once done, so the same
+command carries on after a stop, and two copies of it (one per core) share the queue through a
+lock folder per item::
+
+    taskset -c 1 python examples/encoder_board.py make          # the whole queue, one core
+    python examples/encoder_board.py list                       # what is done, what is left
+    python examples/encoder_board.py bench                      # the cheap metrics of all
+    python examples/encoder_board.py build                      # results/board/board.json
+
+Items:
+
+- ``vae:RUN``: ``lidar-nav train-vae`` of one range VAE on ``runs/data-simple``, then
+  ``lidar-nav export-vae`` of the run (and of its snapshots) into ``results/board/encoders``
+  (the weights live there, outside the wheel);
+- ``agents:MEMBER``: the experiment's latent-only TD3 on the member's latent,
+  :data:`SEEDS` seeds, :data:`BUDGET_STEPS` steps, into ``runs/board/agents/MEMBER``.
+
+Every command an item runs is appended to ``results/board/commands.log`` as it starts. The
+dataset: ``lidar-nav collect --preset simple --out runs/data-simple``.
+
+``bench`` runs ``lidar-nav bench-encoders`` on every member made so far (``results/board/bench``);
+``build`` sets each member's late success beside its metrics (:mod:`lidar_nav_envs.board`)
+into ``results/board/board.json``, a copy into the package (``lidar_nav_envs/board/board.json``,
+what ``bench-encoders``' verdict reads), and the board's figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path.cwd()
+"""Where the board is made: the repository root (run the script from there)."""
+DATASET = "runs/data-simple"
+VAE_RUNS = Path("runs/board/vae")
+AGENT_RUNS = Path("runs/board/agents")
+ENCODERS = Path("results/board/encoders")
+LOG = Path("results/board/commands.log")
+LOCKS = Path("runs/board/locks")
+BENCH = Path("results/board/bench")
+BOARD = Path("results/board/board.json")
+PACKAGED = Path("lidar_nav_envs/board/board.json")
+
+BUDGET_STEPS = 60_000
+"""Environment steps per seed of every member's agent (30 epochs of 2,000 steps)."""
+SEEDS = (0, 1, 2)
+VAE_IMAGES = 64_000
+"""Training scans of every range VAE trained for the board (equal budgets; batch 64, fp32)."""
+SNAPSHOT_EVERY = 16_000
+
+
+@dataclass(frozen=True)
+class VAERun:
+    """One range-VAE training of the board, and the members it gives."""
+
+    name: str
+    small_object_weight: float = 20.0
+    beta: float = 1.0
+    latent_dim: int = 16
+    snapshots: tuple[int, ...] = ()
+
+    @property
+    def members(self) -> dict[str, str]:
+        """Member name -> encoder spec (the exported model in :data:`ENCODERS`)."""
+        names = {self.name: str(ENCODERS / self.name)}
+        for images in self.snapshots:
+            member = f"{self.name}-at-{images // 1000}k"
+            names[member] = str(ENCODERS / member)
+        return names
+
+
+VAE_RUNS_OF_BOARD: tuple[VAERun, ...] = (
+    VAERun("range-x20", snapshots=(SNAPSHOT_EVERY, 2 * SNAPSHOT_EVERY)),
+    VAERun("range-x3", small_object_weight=3.0),
+    VAERun("range-x100", small_object_weight=100.0),
+    VAERun("range-x300", small_object_weight=300.0),
+    VAERun("range-x20-beta0.3", beta=0.3),
+    VAERun("range-x20-beta3", beta=3.0),
+    VAERun("range-x20-k8", latent_dim=8),
+    VAERun("range-x20-k32", latent_dim=32),
+)
+
+FIXED_MEMBERS: dict[str, str] = {
+    # the bundled SimpleRoom encoders
+    "bundled-range-vae": "range-vae-simple-k16",
+    "bundled-range-x20": "range-vae-simple-k16-small-objects-x20",
+    "bundled-range-x1000": "range-vae-simple-k16-small-objects-x1000",
+    # encoders that are not VAEs
+    "sector-minimum": "lidar_nav_envs.scan_features:SectorMinimum",
+    "sector-mean": "lidar_nav_envs.scan_features:SectorMean",
+    "random-projection": "lidar_nav_envs.scan_features:RandomProjection",
+    "untrained-range-vae": "lidar_nav_envs.models.untrained:untrained_range_vae",
+}
+IMAGE_MEMBERS: dict[str, str] = {
+    "bundled-image-vae": "image-vae-simple-k16",
+    "bundled-image-beta3": "image-vae-simple-k16-beta3",
+    "bundled-image-x1000": "image-vae-simple-k16-small-objects-x1000",
+}
+CONTROL = "learned-pole-blind"
+"""The learned pole-blind control (the experiment's setup of that name) at the same budget."""
+
+
+def members() -> dict[str, str]:
+    """Every member of the board: name -> encoder spec."""
+    found = dict(FIXED_MEMBERS)
+    for run in VAE_RUNS_OF_BOARD:
+        found.update(run.members)
+    found.update(IMAGE_MEMBERS)
+    return found
+
+
+def items() -> list[str]:
+    """The queue: a few agent runs first (so the board has rows early), then trainings and
+    the agents on what they made, the image encoders' slow agents last."""
+    first = [CONTROL, "bundled-range-x20", "bundled-range-vae", "sector-minimum"]
+    queue = [f"agents:{m}" for m in first]
+    for index, run in enumerate(VAE_RUNS_OF_BOARD):
+        queue.append(f"vae:{run.name}")
+        queue += [f"agents:{m}" for m in run.members]
+        if index == 0:  # the image VAE of the pitfall early, the other image members last
+            queue.append(f"agents:{next(iter(IMAGE_MEMBERS))}")
+    queue += [f"agents:{m}" for m in FIXED_MEMBERS if m not in first]
+    queue += [f"agents:{m}" for m in IMAGE_MEMBERS if f"agents:{m}" not in queue]
+    return queue
+
+
+def _run(command: list[str]) -> None:
+    LOG.parent.mkdir(parents=True, exist_ok=True)
+    with LOG.open("a") as log:
+        log.write(f"{time.strftime('%Y-%m-%d %H:%M:%S')} {shlex.join(command)}\n")
+    subprocess.run(command, check=True, cwd=ROOT)
+
+
+def _lidar_nav(*args: str) -> list[str]:
+    return [sys.executable, "-m", "lidar_nav_envs.cli", *args]
+
+
+def _train_vae(run: VAERun) -> None:
+    folder = VAE_RUNS / run.name
+    exported = ENCODERS / f"{run.name}.json"
+    if not exported.is_file():
+        command = _lidar_nav(
+            "train-vae", "--model", "range", "--dataset", DATASET, "--run-dir", str(folder),
+            "--latent-dim", str(run.latent_dim), "--beta", str(run.beta),
+            "--small-object-weight", str(run.small_object_weight),
+            "--max-images", str(VAE_IMAGES), "--batch-size", "64", "--threads", "1",
+            "--precision", "fp32", "--seed", "0",
+        )  # fmt: skip
+        if run.snapshots:
+            command += ["--snapshot-every", str(SNAPSHOT_EVERY)]
+        if (folder / "checkpoint.pt").is_file():
+            command.append("--resume")
+        _run(command)
+    for member, spec in run.members.items():
+        if Path(spec + ".json").is_file():
+            continue
+        command = _lidar_nav("export-vae", "--run-dir", str(folder), "--name", member)
+        command += ["--out", str(ENCODERS)]
+        if member != run.name:
+            command += ["--snapshot", str(int(member.rsplit("-at-", 1)[1][:-1]) * 1000)]
+        _run(command)
+
+
+def _agents(member: str) -> None:
+    spec = None if member == CONTROL else members()[member]
+    _run(
+        [
+            sys.executable, str(Path(__file__).resolve()), "agents", member,
+        ]
+        + ([] if spec is None else ["--encoder", spec])
+    )  # fmt: skip
+
+
+def _agents_now(member: str, encoder: str | None) -> None:
+    """Train the member's agents in this process (the experiment's batched engine)."""
+    from lidar_nav_envs.experiment import SETUPS, run_experiment
+    from lidar_nav_envs.rl import AgentConfig
+
+    setup = dict(SETUPS[CONTROL]) if encoder is None else {"observation": "latent"}
+    if encoder is not None:
+        setup["encoder"] = encoder
+    base = AgentConfig(total_steps=BUDGET_STEPS, encoder_precision="fp32")
+    run_experiment(AGENT_RUNS / member, setups={member: setup}, seeds=SEEDS, base=base)
+
+
+def _done(item: str) -> bool:
+    kind, _, name = item.partition(":")
+    if kind == "vae":
+        run = next(r for r in VAE_RUNS_OF_BOARD if r.name == name)
+        return all(Path(spec + ".json").is_file() for spec in run.members.values())
+    curves = AGENT_RUNS / name / "curves.csv"
+    epochs = (BUDGET_STEPS // 2000) * len(SEEDS)
+    return curves.is_file() and len(curves.read_text().splitlines()) - 1 >= epochs
+
+
+def _ready(item: str) -> bool:
+    """An agent item waits for its encoder's export."""
+    kind, _, name = item.partition(":")
+    if kind != "agents" or name == CONTROL:
+        return True
+    spec = members()[name]
+    return not spec.startswith(str(ENCODERS)) or Path(spec + ".json").is_file()
+
+
+def make() -> None:
+    LOCKS.mkdir(parents=True, exist_ok=True)
+    for item in items():
+        if _done(item) or not _ready(item):
+            continue
+        lock = LOCKS / item.replace(":", "-")
+        try:
+            lock.mkdir()
+        except FileExistsError:
+            continue  # another copy of the script has it
+        try:
+            kind, _, name = item.partition(":")
+            print(f"== {item}", flush=True)
+            if kind == "vae":
+                _train_vae(next(r for r in VAE_RUNS_OF_BOARD if r.name == name))
+            else:
+                _agents(name)
+        finally:
+            lock.rmdir()
+
+
+def _made(member: str) -> bool:
+    spec = members()[member]
+    return not spec.startswith(str(ENCODERS)) or Path(spec + ".json").is_file()
+
+
+def bench() -> None:
+    """``bench-encoders`` of every member made so far, on the board's test scans."""
+    specs = [spec for name, spec in members().items() if _made(name)]
+    _run(
+        _lidar_nav(
+            "bench-encoders", "--dataset", DATASET, "--encoders", ",".join(specs),
+            "--out", str(BENCH),
+        )
+    )  # fmt: skip
+
+
+def _recorded_commands() -> list[str]:
+    """``commands.log`` as a user would type it: ``lidar-nav ...`` and
+    ``python examples/encoder_board.py ...`` (the interpreter's path left out)."""
+    found = []
+    for line in LOG.read_text().splitlines() if LOG.is_file() else []:
+        words = shlex.split(line)[2:]
+        if words[1:3] == ["-m", "lidar_nav_envs.cli"]:
+            words = ["lidar-nav", *words[3:]]
+        elif words[1].endswith("encoder_board.py"):
+            words = ["python", "examples/encoder_board.py", *words[2:]]
+        command = shlex.join(words)
+        if command not in found:
+            found.append(command)
+    return found
+
+
+def build() -> None:
+    """``results/board/board.json`` and its packaged copy, from the agents and the bench."""
+    import json
+
+    from lidar_nav_envs.board.build import build_board
+    from lidar_nav_envs.io import write_json
+
+    record = build_board(
+        members=members(),
+        agents=AGENT_RUNS,
+        bench_results=BENCH / "results.json",
+        control=CONTROL,
+        budget_steps=BUDGET_STEPS,
+        seeds=SEEDS,
+        commands=_recorded_commands(),
+    )
+    record["bench"] = json.loads((BENCH / "results.json").read_text()).get("command")
+    write_json(BOARD, record)
+    write_json(PACKAGED, record)
+    print(f"{len(record['encoders'])} members on the board; {BOARD} and {PACKAGED}")
+    for name, why in record["missing"].items():
+        print(f"  not on it yet: {name}: {why}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    sub.add_parser("make", help="work through the queue (resumable)")
+    sub.add_parser("list", help="each item, done or not")
+    sub.add_parser("bench", help="bench-encoders of every member made so far")
+    sub.add_parser("build", help="results/board/board.json from the agents and the bench")
+    agents = sub.add_parser("agents", help="one member's agent runs, in this process")
+    agents.add_argument("member")
+    agents.add_argument("--encoder", default=None)
+    args = parser.parse_args()
+    if args.command == "make":
+        while True:  # agents waiting for an export become ready as the queue goes on
+            before = [i for i in items() if not _done(i)]
+            make()
+            after = [i for i in items() if not _done(i)]
+            if not after or after == before:
+                break
+    elif args.command == "bench":
+        bench()
+    elif args.command == "build":
+        build()
+    elif args.command == "list":
+        for item in items():
+            print(f"{'done' if _done(item) else '    '}  {item}")
+    else:
+        _agents_now(args.member, args.encoder)
+
+
+if __name__ == "__main__":
+    main()

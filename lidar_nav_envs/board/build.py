@@ -1,0 +1,166 @@
+"""Building the board from its files: each member's experiment folder and the benchmark.
+
+:func:`build_board` reads, for every member, the experiment folder its agents trained in
+(``summary.json``'s late success per seed, each seed's ``evaluations.csv``) and its row of one
+``bench-encoders`` ``results.json``, then correlates every metric with the late success over
+the members and calibrates the predictor on the best one (:mod:`.statistics`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lidar_nav_envs.board.metrics import BOARD_METRICS, metrics_of
+from lidar_nav_envs.board.records import BOARD_FORMAT, BoardError, calibration_entry
+from lidar_nav_envs.board.statistics import best_metric, calibrate, rank_correlation
+from lidar_nav_envs.io import read_csv_rows
+from lidar_nav_envs.success import LATE_EPOCHS, late_success, success_area
+
+
+def _seed_curves(setup_folder: Path) -> list[list[dict[str, str]]]:
+    return [
+        read_csv_rows(path)
+        for path in sorted(setup_folder.glob("seed-*/evaluations.csv"))
+        if path.is_file()
+    ]
+
+
+def agent_result(experiment: str | os.PathLike, setup: str) -> dict[str, Any]:
+    """One setup's agents in an experiment folder: late success per seed and their mean, the
+    area under the success curve, the epochs, and the wall seconds of its run.
+
+    Raises:
+        BoardError: the folder holds no evaluations of ``setup``.
+    """
+    folder = Path(experiment)
+    curves = _seed_curves(folder / setup)
+    if not curves or not all(curves):
+        raise BoardError(f"{folder / setup} holds no evaluations.csv of every seed")
+    success = [[float(row["success_rate"]) for row in rows] for rows in curves]
+    seconds = [float(rows[-1]["wall_seconds"]) for rows in curves if "wall_seconds" in rows[-1]]
+    per_seed = [late_success(s) for s in success]
+    return {
+        "late_success": float(np.mean(per_seed)),
+        "late_success_per_seed": per_seed,
+        "auc": float(np.mean([success_area(s) for s in success])),
+        "epochs": [len(s) for s in success],
+        "steps": [int(rows[-1]["steps"]) for rows in curves],
+        # the seeds train stacked in one process (the batched engine): its wall time
+        "agent_seconds": max(seconds) if seconds else None,
+    }
+
+
+def bench_rows(results: str | os.PathLike) -> dict[str, dict[str, Any]]:
+    """The encoder rows of a ``bench-encoders`` ``results.json``, by their name (the spec)."""
+    path = Path(results)
+    try:
+        record = json.loads(path.read_text())
+        return {row["name"]: row for row in record["encoders"]}
+    except (OSError, json.JSONDecodeError, KeyError, TypeError) as error:
+        raise BoardError(f"{path} is not a bench-encoders results.json: {error}") from error
+
+
+def _finite(value: float | None) -> float:
+    return math.nan if value is None else float(value)
+
+
+def build_board(
+    *,
+    members: Mapping[str, str],
+    agents: str | os.PathLike,
+    bench_results: str | os.PathLike,
+    control: str,
+    budget_steps: int,
+    seeds: Sequence[int],
+    env_id: str = "SimpleRoom-v0",
+    commands: Sequence[str] = (),
+    seed: int = 0,
+) -> dict[str, Any]:
+    """The board's record (``board.json``) of ``members`` (name -> encoder spec) whose agents
+    trained in ``agents/NAME`` (an experiment folder with the setup ``NAME``) and whose
+    benchmark rows are in ``bench_results``; ``control``'s folder ``agents/CONTROL`` holds the
+    learned pole-blind control. Members without finished agent runs or benchmark rows are left
+    out and listed under ``missing``.
+    """
+    agents = Path(agents)
+    rows_by_spec = bench_rows(bench_results)
+    rows, missing = [], {}
+    for name, spec in members.items():
+        try:
+            result = agent_result(agents / name, name)
+        except BoardError as error:
+            missing[name] = str(error)
+            continue
+        if min(result["steps"]) < budget_steps:
+            missing[name] = f"its agents reached {min(result['steps'])} of {budget_steps} steps"
+            continue
+        bench = rows_by_spec.get(spec)
+        if bench is None:
+            missing[name] = f"no row {spec!r} in {bench_results}"
+            continue
+        rows.append(
+            {
+                "encoder": name,
+                "spec": spec,
+                "late_success": result["late_success"],
+                "late_success_per_seed": result["late_success_per_seed"],
+                "seeds": len(result["late_success_per_seed"]),
+                "auc": result["auc"],
+                "agent_seconds": result["agent_seconds"],
+                "bench_cpu_seconds": bench.get("bench_cpu_seconds"),
+                "input_kind": bench.get("input_kind"),
+                "latent_dim": bench.get("latent_dim"),
+                "metrics": metrics_of(bench),
+            }
+        )
+    late = np.array([row["late_success"] for row in rows], dtype=np.float64)
+    correlations, found_all = [], []
+    for metric in BOARD_METRICS:
+        values = np.array([_finite(row["metrics"][metric.name]) for row in rows], np.float64)
+        found = rank_correlation(metric.name, values, late, seed=seed)
+        found_all.append(found)
+        correlations.append(
+            {
+                "metric": metric.name,
+                "spearman": found.spearman,
+                "ci": list(found.ci),
+                "kendall": found.kendall,
+                "n": found.n,
+                "cost": metric.cost,
+                "definition": metric.definition,
+            }
+        )
+    predictor = None
+    if any(math.isfinite(c.spearman) for c in found_all):
+        best = best_metric(found_all)
+        values = np.array([_finite(row["metrics"][best.metric]) for row in rows], np.float64)
+        predictor = calibration_entry(calibrate(best.metric, values, late))
+    return {
+        "format": BOARD_FORMAT,
+        "env_id": env_id,
+        "budget_steps": int(budget_steps),
+        "seeds": [int(s) for s in seeds],
+        "agent": {
+            "what": "the paper's latent-only TD3 (lidar-nav experiment, batched engine)",
+            "late_success": f"mean success rate of a seed's last {LATE_EPOCHS} evaluations, "
+            "mean over the seeds",
+            "auc": "mean success rate over all of a seed's evaluations (the area under the "
+            "success curve over the budget, scaled to [0, 1]), mean over the seeds",
+        },
+        "control": {"name": control, **agent_result(agents / control, control)},
+        "encoders": rows,
+        "correlations": correlations,
+        "predictor": predictor,
+        "missing": missing,
+        "commands": list(commands),
+    }
+
+
+__all__ = ["agent_result", "bench_rows", "build_board"]

@@ -1,0 +1,165 @@
+"""The board's statistics over a population of encoders: rank correlations with bootstrap
+intervals, and a calibrated predictor of the agent's late success with a jackknife+ interval.
+
+Everything here works on plain arrays (one value per encoder); scipy computes the rank
+correlations (it comes with the ``real`` and ``all`` extras), numpy the bootstrap, the line and
+its intervals, so a verdict (:meth:`Calibration.predict`) needs no scipy.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from lidar_nav_envs.seeds import BOARD_BOOTSTRAP
+
+MISSING_SCIPY = (
+    "the board's rank correlations need scipy: pip install 'lidar-nav-envs[all]' (or scipy)"
+)
+
+BOOTSTRAP_RESAMPLES = 2_000
+"""Resamples of the encoders for each correlation's interval."""
+
+CONFIDENCE = 0.95
+"""The correlations' bootstrap interval."""
+
+PREDICTION_COVERAGE = 0.9
+"""The predictor's jackknife+ interval is built for this coverage (at least ``1 - 2 alpha``
+guaranteed, about ``1 - alpha`` in practice; Barber et al. 2021)."""
+
+
+@dataclass(frozen=True)
+class RankCorrelation:
+    """Spearman's rho and Kendall's tau of one metric against the agent's late success over
+    ``n`` encoders, with a percentile bootstrap interval of rho (the encoders resampled with
+    replacement, pairs kept together; seeded by :data:`~lidar_nav_envs.seeds.BOARD_BOOTSTRAP`)."""
+
+    metric: str
+    spearman: float
+    ci: tuple[float, float]
+    kendall: float
+    n: int
+
+
+def _finite_pairs(x: ArrayLike, y: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+    if x.shape != y.shape or x.ndim != 1:
+        raise ValueError(f"expected two 1-d arrays of one length, got {x.shape} and {y.shape}")
+    keep = np.isfinite(x) & np.isfinite(y)
+    return x[keep], y[keep]
+
+
+def rank_correlation(metric: str, x: ArrayLike, y: ArrayLike, *, seed: int = 0) -> RankCorrelation:
+    """Spearman's rho, its bootstrap interval and Kendall's tau of ``x`` against ``y``; NaN
+    pairs are left out (an encoder without the metric); fewer than 4 pairs give NaNs."""
+    try:
+        from scipy import stats
+    except ImportError as error:
+        raise ImportError(MISSING_SCIPY) from error
+
+    x, y = _finite_pairs(x, y)
+    if len(x) < 4 or np.ptp(x) == 0 or np.ptp(y) == 0:
+        return RankCorrelation(metric, math.nan, (math.nan, math.nan), math.nan, len(x))
+    rho = float(stats.spearmanr(x, y).statistic)
+    tau = float(stats.kendalltau(x, y).statistic)
+    rng = np.random.default_rng([seed, BOARD_BOOTSTRAP])
+    draws = rng.integers(0, len(x), size=(BOOTSTRAP_RESAMPLES, len(x)))
+    rhos = []
+    for index in draws:
+        xs, ys = x[index], y[index]
+        if np.ptp(xs) > 0 and np.ptp(ys) > 0:
+            rhos.append(stats.spearmanr(xs, ys).statistic)
+    alpha = (1.0 - CONFIDENCE) / 2.0
+    low, high = np.quantile(np.asarray(rhos, dtype=np.float64), [alpha, 1.0 - alpha])
+    return RankCorrelation(metric, rho, (float(low), float(high)), tau, len(x))
+
+
+def _fit_line(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
+    """Least squares ``y = slope * x + intercept``."""
+    slope, intercept = np.polyfit(x, y, 1)
+    return float(slope), float(intercept)
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Late success predicted from one metric: a straight line fitted by least squares over
+    the board's encoders, clipped to ``[0, 1]``, with a jackknife+ interval.
+
+    Attributes:
+        metric: the metric's name (a key of a board row's ``metrics``).
+        slope, intercept: the line fitted on every encoder.
+        loo_lines: the ``(slope, intercept)`` fitted without each encoder in turn.
+        loo_residuals: ``|late success - leave-one-out prediction|`` of each encoder.
+        metric_range: the smallest and largest value of the metric on the board (a
+            prediction outside it is an extrapolation).
+    """
+
+    metric: str
+    slope: float
+    intercept: float
+    loo_lines: tuple[tuple[float, float], ...]
+    loo_residuals: tuple[float, ...]
+    metric_range: tuple[float, float]
+
+    @property
+    def loo_mean_absolute_error(self) -> float:
+        """The mean of :attr:`loo_residuals`: the predictor's error on an encoder it did not
+        see."""
+        return float(np.mean(self.loo_residuals))
+
+    def predict(self, value: float) -> tuple[float, tuple[float, float]]:
+        """``(predicted late success, (low, high))`` for an encoder whose metric is ``value``:
+        the line's value, and the jackknife+ interval at :data:`PREDICTION_COVERAGE` (each
+        leave-one-out line's value minus / plus its own residual, their quantiles), all in
+        ``[0, 1]``."""
+        value = float(value)
+        point = float(np.clip(self.slope * value + self.intercept, 0.0, 1.0))
+        lines = np.asarray(self.loo_lines, dtype=np.float64)
+        residuals = np.asarray(self.loo_residuals, dtype=np.float64)
+        centres = np.clip(lines[:, 0] * value + lines[:, 1], 0.0, 1.0)
+        n = len(residuals)
+        alpha = 1.0 - PREDICTION_COVERAGE
+        rank = min(n, math.ceil((1.0 - alpha) * (n + 1)))
+        low = np.sort(centres - residuals)[n - rank]
+        high = np.sort(centres + residuals)[rank - 1]
+        return point, (float(np.clip(low, 0.0, 1.0)), float(np.clip(high, 0.0, 1.0)))
+
+
+def calibrate(metric: str, x: ArrayLike, y: ArrayLike) -> Calibration:
+    """Fit :class:`Calibration` of late success ``y`` on metric ``x`` (NaN pairs left out;
+    at least 4 encoders)."""
+    x, y = _finite_pairs(x, y)
+    if len(x) < 4:
+        raise ValueError(f"calibrating on {metric!r} needs at least 4 encoders, got {len(x)}")
+    lines, residuals = [], []
+    for i in range(len(x)):
+        keep = np.arange(len(x)) != i
+        slope, intercept = _fit_line(x[keep], y[keep])
+        lines.append((slope, intercept))
+        residuals.append(abs(float(y[i]) - float(np.clip(slope * x[i] + intercept, 0.0, 1.0))))
+    slope, intercept = _fit_line(x, y)
+    return Calibration(
+        metric=metric,
+        slope=slope,
+        intercept=intercept,
+        loo_lines=tuple(lines),
+        loo_residuals=tuple(residuals),
+        metric_range=(float(x.min()), float(x.max())),
+    )
+
+
+def best_metric(correlations: Sequence[RankCorrelation]) -> RankCorrelation:
+    """The metric whose interval's lower bound of ``|rho|`` is highest (the one most surely
+    tied to the agent), ties broken by ``|rho|``."""
+    usable = [c for c in correlations if math.isfinite(c.spearman)]
+    if not usable:
+        raise ValueError("no metric has a finite rank correlation with the agent")
+
+    def lower_bound(c: RankCorrelation) -> float:
+        return c.ci[0] if c.spearman >= 0 else -c.ci[1]
+
+    return max(usable, key=lambda c: (lower_bound(c), abs(c.spearman)))

@@ -1,0 +1,238 @@
+"""The encoder board: its members that are not VAEs, its statistics, its file and its verdict."""
+
+from __future__ import annotations
+
+import json
+import math
+import random
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from lidar_nav_envs.board import (
+    BOARD_METRICS,
+    PACKAGED_BOARD,
+    BoardError,
+    metrics_of,
+    read_board,
+    verdict,
+    verdict_lines,
+)
+from lidar_nav_envs.board.build import build_board
+from lidar_nav_envs.board.records import board_from_record
+from lidar_nav_envs.board.statistics import best_metric, calibrate, rank_correlation
+from lidar_nav_envs.scan_features import RandomProjection, SectorMean, SectorMinimum
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# -- members that are not VAEs ---------------------------------------------------------------
+
+
+def test_sector_features_are_the_minimum_and_mean_of_each_sector():
+    ranges = np.arange(1, 13, dtype=np.float32).reshape(1, 12) / 2  # 0.5 .. 6.0 m
+    ranges[0, 4] = 0.0  # no return: counts as max_range
+    low, _ = SectorMinimum(sectors=3, max_range=10.0).encode(ranges)
+    mean, std = SectorMean(sectors=3, max_range=10.0).encode(ranges)
+    np.testing.assert_allclose(low, [[0.5, 3.0, 4.5]])
+    np.testing.assert_allclose(mean, [[1.25, (10.0 + 3.0 + 3.5 + 4.0) / 4, 5.25]])
+    assert std.shape == (1, 3) and not std.any()
+
+
+def test_fixed_maps_refuse_bad_arguments_in_one_line():
+    with pytest.raises(ValueError, match=r"SectorMinimum\.sectors"):
+        SectorMinimum(sectors=0)
+    with pytest.raises(TypeError, match="unexpected keyword argument 'sector'"):
+        SectorMinimum(sector=4)
+    with pytest.raises(ValueError, match="drawn for 1080 beams, got 10"):
+        RandomProjection().encode(np.ones((2, 10), np.float32))
+
+
+def test_random_projection_is_the_same_for_a_seed_and_leaves_global_rngs_alone():
+    # the global generators are what this test checks: numpy's legacy global API on purpose
+    np.random.seed(5)  # noqa: NPY002
+    random.seed(5)
+    expected = np.random.rand(), random.random()  # noqa: NPY002
+    np.random.seed(5)  # noqa: NPY002
+    random.seed(5)
+    scans = np.linspace(0.2, 9.0, 2 * 1080, dtype=np.float32).reshape(2, 1080)
+    first, _ = RandomProjection(seed=3).encode(scans)
+    assert (np.random.rand(), random.random()) == expected  # noqa: NPY002
+    np.testing.assert_array_equal(first, RandomProjection(seed=3).encode(scans)[0])
+    assert not np.allclose(first, RandomProjection(seed=4).encode(scans)[0])
+
+
+@pytest.mark.parametrize(
+    "spec",
+    [
+        "lidar_nav_envs.scan_features:SectorMinimum",
+        "lidar_nav_envs.scan_features:RandomProjection",
+        "lidar_nav_envs.models.untrained:untrained_range_vae",
+    ],
+)
+def test_members_that_are_not_vaes_plug_into_the_latent_observation(spec):
+    env = gym.make("SimpleRoom-v0", observation="latent", encoder=spec)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (16,) and np.isfinite(obs).all()
+    env.close()
+
+
+def test_an_untrained_network_is_fixed_by_its_seed_and_leaves_torch_alone():
+    torch = pytest.importorskip("torch")
+    from lidar_nav_envs.models.untrained import untrained_range_vae
+
+    torch.manual_seed(11)
+    expected = torch.rand(1)
+    torch.manual_seed(11)
+    first = untrained_range_vae(seed=1)
+    assert torch.equal(torch.rand(1), expected)
+    again, other = untrained_range_vae(seed=1), untrained_range_vae(seed=2)
+    weights = [p.detach() for p in first.parameters()]
+    assert all(torch.equal(a, b) for a, b in zip(weights, again.parameters(), strict=True))
+    assert not all(torch.equal(a, b) for a, b in zip(weights, other.parameters(), strict=True))
+
+
+# -- statistics ------------------------------------------------------------------------------
+
+
+def test_rank_correlation_of_a_monotone_metric_is_one_and_of_noise_near_zero():
+    pytest.importorskip("scipy")
+    x = np.linspace(0, 1, 16)
+    perfect = rank_correlation("m", x, x**3)
+    assert perfect.spearman == pytest.approx(1.0) and perfect.kendall == pytest.approx(1.0)
+    assert perfect.ci[0] == pytest.approx(1.0) and perfect.n == 16
+    noise = rank_correlation("n", x, np.random.default_rng(0).permutation(x))
+    assert noise.ci[0] < 0 < noise.ci[1]
+    # the same seed, the same interval; NaN pairs are left out
+    assert rank_correlation("n", x, np.random.default_rng(0).permutation(x)) == noise
+    assert rank_correlation("m", np.append(x, np.nan), np.append(x, 0.5)).n == 16
+    assert best_metric([noise, perfect]).metric == "m"
+
+
+def test_calibration_on_a_line_predicts_it_and_its_interval_covers_the_encoders():
+    rng = np.random.default_rng(1)
+    x = np.linspace(0.0, 1.0, 20)
+    exact = calibrate("m", x, 0.2 + 0.6 * x)
+    assert exact.loo_mean_absolute_error == pytest.approx(0.0, abs=1e-9)
+    assert exact.predict(0.5)[0] == pytest.approx(0.5)
+    y = np.clip(0.2 + 0.6 * x + rng.normal(0, 0.05, x.size), 0, 1)
+    noisy = calibrate("m", x, y)
+    point, (low, high) = noisy.predict(0.5)
+    assert low < point < high and 0.0 <= low and high <= 1.0
+    assert 0.01 < noisy.loo_mean_absolute_error < 0.1
+    with pytest.raises(ValueError, match="at least 4 encoders"):
+        calibrate("m", x[:3], y[:3])
+
+
+# -- the board's file and verdict ------------------------------------------------------------
+
+
+def _row(pole_gain: float, mse: float | None) -> dict:
+    """A bench-encoders results.json encoder row with the fields the board reads."""
+    return {
+        "name": "",
+        "mse": None if mse is None else {"mean": mse},
+        "fp": {"mean": 1.0},
+        "fn": {"mean": 2.0},
+        "pole_information": {"ridge": {"gain": pole_gain}, "knn": {"gain": pole_gain / 2}},
+        "probe_target": {"r2": 0.1},
+        "expert_action_r2_ridge": pole_gain,
+        "bench_cpu_seconds": 3.0,
+        "input_kind": "ranges",
+        "latent_dim": 16,
+    }
+
+
+def _experiment(folder: Path, setup: str, curves: list[list[float]]) -> None:
+    for seed, curve in enumerate(curves):
+        run = folder / setup / f"seed-{seed}"
+        run.mkdir(parents=True)
+        lines = ["epoch,steps,mean_reward,success_rate,wall_seconds"]
+        lines += [f"{e},{2000 * e},0.0,{s},{10.0 * e}" for e, s in enumerate(curve, start=1)]
+        (run / "evaluations.csv").write_text("\n".join(lines) + "\n")
+
+
+@pytest.fixture
+def small_board(tmp_path):
+    """Eight members whose late success rises with their pole gain, MSE unrelated."""
+    pytest.importorskip("scipy")
+    members, rows = {}, []
+    for i in range(8):
+        name = f"member-{i}"
+        members[name] = f"spec-{i}"
+        late = 0.3 + 0.08 * i
+        _experiment(tmp_path / "agents" / name, name, [[0.1] + [late] * 5, [0.2] + [late] * 5])
+        rows.append({**_row(0.1 * i, mse=float((i * 37) % 8)), "name": f"spec-{i}"})
+    _experiment(tmp_path / "agents" / "control", "control", [[0.1, 0.4, 0.5, 0.4, 0.5, 0.45]])
+    (tmp_path / "results.json").write_text(json.dumps({"encoders": rows}))
+    record = build_board(
+        members={**members, "unfinished": "spec-x"},
+        agents=tmp_path / "agents",
+        bench_results=tmp_path / "results.json",
+        control="control",
+        budget_steps=12_000,
+        seeds=(0, 1),
+    )
+    return board_from_record(json.loads(json.dumps(record)))
+
+
+def test_the_board_correlates_every_metric_and_calibrates_the_best(small_board):
+    board = small_board
+    assert [row.encoder for row in board.rows] == [f"member-{i}" for i in range(8)]
+    assert "unfinished" in board.record["missing"]
+    first = board.rows[0]
+    assert first.late_success == pytest.approx(0.3) and first.seeds == 2
+    assert first.auc == pytest.approx((0.1 + 0.2 + 10 * 0.3) / 12)
+    assert first.agent_seconds == 60.0
+    assert board.control_late_success == pytest.approx(0.45)
+    by_metric = {c["metric"]: c for c in board.correlations}
+    assert [c["metric"] for c in board.correlations] == [m.name for m in BOARD_METRICS]
+    assert by_metric["pole_gain_ridge"]["spearman"] == pytest.approx(1.0)
+    assert abs(by_metric["reconstruction_mse"]["spearman"]) < 0.8
+    assert math.isnan(by_metric["reward_auc_mlp"]["spearman"])  # no member has it
+    assert board.predictor is not None
+    assert board.predictor.metric in {"pole_gain_ridge", "pole_gain_knn", "expert_action_r2_ridge"}
+    assert board.predictor.loo_mean_absolute_error < 0.02
+
+
+def test_the_verdict_predicts_places_and_says_when_it_cannot_be_trusted(small_board):
+    metric = small_board.predictor.metric
+    gain = {"pole_gain_ridge": 1.0, "pole_gain_knn": 0.5, "expert_action_r2_ridge": 1.0}[metric]
+    inside = verdict("mine", {metric: 0.35 * gain}, small_board)
+    assert inside.predicted_late_success == pytest.approx(0.58, abs=0.02)
+    assert inside.interval[0] <= inside.predicted_late_success <= inside.interval[1]
+    assert inside.trusted and inside.below[0] == "member-3" and inside.above[0] == "member-4"
+    outside = verdict("far", {metric: 5.0 * gain}, small_board)
+    assert not outside.trusted and "outside the board's" in outside.reason
+    missing = verdict("blind", {metric: None}, small_board)
+    assert math.isnan(missing.predicted_late_success) and not missing.trusted
+    text = "\n".join(verdict_lines([inside, outside, missing], small_board))
+    assert "mine: predicted late success 0.58" in text
+    assert "too wide to trust" in text and "lidar-nav experiment" in text
+    assert "--setup NAME=far" in text and "--steps 12000" in text
+    assert "blind: no prediction" in text
+
+
+def test_metrics_of_reads_a_bench_row_by_flat_names():
+    found = metrics_of(_row(0.25, mse=None))
+    assert found["pole_gain_ridge"] == 0.25 and found["pole_gain_knn"] == 0.125
+    assert found["reconstruction_mse"] is None and found["reward_auc_mlp"] is None
+    assert set(found) == {m.name for m in BOARD_METRICS}
+
+
+def test_a_file_that_is_not_a_board_is_refused_in_one_line(tmp_path):
+    (tmp_path / "board.json").write_text('{"encoders": 3}')
+    with pytest.raises(BoardError, match="is not an encoder board"):
+        read_board(tmp_path / "board.json")
+    with pytest.raises(BoardError, match="cannot read the encoder board"):
+        read_board(tmp_path / "missing.json")
+
+
+def test_the_packaged_board_is_the_committed_one():
+    committed = ROOT / "results" / "board" / "board.json"
+    if not committed.exists():
+        pytest.skip("a source checkout's results/board/board.json (not in an sdist)")
+    assert json.loads(PACKAGED_BOARD.read_text()) == json.loads(committed.read_text())
+    board = read_board()
+    assert len(board.rows) >= 16 and board.predictor is not None
