@@ -93,9 +93,9 @@ nav:
       - Bundled models: models.md
       - Training agents: training.md
       - Trained agents: agents.md
+      - RL libraries: rl-libraries.md
       - Benchmarking an encoder: benchmarking.md
       - Your encoder in the experiment: bring-your-own-encoder.md
-      - RL libraries: rl-libraries.md
       - Real recordings: real-recordings.md
       - Past one machine (Ray): ray.md
   - Results:
