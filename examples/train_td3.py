@@ -6,8 +6,9 @@ The paper's agent written out so that every piece is visible: one env, one updat
 batch 256 (``lidar-nav train --engine sb3 --num-envs 1 --gradient-steps 1 --batch-size 256`` trains
 the same). ``lidar-nav train`` adds vector envs with batched encoding, per-epoch evaluation
 beside the reference agents, resumable runs, a learning-curve plot and, by default, the fast
-batched engine (8 envs, batch 128, update-to-data ratio 0.5). The default encoder is the bundled
-range VAE whose latent carries the target pole.
+batched engine (8 envs, batch 128, update-to-data ratio 0.5). The default encoder,
+``range-vae-simple-k16-small-objects-x20``, is one of the three bundled encoders whose latent
+carries the target pole. Runtime and expected result: docs/training.md.
 """
 
 from __future__ import annotations
