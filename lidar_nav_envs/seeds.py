@@ -51,6 +51,23 @@ BENCHMARK_POLE_PROBES = 0x9014
 """``[seed, BENCHMARK_POLE_PROBES]``: the k-NN probe's training subset and the MLP probe's
 initialisation and batches."""
 
+AGENT_PROBE_EPISODES = 0xA9E0
+"""``[seed, AGENT_PROBE_EPISODES]``: the first reset seed of the agent probe set's episodes
+(:mod:`lidar_nav_envs.encoder_eval.probe_set`; episode ``i`` and its oracle reset with it
+``+ i``)."""
+
+AGENT_PROBE_CANDIDATES = 0xA9E1
+"""``[seed, AGENT_PROBE_CANDIDATES]``: the reward probe's candidate targets of every state of
+the agent probe set, drawn state after state."""
+
+AGENT_PROBE_SPLIT = 0xA9E2
+"""``[seed, AGENT_PROBE_SPLIT]``: which of the agent probe set's episodes are held out, and the
+cross-validation folds of the others."""
+
+AGENT_PROBE_FITS = 0xA9E3
+"""``[seed, AGENT_PROBE_FITS, probe]``: the agent probes' MLP initialisation and batch order
+(``probe``: 0 the expert-action probe, 1 the reward probe)."""
+
 TD3_NETWORKS = 0x7D3
 """``[seed, TD3_NETWORKS]``: a TD3 engine agent's initial actor and critic weights."""
 
@@ -97,6 +114,10 @@ def scaled(unit: Any, low: Any, high: Any) -> Any:
 
 
 __all__ = [
+    "AGENT_PROBE_CANDIDATES",
+    "AGENT_PROBE_EPISODES",
+    "AGENT_PROBE_FITS",
+    "AGENT_PROBE_SPLIT",
     "BASE_RATE_SAMPLE",
     "BENCHMARK_FIGURES",
     "BENCHMARK_POLE_CONTROLS",
@@ -118,3 +139,7 @@ __all__ = [
     "stream",
     "uniform",
 ]
+
+BOARD_BOOTSTRAP = 0xB0A2D
+"""``[seed, BOARD_BOOTSTRAP]``: the encoder board's bootstrap resamples of its encoders
+(:mod:`lidar_nav_envs.board`)."""

@@ -420,7 +420,10 @@ def test_cli_benchmarks_models_and_user_encoders_end_to_end(tiny, tmp_path, caps
     ]
     matplotlib = pytest.importorskip("matplotlib")
     backend = matplotlib.get_backend()
-    code = cli(str(tiny), ",".join(names), str(out), "--rl-results", str(experiment), "--seed", "0")
+    code = cli(
+        str(tiny), ",".join(names), str(out), "--rl-results", str(experiment), "--seed", "0",
+        "--no-agent-probes",
+    )  # fmt: skip
     assert code == 0
     assert matplotlib.get_backend() == backend  # the figures switch no backend
     printed = capsys.readouterr().out
@@ -500,6 +503,7 @@ def test_bench_takes_objects_a_success_mapping_and_max_scans(tiny, tmp_path):
         max_scans=5,
         rl_results={"NearestRangeEncoder": 0.5},
         progress=False,
+        agent_probes=False,
     )
     assert results["dataset"]["scans"] == {"train": 5, "validation": 5, "test": 5}
     first, second = results["encoders"]
@@ -588,6 +592,12 @@ def test_recorded_scans_without_a_pole_leave_the_pole_probe_empty(tmp_path):
     )
     (entry,) = results["encoders"]
     assert entry["probe_target"]["r2"] is None and entry["probe_target"]["n_test"] == 0
+    # no oracle plays recorded scans: the agent probes are skipped, saying so in one line
+    assert results["agent_probes"] is None and entry["reward_auc_linear"] is None
+    assert "agent probes skipped" in results["agent_probes_note"]
+    assert "\n" not in results["agent_probes_note"]
+    assert results["agent_probes_note"] in (tmp_path / "out" / "results.md").read_text()
+    assert entry["bench_cpu_seconds"] > 0
     assert entry["probe_obstacle"]["n_test"] > 0
 
 

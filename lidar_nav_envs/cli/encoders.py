@@ -25,7 +25,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     ),
     "bench-encoders": (
         "Benchmark encoders on a dataset's test scans: reconstruction FP/FN/MSE with Welch "
-        "tests, linear probes of the pole and obstacles, and RL success from an experiment.",
+        "tests, linear probes of the pole and obstacles, the pole metrics, the agent probes (the "
+        "scripted oracle's action and the reward read from the latent, on a probe set of oracle "
+        "episodes in the dataset's env) with each encoder's cost in CPU-seconds, and RL success "
+        "from an experiment.",
         "lidar-nav bench-encoders --dataset data/simple --encoders image-vae-simple-k16,"
         "range-vae-simple-k16 --out results/encoders",
     ),
@@ -36,6 +39,11 @@ COMMANDS: dict[str, tuple[str, str]] = {
     ),
 }
 """Each command's description and example, as its ``--help`` shows them."""
+
+PROBE_EPISODES = 1000
+"""``--probe-episodes``' default: the library's
+(:data:`lidar_nav_envs.encoder_eval.probe_set.DEFAULT_EPISODES`, tested equal), written here so
+that building the parser imports no benchmark."""
 
 
 # -- models -----------------------------------------------------------------------------------
@@ -109,6 +117,19 @@ def add_bench_encoders(commands) -> None:
         "--seed", type=NON_NEGATIVE, default=0, help="seed of samples, subsets and figures"
     )
     bench.add_argument("--batch-size", type=POSITIVE, default=64, help="scans per model call")
+    bench.add_argument(
+        "--no-agent-probes",
+        action="store_true",
+        help="skip the agent probes (expert action, reward); their entries hold None "
+        "(default: run them where the dataset comes from a simulated room)",
+    )
+    bench.add_argument(
+        "--probe-episodes",
+        type=POSITIVE,
+        default=PROBE_EPISODES,
+        help="oracle episodes of the agent probes' probe set, kept in --out as probe_set.npz "
+        "and reused by a later run with the same settings",
+    )
     bench.add_argument("--threads", type=POSITIVE, help="torch threads (default: torch's choice)")
     bench.add_argument(
         "--record-in-sidecars",
@@ -136,12 +157,16 @@ def _bench_encoders(args: argparse.Namespace) -> int:
             seed=args.seed,
             batch_size=args.batch_size,
             command=args.command_line,
+            agent_probes=not args.no_agent_probes,
+            probe_episodes=args.probe_episodes,
         )
     except KeyError as error:  # an unknown bundled name: its message, without the quotes
         raise CliError(str(error.args[0]) if error.args else str(error)) from error
     if args.record_in_sidecars:
         _record_pole_metrics(results, args.record_in_sidecars, args.command_line)
     print(results_markdown(results))
+    if not args.no_agent_probes and results["agent_probes"] is None:
+        print(f"note: {results['agent_probes_note']}")
     files = results["files"]
     print(
         "written: "

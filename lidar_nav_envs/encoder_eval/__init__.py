@@ -14,6 +14,12 @@ The modules, in the order a run uses them:
   (the paper's reconstruction table) and how each kind of encoder is decoded;
 - :mod:`~lidar_nav_envs.encoder_eval.probes`: ridge probes from latents to the probe targets
   (pole position, nearest-obstacle distance);
+- :mod:`~lidar_nav_envs.encoder_eval.probe_set`: the agent probes' fixed, seeded probe set (the
+  scripted oracle's states, actions and candidate targets), kept as ``probe_set.npz``;
+- :mod:`~lidar_nav_envs.encoder_eval.probe_models`: the agent probes' learners (ridge and
+  logistic regression with cross-validated penalties, a small MLP, the AUC), numpy only;
+- :mod:`~lidar_nav_envs.encoder_eval.agent_probes`: the expert-action and reward probes on
+  held-out episodes, with their cost in CPU-seconds;
 - :mod:`~lidar_nav_envs.encoder_eval.stats`: per-metric summaries and Welch's t-test (scipy);
 - :mod:`~lidar_nav_envs.encoder_eval.rl_results`: success rates of an RL experiment folder;
 - :mod:`~lidar_nav_envs.encoder_eval.report`: ``results.md``, ``results.csv``, ``results.json``;

@@ -57,14 +57,23 @@ def encode_dataset(
     """The posterior means of a split's scans, float32 ``(N, latent_dim)``, in batches."""
     pipeline = latent_pipeline(encoder, dataset.lidar_config())
     label = label or type(pipeline.encoder).__name__
-    parts = [
-        encode_checked(pipeline.encoder, pipeline.inputs(dataset.ranges[part]))[0]
-        for part in tracked_batches(
-            dataset, batch_size, progress=progress, description=f"encode {label}"
-        )
-    ]
+    parts = tracked_batches(dataset, batch_size, progress=progress, description=f"encode {label}")
+    return _posterior_means(pipeline, dataset.ranges, parts)
+
+
+def encode_ranges(
+    encoder: Any, ranges: np.ndarray, lidar: LidarConfig, *, batch_size: int = DEFAULT_BATCH_SIZE
+) -> np.ndarray:
+    """The posterior means of scans ``(N, num_beams)`` (metres) made by ``lidar``, float32
+    ``(N, latent_dim)``, in batches of ``batch_size``."""
+    pipeline = latent_pipeline(encoder, lidar)
+    return _posterior_means(pipeline, ranges, batches(len(ranges), batch_size))
+
+
+def _posterior_means(pipeline: Any, ranges: np.ndarray, parts: Iterable[slice]) -> np.ndarray:
+    means = [encode_checked(pipeline.encoder, pipeline.inputs(ranges[part]))[0] for part in parts]
     k = int(pipeline.encoder.latent_dim)
-    return np.concatenate(parts) if parts else np.zeros((0, k), np.float32)
+    return np.concatenate(means) if means else np.zeros((0, k), np.float32)
 
 
 ACTIVITY_THRESHOLD = 0.01
@@ -100,6 +109,7 @@ __all__ = [
     "DEFAULT_BATCH_SIZE",
     "batches",
     "encode_dataset",
+    "encode_ranges",
     "latent_activity",
     "latent_pipeline",
     "tracked_batches",

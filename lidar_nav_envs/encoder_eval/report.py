@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from lidar_nav_envs.encoder_eval.agent_probes import CV_FOLDS, HEADLINE_KEYS, HELD_OUT_FRACTION
 from lidar_nav_envs.encoder_eval.latents import ACTIVITY_THRESHOLD
 from lidar_nav_envs.encoder_eval.probes import FALLBACK_LAMBDA, PROBE_TARGETS, RIDGE_LAMBDAS
 from lidar_nav_envs.encoder_eval.reconstruction import RECONSTRUCTION_METRICS
@@ -61,6 +62,26 @@ METRIC_DEFINITIONS = {
         "experiment's figure), mean over the seeds of the experiment setup whose agent used "
         "this encoder"
     ),
+    "agent_probes": (
+        "on the probe set (the scripted oracle's states in the dataset's env), the encoder's "
+        f"posterior means; fitted on {1 - HELD_OUT_FRACTION:.0%} of the episodes (penalties by "
+        f"{CV_FOLDS}-fold cross-validation over episodes, the MLPs (2 x 64) early-stopped on one "
+        f"fold), scored on the other {HELD_OUT_FRACTION:.0%}"
+    ),
+    "expert_action": (
+        "R^2 (variance-weighted over x and y) of the oracle's action, the relative target it "
+        "proposes (robot frame, m), predicted from the latent by ridge / a small MLP"
+    ),
+    "reward": (
+        "AUC of whether the straight path to a candidate target reaches the pole (the env's "
+        "reward), from the latent and the candidate: logistic regression on [z, a, z a_x, "
+        "z a_y, z^2, a^2, a_x a_y] (linear) / a small MLP on [z, a]; 0.5 is chance"
+    ),
+    "bench_cpu_seconds": (
+        "CPU-seconds (time.process_time, every thread) of the encoder's whole evaluation: "
+        "reconstruction, probes, pole metrics and agent probes (probe_cpu_seconds: encoding "
+        "the probe set and both agent probes)"
+    ),
 }
 """The definitions written into ``results.json`` and ``results.md``."""
 
@@ -77,11 +98,23 @@ CSV_COLUMNS = (
     "rl_setup",
     "rl_seeds",
     "rl_success",
+    *HEADLINE_KEYS,
+    "probe_cpu_seconds",
+    "bench_cpu_seconds",
 )
 """Columns of ``results.csv`` (one row per encoder; empty cells where not available)."""
 
-_OLD_CSV_COLUMNS = tuple(c for c in CSV_COLUMNS if c != "active_dims")
+_COST_COLUMNS = (*HEADLINE_KEYS, "probe_cpu_seconds", "bench_cpu_seconds")
+"""The columns of results written before the benchmark ran the agent probes and timed itself."""
+
+_OLD_CSV_COLUMNS = tuple(c for c in CSV_COLUMNS if c not in ("active_dims", *_COST_COLUMNS))
 """The columns of results written before the benchmark counted active latent dimensions."""
+
+
+def has_costs(results: Mapping[str, Any]) -> bool:
+    """Whether ``results`` hold the agent probes' entries and the encoders' CPU-seconds
+    (results written before are rendered as they were written)."""
+    return any("bench_cpu_seconds" in entry for entry in results["encoders"])
 
 
 def counts_active_dims(results: Mapping[str, Any]) -> bool:
@@ -159,17 +192,24 @@ def _table_lines(results: Mapping[str, Any]) -> list[str]:
     probe_headings = "".join(
         f"probe {t.heading} R² | probe {t.heading} RMSE (m) | " for t in PROBE_TARGETS
     )
+    costs = has_costs(results)
     lines = [
         "| encoder | input | k | "
         + ("active dims | " if counted else "")
         + "FP (mean ± std) | FN | MSE (sum over pixels) | "
         + probe_headings
-        + "RL late success |",
+        + "RL late success |"
+        + (
+            " expert R² ridge | expert R² MLP | reward AUC linear | reward AUC MLP | CPU-s |"
+            if costs
+            else ""
+        ),
         "|---|---|---:|"
         + ("---:|" if counted else "")
         + "---:|---:|---:|"
         + "---:|---:|" * len(PROBE_TARGETS)
-        + "---:|",
+        + "---:|"
+        + ("---:|" * 5 if costs else ""),
     ]
     for entry in results["encoders"]:
         rl = entry.get("rl") or {}
@@ -183,6 +223,12 @@ def _table_lines(results: Mapping[str, Any]) -> list[str]:
             + f"{_mean_std(entry['fp'])} | {_mean_std(entry['fn'])} | {_mean_std(entry['mse'])} | "
             + probes
             + f"{_number(rl.get('success'), '.2f')} |"
+            + (
+                "".join(f" {_number(entry.get(key))} |" for key in HEADLINE_KEYS)
+                + f" {_number(entry.get('bench_cpu_seconds'), '.0f')} |"
+                if costs
+                else ""
+            )
         )
     return lines
 
@@ -247,6 +293,45 @@ def _rl_lines(results: Mapping[str, Any], definitions: Mapping[str, str]) -> lis
         )
         + ".",
     ]
+
+
+def _agent_probe_lines(results: Mapping[str, Any], definitions: Mapping[str, str]) -> list[str]:
+    """The agent probes' section: what they are, the probe set, the reference rows, or why
+    they did not run (empty for results written before the benchmark ran them)."""
+    if not has_costs(results):
+        return []
+    lines = ["", "## The agent probes", ""]
+    entry = results.get("agent_probes")
+    if not entry:
+        return [*lines, f"{results.get('agent_probes_note') or 'agent probes not run'}."]
+    probe_set = entry["probe_set"]
+    config = probe_set["config"]
+    lines += [
+        f"Agent probes: {definitions['agent_probes']}. Expert action: "
+        f"{definitions['expert_action']}. Reward: {definitions['reward']}. CPU-s: "
+        f"{definitions['bench_cpu_seconds']}.",
+        "",
+        f"Probe set: {config['episodes']:,} {config['env_id']} episodes of the {config['agent']} "
+        f"(seed {config['seed']}): {probe_set['states']:,} states, {probe_set['candidates']:,} "
+        f"candidates ({_number(probe_set['reaching_fraction'], '.2f')} reach the pole); "
+        f"{entry['fit_episodes']} episodes fit, {entry['held_out_episodes']} held out; built in "
+        f"{_number(probe_set['cpu_seconds'], '.1f')} CPU-s"
+        + (" (reused from its file)" if entry.get("reused") else "")
+        + ".",
+        "",
+        "| reference | expert R² ridge | expert R² MLP | reward AUC linear | reward AUC MLP |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for name, row in entry["references"].items():
+        lines.append(f"| {name} | " + " | ".join(_number(row[k]) for k in HEADLINE_KEYS) + " |")
+    lines += [
+        "",
+        "References, probed alike: pole-position, the pole's true centre in the robot frame "
+        "(what a latent that holds the pole exactly gives: the top to reach); pole-blind, the "
+        "scan's room without the pole (bounding box and centroid: what a latent that misses "
+        "the pole still gives, e.g. from where poles stand in rooms).",
+    ]
+    return lines
 
 
 def _welch_lines(results: Mapping[str, Any]) -> list[str]:
@@ -335,6 +420,7 @@ def results_markdown(results: Mapping[str, Any]) -> str:
         *_note_lines(results, definitions),
         *_rl_lines(results, definitions),
         *_pole_lines(results),
+        *_agent_probe_lines(results, definitions),
         *_welch_lines(results),
     ]
     return "\n".join(lines) + "\n"
@@ -356,6 +442,7 @@ def _csv_row(entry: Mapping[str, Any], test_scans: int) -> dict[str, Any]:
         "rl_setup": rl.get("setup"),
         "rl_seeds": rl.get("seeds"),
         "rl_success": rl.get("success"),
+        **{key: entry.get(key) for key in _COST_COLUMNS},
     }
     for target in PROBE_TARGETS:
         for part in ("r2", "rmse_m", "lambda"):
@@ -370,7 +457,12 @@ def _csv_row(entry: Mapping[str, Any], test_scans: int) -> dict[str, Any]:
 def results_csv(results: Mapping[str, Any]) -> str:
     """The ``results.csv`` text: :data:`CSV_COLUMNS`, one row per encoder (without
     ``active_dims`` for results written before the benchmark counted them)."""
-    columns = CSV_COLUMNS if counts_active_dims(results) else _OLD_CSV_COLUMNS
+    if has_costs(results):
+        columns = CSV_COLUMNS
+    elif counts_active_dims(results):
+        columns = tuple(c for c in CSV_COLUMNS if c not in _COST_COLUMNS)
+    else:
+        columns = _OLD_CSV_COLUMNS
     buffer = io.StringIO()
     writer = csv.DictWriter(buffer, fieldnames=columns, lineterminator="\n", extrasaction="ignore")
     writer.writeheader()
@@ -384,6 +476,7 @@ def results_csv(results: Mapping[str, Any]) -> str:
 __all__ = [
     "CSV_COLUMNS",
     "METRIC_DEFINITIONS",
+    "has_costs",
     "jsonable",
     "results_csv",
     "results_markdown",

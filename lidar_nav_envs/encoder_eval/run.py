@@ -3,11 +3,14 @@
 1. :func:`~lidar_nav_envs.encoder_eval.splits.load_splits`: the dataset's (capped) splits;
 2. :func:`resolve_encoders`: label, import and check every encoder on two test scans;
 3. :func:`~lidar_nav_envs.encoder_eval.rl_results.rl_lookup`: the RL results, where given;
+   :func:`agent_probe_set`: the agent probes' probe set, built once (or reused from the output
+   folder) where the dataset comes from a simulated room;
 4. :func:`score_encoder`, per encoder: reconstruction metrics on test
    (:mod:`~lidar_nav_envs.encoder_eval.reconstruction`), latents of every split
    (:func:`split_latents`) and their probes (:mod:`~lidar_nav_envs.encoder_eval.probes`), the
    pole metrics where the dataset has a target pole (:func:`pole_truth`,
-   :mod:`~lidar_nav_envs.encoder_eval.pole`), and its RL entry;
+   :mod:`~lidar_nav_envs.encoder_eval.pole`), its RL entry, the agent probes
+   (:mod:`~lidar_nav_envs.encoder_eval.agent_probes`) and what all that cost in CPU-seconds;
 5. :func:`welch_rows`: Welch's t-test of every pair (:mod:`~lidar_nav_envs.encoder_eval.stats`);
 6. :func:`~lidar_nav_envs.encoder_eval.figures.write_figures` and
    :func:`~lidar_nav_envs.encoder_eval.report.write_report`: the figures and the report.
@@ -16,6 +19,7 @@
 from __future__ import annotations
 
 import os
+import time
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -27,6 +31,11 @@ from lidar_nav_envs import seeds
 from lidar_nav_envs._runtime import machine_record
 from lidar_nav_envs._validation import check_integer
 from lidar_nav_envs.datasets import ScanDataset
+from lidar_nav_envs.encoder_eval.agent_probes import (
+    NO_AGENT_PROBES,
+    probe_set_entry,
+    score_agent_probes,
+)
 from lidar_nav_envs.encoder_eval.errors import EncoderError
 from lidar_nav_envs.encoder_eval.figures import FIGURE_SCANS, FigureInputs, write_figures
 from lidar_nav_envs.encoder_eval.latents import (
@@ -40,6 +49,13 @@ from lidar_nav_envs.encoder_eval.pole import (
     pole_beams,
     pole_blind_features,
     pole_information,
+)
+from lidar_nav_envs.encoder_eval.probe_set import (
+    DEFAULT_EPISODES,
+    PROBE_SET_FILE,
+    ProbeSet,
+    ProbeSetConfig,
+    probe_set_for,
 )
 from lidar_nav_envs.encoder_eval.probes import (
     PROBE_TARGETS,
@@ -59,6 +75,7 @@ from lidar_nav_envs.encoder_eval.splits import Splits, load_splits, resolve_data
 from lidar_nav_envs.encoder_eval.stats import require_scipy, summarize, welch_t_test
 from lidar_nav_envs.encoders import Encoder, encode_checked, resolve_encoder
 from lidar_nav_envs.preprocessing import DEFAULT_IMAGE_CONFIG, OccupancyImageConfig
+from lidar_nav_envs.registration import SIMULATED_ENV_IDS
 
 # -- step 2: the encoders -----------------------------------------------------------------------
 
@@ -126,6 +143,32 @@ def resolve_encoders(specs: Sequence[Any], splits: Splits) -> list[tuple[str, En
     for label, encoder in resolved:
         _check_fit(encoder, label, splits.test, splits.folder)
     return resolved
+
+
+# -- step 3: the agent probes' probe set ----------------------------------------------------------
+
+
+def agent_probe_set(
+    splits: Splits, folder: Path, *, episodes: int, seed: int, progress: bool
+) -> tuple[ProbeSet | None, str | None]:
+    """``(probe set, None)``: the oracle's states in the dataset's env with its lidar
+    (:func:`~lidar_nav_envs.encoder_eval.probe_set.probe_set_for`: reused from ``folder`` when
+    it holds one of this configuration); ``(None, why)`` for a dataset of recorded scans, where
+    no oracle plays.
+
+    Raises:
+        BenchmarkError: ``folder`` holds a probe set of another configuration.
+    """
+    env_id = splits.test.collection.get("env_id")
+    if env_id not in SIMULATED_ENV_IDS:
+        return None, (
+            f"agent probes skipped: the dataset's scans come from {env_id!r}, not a simulated "
+            "room, so no expert plays in it"
+        )
+    config = ProbeSetConfig(
+        env_id=env_id, episodes=episodes, seed=seed, lidar=splits.test.lidar_config()
+    )
+    return probe_set_for(folder, config, progress=progress), None
 
 
 # -- step 4: one encoder -------------------------------------------------------------------------
@@ -222,9 +265,14 @@ def score_encoder(
     rl: RLLookup,
     settings: RunSettings,
     pole: PoleTruth | None = None,
+    *,
+    probe_set: ProbeSet | None = None,
 ) -> EncoderScore:
     """Reconstruction on test, the probes on every split's latents, the pole metrics (where
-    the dataset has a pole), the RL result."""
+    the dataset has a pole), the RL result, the agent probes on ``probe_set`` (where given;
+    else their entries hold ``None``), and ``bench_cpu_seconds``: all of it timed by
+    ``time.process_time`` (CPU-seconds of every thread of the process)."""
+    started = time.process_time()
     result = reconstruction_metrics(
         encoder,
         splits.test,
@@ -267,6 +315,15 @@ def score_encoder(
         **pole_entries,
         "rl": rl.entry(label),
     }
+    if probe_set is None:
+        entry.update(NO_AGENT_PROBES)
+    else:
+        entry.update(
+            score_agent_probes(
+                encoder, label, probe_set, seed=settings.seed, batch_size=settings.batch_size
+            ).entry()
+        )
+    entry["bench_cpu_seconds"] = time.process_time() - started
     return EncoderScore(entry, result)
 
 
@@ -342,10 +399,18 @@ def figure_inputs(
 
 
 def _check_arguments(
-    encoders: Sequence[Any], seed: int, batch_size: int, max_scans: int | None
+    encoders: Sequence[Any],
+    seed: int,
+    batch_size: int,
+    max_scans: int | None,
+    agent_probes: bool,
+    probe_episodes: int,
 ) -> None:
     check_integer("bench_encoders", "seed", seed, low=0, high=2**63 - 1)
     check_integer("bench_encoders", "batch_size", batch_size, low=1)
+    if not isinstance(agent_probes, bool):
+        raise TypeError(f"bench_encoders.agent_probes must be a bool, got {agent_probes!r}")
+    check_integer("bench_encoders", "probe_episodes", probe_episodes, low=4, high=10**6)
     if max_scans is not None:
         check_integer("bench_encoders", "max_scans", max_scans, low=2)
     if len(encoders) == 0:
@@ -364,6 +429,8 @@ def bench_encoders(
     image_config: OccupancyImageConfig = DEFAULT_IMAGE_CONFIG,
     progress: bool = True,
     command: str | None = None,
+    agent_probes: bool = True,
+    probe_episodes: int = DEFAULT_EPISODES,
 ) -> dict[str, Any]:
     """Benchmark encoders on a dataset's splits and write the results into ``out_dir``.
 
@@ -371,8 +438,11 @@ def bench_encoders(
     over its scans; see :mod:`~lidar_nav_envs.encoder_eval.reconstruction` for their exact
     definitions), the linear probes of :data:`~lidar_nav_envs.encoder_eval.probes.PROBE_TARGETS`
     (pole position, nearest-obstacle distance: fit on train, lambda chosen on validation,
-    scored on test), and where given the RL agent's final success rate; between every pair of
-    encoders Welch's t-test per reconstruction metric.
+    scored on test), the pole metrics, the agent probes (the expert's action and the reward
+    read from the latent, :mod:`~lidar_nav_envs.encoder_eval.agent_probes`, on a probe set of
+    ``probe_episodes`` oracle episodes in the dataset's env), where given the RL agent's late
+    success, and the CPU-seconds the encoder's evaluation cost; between every pair of encoders
+    Welch's t-test per reconstruction metric.
 
     Args:
         dataset_folder: a folder made by ``lidar-nav collect`` (or a preset name, see
@@ -394,20 +464,29 @@ def bench_encoders(
             own ``image_config``); the paper's 320 x 320 pixels over 20 m by default.
         progress: tqdm bars over the batches (on stderr); nothing is printed otherwise.
         command: the command line that ran the benchmark, recorded in the results.
+        agent_probes: run the agent probes (a dataset of recorded scans skips them, saying so
+            in ``agent_probes_note``); ``False``: their entries hold ``None``.
+        probe_episodes: oracle episodes of the probe set (kept in ``out_dir`` as
+            ``probe_set.npz`` and reused by a later run of the same configuration).
 
     Returns:
         The content of ``results.json`` (NaN as ``None``): ``dataset``, ``encoders`` (one entry
-        per encoder), ``welch``, ``rl``, ``metric_definitions``, ``per_scan``, ``files``.
+        per encoder: among others ``expert_action_r2_ridge``, ``expert_action_r2_mlp``,
+        ``reward_auc_linear``, ``reward_auc_mlp``, ``probe_cpu_seconds``, ``agent_probes``,
+        ``bench_cpu_seconds``), ``welch``, ``rl``, ``agent_probes`` (the probe set, its split,
+        seeds and reference rows; ``None`` when not run) and ``agent_probes_note`` (why not),
+        ``metric_definitions``, ``per_scan``, ``files``.
 
     Raises:
         KeyError: an unknown bundled model name (the message lists the bundled models).
         EncoderError: an encoder cannot be imported or does not fit the dataset (input kind,
             beam count, image shape), naming it.
         DatasetError: the dataset is missing, damaged, or lacks a train or test split.
-        BenchmarkError: ``rl_results`` is not an experiment folder, or two encoders are to be
-            compared without scipy installed.
+        BenchmarkError: ``rl_results`` is not an experiment folder, two encoders are to be
+            compared without scipy installed, or ``out_dir`` holds a probe set of another
+            configuration.
     """
-    _check_arguments(encoders, seed, batch_size, max_scans)
+    _check_arguments(encoders, seed, batch_size, max_scans, agent_probes, probe_episodes)
     splits = load_splits(resolve_dataset(dataset_folder), max_scans, seed)
     resolved = resolve_encoders(encoders, splits)
     rl = rl_lookup(rl_results)
@@ -416,20 +495,36 @@ def bench_encoders(
     settings = RunSettings(
         seed, batch_size, image_config, progress, figure_scans(splits.test, seed)
     )
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    probe_set, probe_note = None, "agent probes turned off"
+    reused = (out / PROBE_SET_FILE).exists()
+    if agent_probes:
+        probe_set, probe_note = agent_probe_set(
+            splits, out, episodes=probe_episodes, seed=seed, progress=progress
+        )
     targets = probe_targets(dict(splits.named()))
     pole = pole_truth(splits, seed)
     scores = [
-        score_encoder(encoder, label, splits, targets, rl, settings, pole)
+        score_encoder(encoder, label, splits, targets, rl, settings, pole, probe_set=probe_set)
         for label, encoder in resolved
     ]
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     figures = write_figures(out, figure_inputs(splits, scores, settings))
     results = {
         "dataset": dataset_entry(splits, max_scans, seed),
         "encoders": [score.entry for score in scores],
         "welch": welch_rows(per_scan_errors(scores)),
         "rl": {"source": rl.source, "references": rl.references},
+        "agent_probes": (
+            None
+            if probe_set is None
+            else {
+                **probe_set_entry(probe_set, seed=seed),
+                "file": str(out / PROBE_SET_FILE),
+                "reused": reused,
+            }
+        ),
+        "agent_probes_note": probe_note,
         "metric_definitions": METRIC_DEFINITIONS,
         "per_scan": {
             label: {metric: values.tolist() for metric, values in errors.items()}
@@ -460,6 +555,7 @@ __all__ = [
     "EncoderScore",
     "PoleTruth",
     "RunSettings",
+    "agent_probe_set",
     "bench_encoders",
     "dataset_entry",
     "figure_inputs",

@@ -1,0 +1,356 @@
+"""The agent probes: does the latent tell what the expert does, and which targets pay?
+
+Light-weight probes of frozen features in the manner of Zhang et al. 2022 ("Light-weight probing
+of unsupervised representations for reinforcement learning"), on the fixed seeded probe set of
+:mod:`~lidar_nav_envs.encoder_eval.probe_set` (the scripted oracle's states). Both read the
+encoder's latent (posterior mean) of each state's scan and are scored on held-out *episodes*: a
+seeded half of the episodes (:data:`~lidar_nav_envs.seeds.AGENT_PROBE_SPLIT`) is held out, the
+other half fits, its penalties chosen by :data:`CV_FOLDS`-fold cross-validation grouped by
+episode, the MLPs early-stopped on one of those folds.
+
+Expert-action probe (:func:`expert_action_probe`)
+    The oracle's action (the relative target it proposes, 2-d, robot frame, metres) from the
+    latent: ridge regression (closed form) and a small MLP
+    (:func:`~lidar_nav_envs.encoder_eval.probe_models.fit_mlp`); R^2 on the held-out states,
+    variance-weighted over both coordinates. 1: the latent tells the expert's move; 0: no
+    better than the mean move.
+
+Reward probe (:func:`reward_probe`)
+    From the latent and a candidate target (the probe set's candidates: half uniform in the
+    action box, half near the pole), whether the straight path to it reaches the pole (the env's
+    own outcome, the reward of that step): a logistic regression on the standardised
+    interaction features ``[z, a, z * a_x, z * a_y, z^2, a_x^2, a_y^2, a_x a_y]``
+    (:func:`interaction_features`; penalty by cross-validation) and a small MLP on ``[z, a]``;
+    the AUC on the held-out candidates. 0.5: chance; the candidates alone (no latent) score
+    above it (those near the pole cluster where poles stand), which the reference rows show.
+
+Cost: CPU-seconds (``time.process_time``) per probe, and the encoding separately
+(:func:`score_agent_probes`). Measured on one core (SimpleRoom-v0, 200 episodes: 364 states,
+11,648 candidates; building the probe set once, about 2 s): range-vae-simple-k16 about 0.5 s
+to encode and 10 s for both probes; image-vae-simple-k16 about 20 s to encode, the probes
+alike (``docs/benchmarking.md``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from lidar_nav_envs import seeds
+from lidar_nav_envs.encoder_eval.errors import EncoderError
+from lidar_nav_envs.encoder_eval.latents import DEFAULT_BATCH_SIZE, encode_ranges
+from lidar_nav_envs.encoder_eval.pole import POLE_RADIUS_BY_ENV, pole_beams, pole_blind_features
+from lidar_nav_envs.encoder_eval.probe_models import (
+    auc,
+    fit_logistic,
+    fit_mlp,
+    logistic_cv,
+    ridge_cv,
+    standardiser,
+)
+from lidar_nav_envs.encoder_eval.probe_set import ProbeSet
+from lidar_nav_envs.encoder_eval.probes import fit_ridge, score_prediction
+from lidar_nav_envs.encoders import Encoder
+
+FloatArray = NDArray[np.float64]
+
+HELD_OUT_FRACTION = 0.5
+"""The share of the probe set's episodes held out for scoring."""
+
+CV_FOLDS = 5
+"""Cross-validation folds (of episodes) of the fit half; the first one early-stops the MLPs."""
+
+EXPERT_PROBE, REWARD_PROBE = 0, 1
+"""The parts of the named stream :data:`~lidar_nav_envs.seeds.AGENT_PROBE_FITS` per probe."""
+
+HEADLINE_KEYS = (
+    "expert_action_r2_ridge",
+    "expert_action_r2_mlp",
+    "reward_auc_linear",
+    "reward_auc_mlp",
+)
+"""The agent probes' figures in each encoder's row of ``results.json`` (beside
+``probe_cpu_seconds``)."""
+
+
+def episode_folds(episodes: NDArray[np.int64], seed: int) -> NDArray[np.int64]:
+    """Per state, ``-1`` when its episode is held out, else its episode's fold
+    ``0 .. CV_FOLDS - 1``: a seeded permutation of the episodes
+    (:data:`~lidar_nav_envs.seeds.AGENT_PROBE_SPLIT`), the first :data:`HELD_OUT_FRACTION` held
+    out, the others dealt round the folds."""
+    episodes = np.asarray(episodes, dtype=np.int64)
+    count = int(episodes.max()) + 1
+    order = seeds.stream(seed, seeds.AGENT_PROBE_SPLIT).permutation(count)
+    held = round(count * HELD_OUT_FRACTION)
+    fold = np.empty(count, dtype=np.int64)
+    fold[order[:held]] = -1
+    fold[order[held:]] = np.arange(count - held) % CV_FOLDS
+    return fold[episodes]
+
+
+def _check(latents: np.ndarray, probe_set: ProbeSet) -> FloatArray:
+    z = np.asarray(latents, dtype=np.float64)
+    if z.ndim != 2 or len(z) != probe_set.states or not np.all(np.isfinite(z)):
+        raise ValueError(
+            f"latents must be finite, one row per probe state ({probe_set.states}), got "
+            f"shape {z.shape}"
+        )
+    return z
+
+
+@dataclass(frozen=True)
+class ExpertActionResult:
+    """The expert-action probe on held-out episodes (see the module docstring).
+
+    Attributes:
+        r2_ridge, r2_mlp: R^2 of the oracle's action, both coordinates together.
+        ridge_lambda: chosen by cross-validation; mlp_epochs: the MLP's kept epoch.
+        fit_states, test_states: states fitted on / scored on; cpu_seconds: the probe's cost.
+    """
+
+    r2_ridge: float
+    r2_mlp: float
+    ridge_lambda: float
+    mlp_epochs: int
+    fit_states: int
+    test_states: int
+    cpu_seconds: float
+
+
+def expert_action_probe(
+    latents: np.ndarray, probe_set: ProbeSet, *, seed: int
+) -> ExpertActionResult:
+    """Ridge and a small MLP from ``latents`` (one row per probe state) to the oracle's action,
+    fitted on the fit episodes, R^2 on the held-out ones (``seed``: the split and the MLP)."""
+    started = time.process_time()
+    z = _check(latents, probe_set)
+    y = probe_set.actions.astype(np.float64)
+    folds = episode_folds(probe_set.episode, seed)
+    fit, test = folds >= 0, folds < 0
+    penalty = ridge_cv(z[fit], y[fit], folds[fit])
+    r2_ridge, _ = score_prediction(y[test], fit_ridge(z[fit], y[fit], penalty).predict(z[test]))
+    train, stop = fit & (folds != 0), folds == 0
+    mlp = fit_mlp(
+        z[train], y[train], (z[stop], y[stop]), loss="squared",
+        rng=seeds.stream(seed, seeds.AGENT_PROBE_FITS, EXPERT_PROBE),
+    )  # fmt: skip
+    r2_mlp, _ = score_prediction(y[test], mlp.predict(z[test]))
+    return ExpertActionResult(
+        r2_ridge=r2_ridge,
+        r2_mlp=r2_mlp,
+        ridge_lambda=penalty,
+        mlp_epochs=mlp.epochs,
+        fit_states=int(fit.sum()),
+        test_states=int(test.sum()),
+        cpu_seconds=time.process_time() - started,
+    )
+
+
+def interaction_features(z: FloatArray, a: FloatArray) -> FloatArray:
+    """``[z, a, z * a_x, z * a_y, z^2, a_x^2, a_y^2, a_x a_y]`` ``(n, 4k + 5)`` of latents ``z``
+    ``(n, k)`` and targets ``a`` ``(n, 2)`` (standardise both first): what a linear model needs
+    to weigh a target by what the latent says; for a latent holding the pole ``p`` it can score
+    ``-|a - p|^2 = 2 p . a - |a|^2 - |p|^2``, how near the target ends to the pole (without the
+    squares of ``z`` it could not compare states by ``|p|``, and the pole itself would score
+    below latents that hold more)."""
+    return np.hstack([z, a, z * a[:, :1], z * a[:, 1:], z * z, a * a, a[:, :1] * a[:, 1:]])
+
+
+@dataclass(frozen=True)
+class RewardResult:
+    """The reward probe on held-out episodes (see the module docstring).
+
+    Attributes:
+        auc_linear, auc_mlp: AUC of "the path to the candidate reaches the pole".
+        logistic_lambda: chosen by cross-validation; mlp_epochs: the MLP's kept epoch.
+        fit_candidates, test_candidates: (state, candidate) pairs fitted on / scored on;
+        test_reaching_fraction: the share of the scored pairs that reach the pole;
+        cpu_seconds: the probe's cost.
+    """
+
+    auc_linear: float
+    auc_mlp: float
+    logistic_lambda: float
+    mlp_epochs: int
+    fit_candidates: int
+    test_candidates: int
+    test_reaching_fraction: float
+    cpu_seconds: float
+
+
+def reward_probe(latents: np.ndarray, probe_set: ProbeSet, *, seed: int) -> RewardResult:
+    """Logistic regression on :func:`interaction_features` and a small MLP on ``[z, a]``:
+    whether each candidate's path reaches the pole, AUC on the held-out episodes' candidates."""
+    started = time.process_time()
+    z = _check(latents, probe_set)
+    per_state = probe_set.candidates.shape[1]
+    state = np.repeat(np.arange(probe_set.states), per_state)
+    a = probe_set.candidates.reshape(-1, 2).astype(np.float64)
+    y = probe_set.reaches.ravel().astype(np.float64)
+    state_folds = episode_folds(probe_set.episode, seed)
+    folds = state_folds[state]
+    fit, test = folds >= 0, folds < 0
+    zs = standardiser(z[state_folds >= 0])(z)[state]
+    as_ = standardiser(a[fit])(a)
+    features = interaction_features(zs, as_)
+    penalty = logistic_cv(features[fit], y[fit], folds[fit])
+    linear = fit_logistic(features[fit], y[fit], penalty).logits(features[test])
+    train, stop = fit & (folds != 0), folds == 0
+    inputs = np.hstack([zs, as_])
+    mlp = fit_mlp(
+        inputs[train], y[train], (inputs[stop], y[stop]), loss="logistic",
+        rng=seeds.stream(seed, seeds.AGENT_PROBE_FITS, REWARD_PROBE),
+    )  # fmt: skip
+    return RewardResult(
+        auc_linear=auc(y[test], linear),
+        auc_mlp=auc(y[test], mlp.predict(inputs[test])),
+        logistic_lambda=penalty,
+        mlp_epochs=mlp.epochs,
+        fit_candidates=int(fit.sum()),
+        test_candidates=int(test.sum()),
+        test_reaching_fraction=float(y[test].mean()) if test.any() else math.nan,
+        cpu_seconds=time.process_time() - started,
+    )
+
+
+@dataclass(frozen=True)
+class AgentProbes:
+    """Both agent probes of one latent, and what encoding the probe set cost."""
+
+    expert_action: ExpertActionResult
+    reward: RewardResult
+    encoding_cpu_seconds: float = 0.0
+
+    def headline(self) -> dict[str, float]:
+        """The figures of :data:`HEADLINE_KEYS`."""
+        return {
+            "expert_action_r2_ridge": self.expert_action.r2_ridge,
+            "expert_action_r2_mlp": self.expert_action.r2_mlp,
+            "reward_auc_linear": self.reward.auc_linear,
+            "reward_auc_mlp": self.reward.auc_mlp,
+        }
+
+    @property
+    def cpu_seconds(self) -> float:
+        """Encoding and both probes."""
+        return self.encoding_cpu_seconds + self.expert_action.cpu_seconds + self.reward.cpu_seconds
+
+    def entry(self) -> dict[str, Any]:
+        """The encoder row's entries: :data:`HEADLINE_KEYS`, ``probe_cpu_seconds`` and
+        ``agent_probes`` (the rest: penalties, epochs, sizes, each probe's cost)."""
+        detail = {
+            "encoding_cpu_seconds": self.encoding_cpu_seconds,
+            "expert_action": {
+                k: v for k, v in asdict(self.expert_action).items() if not k.startswith("r2_")
+            },
+            "reward": {k: v for k, v in asdict(self.reward).items() if not k.startswith("auc_")},
+        }
+        return {**self.headline(), "probe_cpu_seconds": self.cpu_seconds, "agent_probes": detail}
+
+
+NO_AGENT_PROBES: dict[str, Any] = {
+    **dict.fromkeys(HEADLINE_KEYS),
+    "probe_cpu_seconds": None,
+    "agent_probes": None,
+}
+"""An encoder row's entries when the agent probes did not run (``--no-agent-probes``)."""
+
+
+def probe_latents(latents: np.ndarray, probe_set: ProbeSet, *, seed: int) -> AgentProbes:
+    """Both probes of ``latents`` (one row per probe state; no encoding)."""
+    return AgentProbes(
+        expert_action_probe(latents, probe_set, seed=seed),
+        reward_probe(latents, probe_set, seed=seed),
+    )
+
+
+def score_agent_probes(
+    encoder: Encoder,
+    label: str,
+    probe_set: ProbeSet,
+    *,
+    seed: int,
+    batch_size: int = DEFAULT_BATCH_SIZE,
+) -> AgentProbes:
+    """Encode the probe set's scans with ``encoder`` (posterior means, the wrappers' pipeline)
+    and run both probes, timing the encoding and each probe in CPU-seconds.
+
+    Raises:
+        EncoderError: the encoder does not take the probe set's scans (naming it).
+    """
+    started = time.process_time()
+    try:
+        latents = encode_ranges(encoder, probe_set.scans, probe_set.lidar, batch_size=batch_size)
+    except (ValueError, TypeError, RuntimeError) as error:
+        raise EncoderError(
+            f"encoder {label!r} does not take the probe set's scans "
+            f"({probe_set.config.env_id}, {probe_set.lidar.num_beams} beams): {error}"
+        ) from error
+    encoding = time.process_time() - started
+    probes = probe_latents(latents, probe_set, seed=seed)
+    return AgentProbes(probes.expert_action, probes.reward, encoding)
+
+
+def reference_features(probe_set: ProbeSet) -> dict[str, FloatArray]:
+    """The references the encoders are read against, as "latents" of the probe states:
+    ``"pole-position"``, the pole's true centre (robot frame: what a latent holding the pole
+    exactly gives), and where the pole's size is known ``"pole-blind"``, the room seen without
+    the pole (:func:`~lidar_nav_envs.encoder_eval.pole.pole_blind_features`)."""
+    features = {"pole-position": probe_set.target_relative.astype(np.float64)}
+    radius = POLE_RADIUS_BY_ENV.get(probe_set.config.env_id)
+    if radius is not None:
+        pole = pole_beams(
+            probe_set.scans, probe_set.target_relative, probe_set.lidar, radius=radius
+        )
+        features["pole-blind"] = pole_blind_features(probe_set.scans, pole, probe_set.lidar)
+    return features
+
+
+def probe_set_entry(probe_set: ProbeSet, *, seed: int) -> dict[str, Any]:
+    """``results.json``'s ``agent_probes``: the probe set, the split, the seeds, and the
+    reference rows (:func:`reference_features` probed alike)."""
+    folds = episode_folds(probe_set.episode, seed)
+    return {
+        "probe_set": probe_set.describe(),
+        "held_out_episodes": len(np.unique(probe_set.episode[folds < 0])),
+        "fit_episodes": len(np.unique(probe_set.episode[folds >= 0])),
+        "cv_folds": CV_FOLDS,
+        "seed": seed,
+        "seed_streams": {
+            name: getattr(seeds, name)
+            for name in (
+                "AGENT_PROBE_EPISODES",
+                "AGENT_PROBE_CANDIDATES",
+                "AGENT_PROBE_SPLIT",
+                "AGENT_PROBE_FITS",
+            )
+        },
+        "references": {
+            name: probe_latents(features, probe_set, seed=seed).entry()
+            for name, features in reference_features(probe_set).items()
+        },
+    }
+
+
+__all__ = [
+    "CV_FOLDS",
+    "HEADLINE_KEYS",
+    "HELD_OUT_FRACTION",
+    "NO_AGENT_PROBES",
+    "AgentProbes",
+    "ExpertActionResult",
+    "RewardResult",
+    "episode_folds",
+    "expert_action_probe",
+    "interaction_features",
+    "probe_latents",
+    "probe_set_entry",
+    "reference_features",
+    "reward_probe",
+    "score_agent_probes",
+]
