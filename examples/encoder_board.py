@@ -48,6 +48,8 @@ ENCODERS = Path("results/board/encoders")
 LOG = Path("results/board/commands.log")
 LOCKS = Path("runs/board/locks")
 BENCH = Path("results/board/bench")
+BENCH_MAX_SCANS = 1000
+"""Scans per split of the board's benchmark (its cost is stated beside it)."""
 BOARD = Path("results/board/board.json")
 PACKAGED = Path("lidar_nav_envs/board/board.json")
 
@@ -203,13 +205,16 @@ def _done(item: str) -> bool:
     return curves.is_file() and len(curves.read_text().splitlines()) - 1 >= epochs
 
 
+def _made(member: str) -> bool:
+    """Whether the member's encoder exists (bundled, a fixed map, or exported by its item)."""
+    spec = members()[member]
+    return not spec.startswith(str(ENCODERS)) or Path(spec + ".json").is_file()
+
+
 def _ready(item: str) -> bool:
     """An agent item waits for its encoder's export."""
     kind, _, name = item.partition(":")
-    if kind != "agents" or name == CONTROL:
-        return True
-    spec = members()[name]
-    return not spec.startswith(str(ENCODERS)) or Path(spec + ".json").is_file()
+    return kind != "agents" or name == CONTROL or _made(name)
 
 
 def make() -> None:
@@ -233,18 +238,13 @@ def make() -> None:
             lock.rmdir()
 
 
-def _made(member: str) -> bool:
-    spec = members()[member]
-    return not spec.startswith(str(ENCODERS)) or Path(spec + ".json").is_file()
-
-
 def bench() -> None:
     """``bench-encoders`` of every member made so far, on the board's test scans."""
     specs = [spec for name, spec in members().items() if _made(name)]
     _run(
         _lidar_nav(
             "bench-encoders", "--dataset", DATASET, "--encoders", ",".join(specs),
-            "--out", str(BENCH),
+            "--max-scans", str(BENCH_MAX_SCANS), "--out", str(BENCH),
         )
     )  # fmt: skip
 
@@ -267,9 +267,8 @@ def _recorded_commands() -> list[str]:
 
 def build() -> None:
     """``results/board/board.json`` and its packaged copy, from the agents and the bench."""
-    import json
-
     from lidar_nav_envs.board.build import build_board
+    from lidar_nav_envs.board.report import write_board_report
     from lidar_nav_envs.io import write_json
 
     record = build_board(
@@ -281,9 +280,13 @@ def build() -> None:
         seeds=SEEDS,
         commands=_recorded_commands(),
     )
-    record["bench"] = json.loads((BENCH / "results.json").read_text()).get("command")
+    record["bench"] = (
+        f"lidar-nav bench-encoders --dataset runs/data-simple --max-scans {BENCH_MAX_SCANS} "
+        "(the dataset: lidar-nav collect --preset simple --out runs/data-simple)"
+    )
     write_json(BOARD, record)
     write_json(PACKAGED, record)
+    write_board_report(record, BOARD.parent)
     print(f"{len(record['encoders'])} members on the board; {BOARD} and {PACKAGED}")
     for name, why in record["missing"].items():
         print(f"  not on it yet: {name}: {why}")

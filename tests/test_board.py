@@ -23,6 +23,7 @@ from lidar_nav_envs.board import (
 from lidar_nav_envs.board.build import build_board
 from lidar_nav_envs.board.records import board_from_record
 from lidar_nav_envs.board.statistics import best_metric, calibrate, rank_correlation
+from lidar_nav_envs.board.verdict import board_summary, verdict_entry
 from lidar_nav_envs.scan_features import RandomProjection, SectorMean, SectorMinimum
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -212,6 +213,12 @@ def test_the_verdict_predicts_places_and_says_when_it_cannot_be_trusted(small_bo
     assert "too wide to trust" in text and "lidar-nav experiment" in text
     assert "--setup NAME=far" in text and "--steps 12000" in text
     assert "blind: no prediction" in text
+    entry = verdict_entry(inside)
+    assert entry["predicted_late_success"] == inside.predicted_late_success
+    assert entry["predicted_interval"] == list(inside.interval)
+    assert entry["verdict"]["trusted"] and "member-3" in entry["verdict"]["place"]
+    assert verdict_entry(missing)["predicted_interval"] is None
+    assert board_summary(small_board)["members"] == 8
 
 
 def test_metrics_of_reads_a_bench_row_by_flat_names():

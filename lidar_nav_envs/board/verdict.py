@@ -14,8 +14,11 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
+from lidar_nav_envs.board.metrics import metrics_of
 from lidar_nav_envs.board.records import Board
+from lidar_nav_envs.board.statistics import PREDICTION_COVERAGE
 
 MAX_TRUSTED_WIDTH = 0.3
 """An interval of predicted late success wider than this is too wide to trust."""
@@ -104,6 +107,46 @@ def verdict(encoder: str, metrics: Mapping[str, float | None], board: Board) -> 
     )
 
 
+def row_verdict(row: Mapping[str, Any], board: Board) -> Verdict:
+    """The verdict on one encoder row of ``bench-encoders``' ``results.json``."""
+    return verdict(str(row["name"]), metrics_of(row), board)
+
+
+def verdict_entry(found: Verdict) -> dict[str, Any]:
+    """An encoder row's entries for ``results.json``: ``predicted_late_success``,
+    ``predicted_interval`` (``[low, high]``) and ``verdict`` (the rest; ``None`` values where
+    there is no prediction)."""
+    predicted = not math.isnan(found.predicted_late_success)
+    return {
+        "predicted_late_success": found.predicted_late_success if predicted else None,
+        "predicted_interval": list(found.interval) if predicted else None,
+        "verdict": {
+            "metric": found.metric,
+            "value": found.value,
+            "place": found.place(),
+            "trusted": found.trusted,
+            "reason": found.reason,
+        },
+    }
+
+
+def board_summary(board: Board) -> dict[str, Any]:
+    """``results.json``'s ``board``: what the verdicts stand on."""
+    predictor = board.predictor
+    return {
+        "env_id": board.env_id,
+        "members": len(board.rows),
+        "budget_steps": board.budget_steps,
+        "seeds": list(board.seeds),
+        "control_late_success": board.control_late_success,
+        "metric": predictor.metric if predictor else None,
+        "loo_mean_absolute_error": predictor.loo_mean_absolute_error if predictor else None,
+        "coverage": PREDICTION_COVERAGE,
+        "max_trusted_width": MAX_TRUSTED_WIDTH,
+        "bench": board.record.get("bench"),
+    }
+
+
 def verdict_lines(verdicts: list[Verdict], board: Board) -> list[str]:
     """The terminal's lines for ``verdicts``: each prediction, its place, whether to trust it,
     and the experiment that settles it where not."""
@@ -113,7 +156,8 @@ def verdict_lines(verdicts: list[Verdict], board: Board) -> list[str]:
         f"agent verdict (encoder board: {len(board.rows)} SimpleRoom-v0 encoders, latent-only "
         f"TD3, {board.budget_steps:,} steps x {len(board.seeds)} seeds; learned pole-blind "
         f"control {board.control_late_success:.2f}; predicted from "
-        f"{verdicts[0].metric}, 90 % interval):"
+        f"{verdicts[0].metric}, 90 % interval; the board's metrics were measured with: "
+        f"{board.record.get('bench') or 'lidar-nav bench-encoders'}):"
     ]
     for v in verdicts:
         if math.isnan(v.predicted_late_success):
@@ -133,4 +177,13 @@ def verdict_lines(verdicts: list[Verdict], board: Board) -> list[str]:
     return lines
 
 
-__all__ = ["EXTRAPOLATION_MARGIN", "MAX_TRUSTED_WIDTH", "Verdict", "verdict", "verdict_lines"]
+__all__ = [
+    "EXTRAPOLATION_MARGIN",
+    "MAX_TRUSTED_WIDTH",
+    "Verdict",
+    "board_summary",
+    "row_verdict",
+    "verdict",
+    "verdict_entry",
+    "verdict_lines",
+]

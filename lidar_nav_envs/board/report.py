@@ -1,0 +1,132 @@
+"""The board's table and figures: ``board.md`` (included by ``docs/results/board.md``) and two
+scatter plots of late success, against reconstruction MSE (the pitfall) and against the best
+metric (what predicts the agent).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+from lidar_nav_envs import plotting
+from lidar_nav_envs.io import write_text
+
+FIGURES = {"mse": "late_success_vs_mse.png", "best": "late_success_vs_best_metric.png"}
+"""The figures' file names in the board's folder."""
+
+
+def _number(value: Any, spec: str = ".2f") -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "–"
+    return format(value, spec)
+
+
+def board_table(record: dict[str, Any]) -> str:
+    """The board as markdown: the members by late success with their headline metrics, the
+    correlations of every metric, and the predictor's error."""
+    predictor = record.get("predictor") or {}
+    best = predictor.get("metric")
+    shown = ["reconstruction_mse", "pole_gain_ridge", "expert_action_r2_ridge", "reward_auc_linear"]
+    if best and best not in shown:
+        shown.append(best)
+    control = record["control"]
+    lines = [
+        f"{len(record['encoders'])} SimpleRoom-v0 encoders; the paper's latent-only TD3 on each, "
+        f"{record['budget_steps']:,} env steps x {len(record['seeds'])} seeds; late success = "
+        f"{record['agent']['late_success']}; AUC = the mean success over all evaluations. "
+        f"Learned pole-blind control ({control['name']}): late success "
+        f"{control['late_success']:.2f}.",
+        "",
+        "| encoder | late success (per seed) | AUC | "
+        + " | ".join(name.replace("_", " ") for name in shown)
+        + " | bench CPU-s | agents s |",
+        "|---|---|---:|" + "---:|" * len(shown) + "---:|---:|",
+    ]
+    for row in sorted(record["encoders"], key=lambda r: -r["late_success"]):
+        seeds = ", ".join(f"{v:.2f}" for v in row["late_success_per_seed"])
+        metrics = " | ".join(
+            _number(row["metrics"].get(name), ".0f" if name == "reconstruction_mse" else ".2f")
+            for name in shown
+        )
+        lines.append(
+            f"| {row['encoder']} | {row['late_success']:.2f} ({seeds}) | {row['auc']:.2f} | "
+            f"{metrics} | {_number(row.get('bench_cpu_seconds'), '.0f')} | "
+            f"{_number(row.get('agent_seconds'), '.0f')} |"
+        )
+    lines += [
+        "",
+        "| metric | Spearman's rho [95 % bootstrap interval] | Kendall's tau | encoders | "
+        "cost | what it measures |",
+        "|---|---|---:|---:|---|---|",
+    ]
+    for c in sorted(record["correlations"], key=lambda c: -abs(_finite(c["spearman"]))):
+        interval = f"[{_number(c['ci'][0])}, {_number(c['ci'][1])}]"
+        lines.append(
+            f"| {c['metric']} | {_number(c['spearman'])} {interval} | {_number(c['kendall'])} "
+            f"| {c['n']} | {c['cost']} | {c['definition']} |"
+        )
+    if predictor:
+        lines += [
+            "",
+            f"Predictor: late success = {predictor['slope']:.3f} x {best} "
+            f"{predictor['intercept']:+.3f} (clipped to [0, 1]); leave-one-encoder-out mean "
+            f"absolute error {predictor['loo_mean_absolute_error']:.3f}; {best} on the board "
+            f"spans [{predictor['metric_range'][0]:.3g}, {predictor['metric_range'][1]:.3g}].",
+        ]
+    return "\n".join(lines) + "\n"
+
+
+def _finite(value: Any) -> float:
+    return float(value) if isinstance(value, int | float) and math.isfinite(value) else 0.0
+
+
+def _scatter(record: dict[str, Any], metric: str, path: Path, title: str) -> Path | None:
+    rows = [r for r in record["encoders"] if r["metrics"].get(metric) is not None]
+    if not rows:
+        return None
+    figure, axes = plotting.new_figure(figsize=(6.4, 4.4))
+    for kind, marker in (("image", "s"), ("ranges", "o")):
+        mine = [r for r in rows if r.get("input_kind") == kind]
+        axes.scatter(
+            [r["metrics"][metric] for r in mine],
+            [r["late_success"] for r in mine],
+            marker=marker,
+            label=f"{kind} input",
+        )
+    for r in rows:
+        axes.annotate(
+            r["encoder"], (r["metrics"][metric], r["late_success"]), fontsize=6, alpha=0.7
+        )
+    control = record["control"]["late_success"]
+    axes.axhline(control, color="grey", linestyle="--", label="learned pole-blind control")
+    correlation = next(c for c in record["correlations"] if c["metric"] == metric)
+    axes.set_title(
+        f"{title}: Spearman {_number(correlation['spearman'])} "
+        f"[{_number(correlation['ci'][0])}, {_number(correlation['ci'][1])}]",
+        fontsize=9,
+    )
+    axes.set_xlabel(metric.replace("_", " "))
+    axes.set_ylabel(f"late success ({record['budget_steps']:,} steps)")
+    axes.legend(fontsize=7)
+    figure.tight_layout()
+    return plotting.save_figure(path, figure)
+
+
+def write_board_report(record: dict[str, Any], folder: str | os.PathLike) -> list[Path]:
+    """``board.md`` and, where matplotlib is installed, both figures into ``folder``."""
+    folder = Path(folder)
+    written = [write_text(folder / "board.md", board_table(record))]
+    if not plotting.plotting_available():
+        return written
+    best = (record.get("predictor") or {}).get("metric")
+    pitfall = _scatter(record, "reconstruction_mse", folder / FIGURES["mse"], "The pitfall")
+    written += [p for p in (pitfall,) if p]
+    if best:
+        found = _scatter(record, best, folder / FIGURES["best"], "The best cheap metric")
+        written += [p for p in (found,) if p]
+    return written
+
+
+__all__ = ["FIGURES", "board_table", "write_board_report"]
