@@ -8,8 +8,9 @@
   command once with it, where the library is installed (Debian: ``libjemalloc2``).
 
 These change speed only. What changes numbers is chosen explicitly, never by the CPU: the
-precision (:data:`PRECISION_CHOICES`, fp32 unless bf16 is asked for); and what ran is written
-into every record by :func:`machine_record` (docs/reliability.md: which choices change numbers).
+precision (:data:`PRECISION_CHOICES`, fp32 unless bf16 is asked for) and torch's thread count
+(:func:`torch_threads_set`, which training takes from its config); and what ran is written into
+every record by :func:`machine_record` (docs/reliability.md: which choices change numbers).
 """
 
 from __future__ import annotations
@@ -19,6 +20,8 @@ import importlib.util
 import os
 import platform
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -142,6 +145,21 @@ def machines_after(previous: Any, current: dict[str, Any]) -> list[dict[str, Any
     if not machines or machines[-1] != current:
         machines.append(current)
     return machines
+
+
+@contextmanager
+def torch_threads_set(count: int) -> Iterator[None]:
+    """torch's intra-op thread count set to ``count`` inside the block, the caller's again
+    after it (an error included). Training sets it: one seed, one run, whoever calls (fp32
+    latents differ by about 1e-6 between thread counts, and TD3 amplifies it)."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(int(count))
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 def resolve_device(device: str) -> str:

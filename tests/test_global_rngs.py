@@ -13,8 +13,10 @@ import random
 import numpy as np
 import pytest
 
-torch = pytest.importorskip("torch")
+pytest.importorskip("torch")
 pytest.importorskip("stable_baselines3")
+
+import torch
 
 from lidar_nav_envs.global_rngs import global_rngs_kept
 from lidar_nav_envs.rl import AgentConfig, load_agent, train_agent
@@ -34,12 +36,12 @@ ENGINES = ("batched", "sb3")
 
 def _seed_everything() -> None:
     random.seed(999)
-    np.random.seed(999)
+    np.random.seed(999)  # noqa: NPY002 (the caller's global state)
     torch.manual_seed(999)
 
 
 def _draws() -> tuple[float, float, float]:
-    return random.random(), float(np.random.rand()), float(torch.rand(1))
+    return random.random(), float(np.random.rand()), float(torch.rand(1))  # noqa: NPY002
 
 
 def _untouched_draws() -> tuple[float, float, float]:
@@ -73,7 +75,7 @@ def test_a_seed_trains_the_same_sb3_agent_whatever_the_callers_generators(tmp_pa
     """The agent's own seeding stays: two callers' global states, one run."""
     curves = []
     for caller_seed in (1, 2):
-        np.random.seed(caller_seed)
+        np.random.seed(caller_seed)  # noqa: NPY002 (the caller's global state)
         torch.manual_seed(caller_seed)
         run = tmp_path / f"caller-{caller_seed}"
         train_agent(AgentConfig(engine="sb3", **TINY), run, progress=False)
@@ -86,7 +88,7 @@ def test_global_rngs_kept_restores_every_generator_after_an_error():
     _seed_everything()
     with pytest.raises(RuntimeError), global_rngs_kept():
         random.seed(0)
-        np.random.seed(0)
+        np.random.seed(0)  # noqa: NPY002 (the caller's global state)
         torch.manual_seed(0)
         raise RuntimeError("inside")
     assert _draws() == _untouched_draws()

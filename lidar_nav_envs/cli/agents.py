@@ -23,7 +23,6 @@ from lidar_nav_envs.cli._common import (
     known_env_id,
     precision,
     renamed,
-    set_torch_threads,
 )
 
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -118,6 +117,14 @@ def _add_agent_arguments(parser: argparse.ArgumentParser) -> None:
         "fp32); recorded, and used again wherever the run loads (default: fp32 on every machine)",
     )
     parser.add_argument(
+        "--threads",
+        type=POSITIVE,
+        default=defaults.torch_threads,
+        help="torch threads of each training run, set while it trains and recorded (another "
+        "count is another run: latents differ by about 1e-6 and TD3 amplifies it; Python's "
+        "train_agent takes the same from AgentConfig.torch_threads)",
+    )
+    parser.add_argument(
         "--goal",
         action="store_true",
         help="also observe the pole's position (robot frame, metres) beside the input: a "
@@ -157,6 +164,7 @@ def _agent_config(args: argparse.Namespace, **fields: Any):
         target_in_scan=not args.hide_target,
         engine=args.engine,
         encoder_precision=args.encoder_precision,
+        torch_threads=args.threads,
         **fields,
     )
 
@@ -228,7 +236,6 @@ def add_train(commands) -> None:
     train.add_argument(
         "--backend", default="analytic", choices=["analytic", "pybullet"], help="lidar backend"
     )
-    train.add_argument("--threads", type=POSITIVE, default=1, help="torch threads")
     train.add_argument(
         "--run-dir",
         help="the run folder (default: runs/td3-<room>-<obs>-s<seed>); a folder holding this "
@@ -247,7 +254,6 @@ def add_train(commands) -> None:
 def _train(args: argparse.Namespace) -> int:
     from lidar_nav_envs.rl import holds_this_run, summarize, train_agent
 
-    set_torch_threads(args.threads)
     encoder = args.encoder if args.obs == "latent" else None
     config = _agent_config(
         args, observation=args.obs, encoder=encoder, seed=args.seed, backend=args.backend

@@ -15,13 +15,11 @@ SEED_FILES = ("config.json", "evaluations.csv", "references.json", "learning_cur
 
 
 def run_job(job: Job) -> JobOutput:
-    """Train one job (resuming its folders in the storage); runs in a worker. Returns each
-    seed's small files and final figures."""
-    import torch
-
+    """Train one job (resuming its folders in the storage); runs in a worker, on the torch
+    threads of its config (``torch_threads``, one by default). Returns each seed's small files
+    and final figures."""
     from lidar_nav_envs.rl import train_agents
 
-    torch.set_num_threads(1)
     setup_key = job.relative(str(Path(job.run_dir).parent))
     names = list(dict.fromkeys(Path(f).name for f in (job.run_dir, *job.seed_dirs)))
     storage = Storage(job.storage or str(job.driver_folder))

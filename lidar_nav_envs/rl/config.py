@@ -86,6 +86,10 @@ class AgentConfig:
         engine: ``"batched"`` or ``"sb3"`` (see :mod:`lidar_nav_envs.rl`); ``None`` (default): the
             batched engine, except for the end-to-end encoders, which only ``"sb3"`` trains. The
             resolved engine is what the config holds (and records).
+        torch_threads: torch's intra-op threads while the run trains (default 1, from the CLI
+            and from Python alike; the caller's count is restored afterwards). Another count
+            is another run: fp32 latents differ by about 1e-6 between thread counts and TD3
+            amplifies it (docs/reliability.md); the experiment trains one job per core.
     """
 
     env_id: str = "SimpleRoom-v0"
@@ -111,6 +115,7 @@ class AgentConfig:
     net_arch: tuple[int, ...] = (128, 128)
     backend: str = "analytic"
     engine: Engine | None = None
+    torch_threads: int = 1
 
     def __post_init__(self) -> None:
         name = type(self).__name__
@@ -145,6 +150,7 @@ class AgentConfig:
             ("eval_seed", 0),
         ):
             check_integer(name, field_name, getattr(self, field_name), low=low, high=10**12)
+        check_integer(name, "torch_threads", self.torch_threads, low=1, high=1024)
         check_number(
             name, "learning_rate", self.learning_rate, low=0.0, high=1.0, low_inclusive=False
         )
@@ -190,6 +196,8 @@ def run_identity(record: dict[str, Any]) -> dict[str, Any]:
         # one update per env step
         "engine": "sb3",
         "gradient_steps": record.get("num_envs"),
+        # records made before torch_threads was a field: lidar-nav train's one thread
+        "torch_threads": 1,
         **record,
     }
 

@@ -30,53 +30,54 @@ def train_with_engine(
     progress: bool,
     device: str,
 ) -> list[RunResult]:
-    """The batched engine on the seeds of ``configs`` (one setup); see
-    :func:`lidar_nav_envs.rl.train_agents`."""
-    from lidar_nav_envs._runtime import resolve_device
+    """The batched engine on the seeds of ``configs`` (one setup) on ``torch_threads`` torch
+    threads (the caller's count again afterwards); see :func:`lidar_nav_envs.rl.train_agents`."""
+    from lidar_nav_envs._runtime import resolve_device, torch_threads_set
     from lidar_nav_envs.td3 import EngineRunError, Schedule, TD3Config, train_seeds
 
     config = configs[0]
-    for c, folder in zip(configs, folders, strict=True):
-        open_run(c, folder, resume=resume)
-    references = reference_levels(config, folders[0])
-    for folder in folders[1:]:
-        if not (folder / "references.json").exists():
-            write_json(folder / "references.json", references)
-    folder_of = {c.seed: f for c, f in zip(configs, folders, strict=True)}
+    with torch_threads_set(config.torch_threads):
+        for c, folder in zip(configs, folders, strict=True):
+            open_run(c, folder, resume=resume)
+        references = reference_levels(config, folders[0])
+        for folder in folders[1:]:
+            if not (folder / "references.json").exists():
+                write_json(folder / "references.json", references)
+        folder_of = {c.seed: f for c, f in zip(configs, folders, strict=True)}
 
-    def on_evaluation(seed: int, rows: list[dict[str, Any]]) -> None:
-        update_learning_curve(config, folder_of[seed], rows, references)
+        def on_evaluation(seed: int, rows: list[dict[str, Any]]) -> None:
+            update_learning_curve(config, folder_of[seed], rows, references)
 
-    setup = {k: v for k, v in recorded_config(config).items() if k != "seed"}
-    try:
-        engine = train_seeds(
-            lambda: scan_env(config),
-            run_dir,
-            seeds=[c.seed for c in configs],
-            td3=shared_fields(TD3Config, config),
-            schedule=shared_fields(Schedule, config),
-            encoder=frozen_encoder(config),
-            encoder_precision=config.encoder_precision,
-            resume=resume,
-            device=resolve_device(device),
-            progress=progress,
-            description={"agent": setup},
-            seed_folders=folders,
-            on_evaluation=on_evaluation,
-            make_vector_env=native_vector_env(config),
-        )
-    except EngineRunError as error:
-        raise TrainingRunError(str(error)) from error
-    return [
-        run_result(
-            folder,
-            read_csv_rows(folder / "evaluations.csv"),
-            steps=engine.steps,
-            references=references,
-            steps_per_second=engine.steps_per_second,
-        )
-        for folder in folders
-    ]
+        setup = {k: v for k, v in recorded_config(config).items() if k != "seed"}
+        try:
+            engine = train_seeds(
+                lambda: scan_env(config),
+                run_dir,
+                seeds=[c.seed for c in configs],
+                td3=shared_fields(TD3Config, config),
+                schedule=shared_fields(Schedule, config),
+                encoder=frozen_encoder(config),
+                encoder_precision=config.encoder_precision,
+                resume=resume,
+                device=resolve_device(device),
+                progress=progress,
+                description={"agent": setup},
+                seed_folders=folders,
+                on_evaluation=on_evaluation,
+                make_vector_env=native_vector_env(config),
+            )
+        except EngineRunError as error:
+            raise TrainingRunError(str(error)) from error
+        return [
+            run_result(
+                folder,
+                read_csv_rows(folder / "evaluations.csv"),
+                steps=engine.steps,
+                references=references,
+                steps_per_second=engine.steps_per_second,
+            )
+            for folder in folders
+        ]
 
 
 def shared_fields(cls: type, config: AgentConfig) -> Any:

@@ -16,6 +16,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from lidar_nav_envs._runtime import torch_threads_set
 from lidar_nav_envs.agents import policy_agent
 from lidar_nav_envs.episodes import EVALUATION_COLUMNS, evaluate, evaluation_row
 from lidar_nav_envs.global_rngs import global_rngs_kept
@@ -98,9 +99,10 @@ def train_with_sb3(
     device: str,
     trust_pickle: bool,
 ) -> RunResult:
-    """Train (or resume) one seed with stable-baselines3's TD3 (the global generators, which
-    stable-baselines3 seeds and draws from, are the caller's again afterwards)."""
-    with global_rngs_kept():
+    """Train (or resume) one seed with stable-baselines3's TD3 on ``config.torch_threads``
+    torch threads (the thread count and the global generators, which stable-baselines3 seeds
+    and draws from, are the caller's again afterwards)."""
+    with global_rngs_kept(), torch_threads_set(config.torch_threads):
         return _train_with_sb3(
             config,
             run_dir,
