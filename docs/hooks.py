@@ -158,12 +158,6 @@ def _cell(text: Any) -> str:
 
 README = ROOT / "README.md"
 REFERENCE_AGENTS = ROOT / "results" / "reference_agents"
-REFERENCE_ORDER = ("random", "pole-blind", "scripted-oracle")
-REFERENCE_NAMES = {
-    "random": "random",
-    "pole-blind": "pole-blind walker",
-    "scripted-oracle": "scripted oracle",
-}
 
 
 def quickstart(readme: str | None = None) -> str:
@@ -180,18 +174,21 @@ def reference_agents(folder: Path = REFERENCE_AGENTS) -> str:
     success rate and 95 % interval on the record's episodes, then the commands."""
     import json
 
+    from lidar_nav_envs.agents import REFERENCE_AGENTS as AGENTS
+    from lidar_nav_envs.experiment.reporting import REFERENCE_NAMES
+
     paths = sorted(folder.glob("*.json"), key=lambda path: ("Simple" not in path.name, path.name))
     records = [json.loads(path.read_text()) for path in paths]
     if not records:
         raise FileNotFoundError(f"no reference-agent records in {folder}")
-    header = " | ".join(REFERENCE_NAMES[name] for name in REFERENCE_ORDER)
+    header = " | ".join(REFERENCE_NAMES[name] for name in AGENTS)
     lines = [
         f"| env (episodes, seed) | {header} |",
-        "|---|" + "---:|" * len(REFERENCE_ORDER),
+        "|---|" + "---:|" * len(AGENTS),
     ]
     for record in records:
         rates = []
-        for name in REFERENCE_ORDER:
+        for name in AGENTS:
             row = record["references"][name]
             low, high = row["success_interval"]
             rates.append(f"{row['success_rate']:.2f} [{low:.2f}, {high:.2f}]")  # as evaluate prints

@@ -16,7 +16,16 @@ from lidar_nav_envs import plotting
 from lidar_nav_envs.experiment.jobs import Job, seed_folders
 from lidar_nav_envs.experiment.setups import LEARNED_CONTROL, control_of, is_control
 from lidar_nav_envs.io import read_csv_rows, write_csv_rows, write_json, write_text
+from lidar_nav_envs.rl import END_TO_END_ENCODERS, run_identity
 from lidar_nav_envs.success import LATE_EPOCHS, SOLVED_SUCCESS, late_success
+
+REFERENCE_NAMES = {
+    "random": "random",
+    "pole-blind": "pole-blind walker",
+    "scripted-oracle": "scripted oracle",
+}
+"""The reference agents (``lidar-nav evaluate --agent NAME``) as the results name them."""
+CURVE_FIELDS = ["setup", "seed", "epoch", "steps", "mean_reward", "success_rate"]
 
 
 def _curves(jobs: Sequence[Job]) -> list[dict[str, Any]]:
@@ -139,10 +148,77 @@ def against_control(
 def report(jobs: Sequence[Job], out: Path, *, title: str = "") -> dict[str, Any]:
     """Write curves.csv, curves.png, summary.md/json from the runs' evaluation logs."""
     rows = _curves(jobs)
-    write_csv_rows(
-        out / "curves.csv", rows, ["setup", "seed", "epoch", "steps", "mean_reward", "success_rate"]
-    )
-    setups = list(dict.fromkeys(job.setup for job in jobs))
+    write_csv_rows(out / "curves.csv", rows, CURVE_FIELDS)
+    references = {}
+    for _, _, folder in seed_folders(jobs):
+        path = folder / "references.json"
+        if path.exists():
+            references = json.loads(path.read_text())
+            break
+    if not title and jobs:
+        config = jobs[0].config
+        title = config.env_id + (", pole position observed" if config.goal_in_observation else "")
+    runs = {
+        job.setup: {"total_steps": job.config.total_steps, "engine": job.config.engine}
+        for job in jobs
+    }
+    base = jobs[0].config if jobs else None
+    recorded = None
+    if base is not None:
+        recorded = {
+            "eval_episodes": base.eval_episodes,
+            "epoch_steps": base.epoch_steps,
+            "goal_in_observation": base.goal_in_observation,
+        }
+    return _write_report(rows, runs, recorded, references, out, title)
+
+
+def report_again(out: Path) -> dict[str, Any]:
+    """Write summary.md/json and curves.png of the experiment in ``out`` again from what it
+    keeps of its runs: ``curves.csv`` (every evaluation), ``experiment.json`` (the setups'
+    budgets and engines) and the reference agents in ``summary.json``; nothing is trained or
+    evaluated. A change to the report's wording or figures so reaches a finished experiment."""
+    out = Path(out)
+    rows = [
+        {
+            "setup": r["setup"],
+            "seed": int(r["seed"]),
+            "epoch": int(r["epoch"]),
+            "steps": int(r["steps"]),
+            "mean_reward": float(r["mean_reward"]),
+            "success_rate": float(r["success_rate"]),
+        }
+        for r in read_csv_rows(out / "curves.csv")
+    ]
+    if not rows:
+        raise FileNotFoundError(f"{out} has no curves.csv with evaluations to report")
+    record = json.loads((out / "experiment.json").read_text())
+    base = run_identity(record["base"])  # records from before the engines trained with SB3
+    runs = {}
+    for setup in dict.fromkeys(r["setup"] for r in rows):
+        overrides = record["setups"].get(setup, {})
+        end_to_end = overrides.get("observation", base["observation"]) in END_TO_END_ENCODERS
+        runs[setup] = {
+            "total_steps": overrides.get("total_steps", base["total_steps"]),
+            "engine": overrides.get("engine") or ("sb3" if end_to_end else base["engine"]),
+        }
+    references = json.loads((out / "summary.json").read_text()).get("references", {})
+    title = base["env_id"] + (", pole position observed" if base["goal_in_observation"] else "")
+    return _write_report(rows, runs, base, references, out, title)
+
+
+def _write_report(
+    rows: list[dict[str, Any]],
+    runs: dict[str, dict[str, Any]],
+    base: dict[str, Any] | None,
+    references: dict[str, Any],
+    out: Path,
+    title: str,
+) -> dict[str, Any]:
+    """summary.json, summary.md and curves.png of ``rows`` (curves.csv's), ``runs`` (each
+    setup's ``total_steps`` and ``engine``, in the report's order) and ``base`` (the experiment's
+    ``eval_episodes``, ``epoch_steps`` and ``goal_in_observation``; None: no runs)."""
+    setups = list(runs)
     summary: dict[str, Any] = {}
     for setup in setups:
         seeds = sorted({r["seed"] for r in rows if r["setup"] == setup})
@@ -161,30 +237,23 @@ def report(jobs: Sequence[Job], out: Path, *, title: str = "") -> dict[str, Any]
                 "control": control,
                 **against_control(rows, setup, control),
             }
-    references = {}
-    for _, _, folder in seed_folders(jobs):
-        path = folder / "references.json"
-        if path.exists():
-            references = json.loads(path.read_text())
-            break
     write_json(
         out / "summary.json",
         {"summary": summary, "references": references, "solved_success": SOLVED_SUCCESS},
     )
-    write_text(out / "summary.md", _summary_markdown(summary, references, jobs))
-    if not title and jobs:
-        config = jobs[0].config
-        title = config.env_id + (", pole position observed" if config.goal_in_observation else "")
+    write_text(out / "summary.md", _summary_markdown(summary, references, runs, base))
     _plot(rows, setups, references, out / "curves.png", title)
     return summary
 
 
 def _summary_markdown(
-    summary: dict[str, Any], references: dict[str, Any], jobs: Sequence[Job]
+    summary: dict[str, Any],
+    references: dict[str, Any],
+    runs: dict[str, dict[str, Any]],
+    base: dict[str, Any] | None,
 ) -> str:
-    base = jobs[0].config if jobs else None
-    steps = {job.setup: job.config.total_steps for job in jobs}
-    engines = {job.setup: job.config.engine for job in jobs}
+    steps = {setup: run["total_steps"] for setup, run in runs.items()}
+    engines = {setup: run["engine"] for setup, run in runs.items()}
     lines = [
         "| setup | engine | steps per seed | seeds solved | epochs until solved (per seed) | "
         "final success (per seed) | late success mean (per seed) | final reward mean [min, max] "
@@ -226,7 +295,8 @@ def _summary_markdown(
             "",
             "Reference agents on the same evaluation episodes: "
             + ", ".join(
-                f"{name} success {ref['success_rate']:.2f} (reward {ref['mean_reward']:+.2f})"
+                f"{REFERENCE_NAMES.get(name, name)} success {ref['success_rate']:.2f} "
+                f"(reward {ref['mean_reward']:+.2f})"
                 for name, ref in references.items()
             )
             + ".",
@@ -234,12 +304,12 @@ def _summary_markdown(
     if base is not None:
         lines += [
             "",
-            f"Solved: evaluation success >= {SOLVED_SUCCESS} ({base.eval_episodes} "
-            f"seeded episodes); an epoch is {base.epoch_steps} environment steps; late success: "
+            f"Solved: evaluation success >= {SOLVED_SUCCESS} ({base['eval_episodes']} "
+            f"seeded episodes); an epoch is {base['epoch_steps']} environment steps; late success: "
             f"the mean success of a seed's last {LATE_EPOCHS} epochs. "
             + (
                 "Every setup also observed the pole position (goal_in_observation)."
-                if base.goal_in_observation
+                if base["goal_in_observation"]
                 else "The setups observe their input alone (as in the paper)."
             ),
         ]
@@ -282,7 +352,7 @@ def _plot(rows, setups, references, path: Path, title: str) -> None:
     for name, ref in references.items():
         axis.axhline(ref["mean_reward"], color="gray", linestyle=":", linewidth=1)
         axis.annotate(
-            name,
+            REFERENCE_NAMES.get(name, name),
             (1, ref["mean_reward"]),
             fontsize=7,
             color="gray",

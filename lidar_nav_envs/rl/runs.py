@@ -154,6 +154,6 @@ def summarize(result: RunResult) -> str:
         f"the mean of the last {LATE_EPOCHS} evaluations), "
         f"mean reward {result.final_mean_reward:+.2f}\n"
         f"reference agents on the same seeded {limit}-target episodes: random "
-        f"{rate('random'):.2f}, pole-blind {blind:.2f}, scripted oracle {oracle:.2f}\n"
+        f"{rate('random'):.2f}, pole-blind walker {blind:.2f}, scripted oracle {oracle:.2f}\n"
         f"{result.steps_per_second:.0f} env steps/s; run in {result.run_dir}"
     )
