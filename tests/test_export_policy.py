@@ -71,6 +71,25 @@ def test_the_command_exports_the_pipeline_from_the_scan_and_checks_it(
     assert "next target: x =" in run_example_as_on_a_robot(out)
 
 
+def test_on_a_cpu_with_bf16_the_export_check_passes_and_says_fp32(
+    range_vae_agent, tmp_path, monkeypatch
+):
+    """Regression: on a CPU with AVX512-BF16 the agent loaded with bf16 latents ("auto") while
+    the graph computes in fp32: max |onnxruntime - policy| 0.0094 against 1e-4."""
+    from lidar_nav_envs import _runtime
+
+    monkeypatch.setattr(_runtime, "cpu_has_native_bf16", lambda: True)
+    done = export_policy(range_vae_agent, tmp_path / "policy.onnx", check_scans=16)
+    sidecar = json.loads(done.sidecar_path.read_text())
+    assert sidecar["check"]["max_abs_diff_onnx_vs_policy"] < 1e-4
+    assert sidecar["precision"] == {
+        "onnx_graph": "fp32",
+        "agent_trained_with": "fp32",
+        "policy_in_check": "fp32",
+    }
+    assert sidecar["machine"]["precision"] == "fp32"
+
+
 def test_the_ranges_setup_fills_invalid_beams_inside_the_graph(tmp_path):
     run_dir = tmp_path / "run"
     train_agent(AgentConfig(observation="ranges", encoder=None, **TINY), run_dir, progress=False)

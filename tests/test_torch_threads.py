@@ -25,15 +25,8 @@ from lidar_nav_envs.rl import AgentConfig, train_agent
 CLI_FLAGS = ["--steps", "1010", "--epoch-steps", "505", "--eval-episodes", "1",
              "--num-envs", "2", "--batch-size", "8", "--obs", "oracle",
              "--device", "cpu"]  # fmt: skip
-SAME_CONFIG = dict(
-    observation="oracle",
-    encoder=None,
-    total_steps=1010,
-    epoch_steps=505,
-    eval_episodes=1,
-    num_envs=2,
-    batch_size=8,
-)
+SAME_CONFIG = {"observation": "oracle", "encoder": None, "total_steps": 1010,
+               "epoch_steps": 505, "eval_episodes": 1, "num_envs": 2, "batch_size": 8}  # fmt: skip
 NUMBERS = ("epoch", "steps", "mean_reward", "success_rate", "collision_rate")
 """The columns of evaluations.csv that the run computes (the rest are wall-clock figures)."""
 

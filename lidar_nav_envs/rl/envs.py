@@ -47,7 +47,8 @@ def make_env(
     observation: str | None = None,
     **kwargs: Any,
 ) -> gym.Env:
-    """One env of the setup, latent observations included (evaluation, examples).
+    """One env of the setup, latent observations included (evaluation, examples): the frozen
+    ``encoder`` given, else the setup's at its ``encoder_precision``.
 
     ``observation``: another observation wrapper instead of the setup's (``"scan"``: the raw
     scan, beside the goal where the setup observes it). ``kwargs`` go to ``gymnasium.make``
@@ -56,7 +57,10 @@ def make_env(
     if observation is not None:
         setup["observation"] = observation
     elif config.observation == "latent":
-        setup.update(observation="latent", encoder=encoder or config.encoder)
+        # the setup's encoder at the run's precision, where none is given
+        setup.update(
+            observation="latent", encoder=frozen_encoder(config) if encoder is None else encoder
+        )
     else:
         setup["observation"] = _base_observation(config)
     return gym.make(config.env_id, **{**setup, **kwargs})
