@@ -41,3 +41,17 @@ def test_probe_agent_encoders_scores_the_learned_and_the_initial_encoder(tmp_pat
 
     with pytest.raises(SystemExit, match="neither a run folder nor holds seed-"):
         example.main([*args, str(tmp_path / "none"), "--runs", str(tmp_path)])
+
+
+def test_train_td3_evaluates_on_seeded_episodes_beside_the_reference_agents(capsys):
+    """examples/train_td3.py's figure is the package's evaluation: episode ``i`` reset with
+    seed 10,000 + i (never a training episode), its Wilson interval, and the reference agents
+    on the same episodes (SB3's evaluate_policy played on from one reset instead)."""
+    example = load_example("train_td3")
+    played = example.main(["--steps", "200", "--eval-episodes", "6"])
+    assert played.episodes == 6 and played.seed == example.EVAL_SEED == 10_000
+    out = capsys.readouterr().out
+    low, high = played.rate_interval("reached")
+    rate = f"{played.success_rate:.2f} [{low:.2f}, {high:.2f}]"
+    assert f"over 6 episodes (seeds 10,000-10,005): {rate}" in out
+    assert "pole-blind walker" in out and "scripted oracle" in out
