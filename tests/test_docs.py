@@ -463,3 +463,193 @@ def test_the_figures_in_prose_are_those_of_the_results():
     for page, text in _figures():
         prose = " ".join((ROOT / page).read_text().split())
         assert text in prose, f"{page} does not say, as the results do: {text!r}"
+
+
+# --- the figures of the results pages, each read from its results file -----------------------
+
+
+def _csv(path: str) -> list[dict[str, str]]:
+    import csv
+
+    with (ROOT / path).open() as handle:
+        return list(csv.DictReader(handle))
+
+
+def _main_job_row(folder: str, *, bold: bool = False) -> str:
+    """``final | best (epoch) | mean of the last 10`` of a run's evaluations.csv, as the table
+    of main-job.md shows them (``bold``: the final success in bold)."""
+    rows = _csv(f"results/{folder}/evaluations.csv")
+    success = [float(r["success_rate"]) for r in rows]
+    best = max(success)
+    epoch = int(rows[success.index(best)]["epoch"])
+    final = f"**{success[-1]:.2f}**" if bold else f"{success[-1]:.2f}"
+    return f"| {final} | {best:.2f} ({epoch}) | {_mean(success[-10:]):.2f} |"
+
+
+def _late(folder: str, setup: str) -> str:
+    s = _summary(folder)[setup]
+    return f"{s['late_success_mean']:.2f} (" + ", ".join(f"{x:.2f}" for x in s["late_success"])
+
+
+def _against(folder: str, setup: str) -> dict:
+    return _summary(folder)[setup]["against_learned_control"]
+
+
+def _p(value: float) -> str:
+    """A p-value as the pages round it: two decimals, three below 0.01."""
+    if value < 0.001:
+        return "p < 0.001"
+    return f"p = {value:.3f}" if value < 0.01 else f"p = {value:.2f}"
+
+
+def _epochs(folder: str, setup: str) -> list[int]:
+    return _summary(folder)[setup]["epochs_until_solved"]
+
+
+def _gain(model: str) -> str:
+    from lidar_nav_envs.pretrained import metadata
+
+    return f"{metadata(model)['pole_metrics']['information']['mlp']['gain']:+.2f}"
+
+
+def _span(values) -> str:
+    return f"{min(values)}-{max(values)}"
+
+
+def _sd(values) -> str:
+    return f"{np.std(values, ddof=1):.2f}"
+
+
+def _results_figures() -> list[tuple[str, str]]:
+    """``(page, text)``: figures of the results pages (docs/results/, models.md), each written
+    here from the results file it comes from (summary.json, evaluations.csv, a sidecar)."""
+    latent, ten, goal = "experiment_latent", "experiment_latent_10seeds", "experiment"
+    s, t, g = _summary(latent), _summary(ten), _summary(goal)
+    late = {name: f"{row['late_success_mean']:.2f}" for name, row in s.items()}
+    late10 = {name: f"{row['late_success_mean']:.2f}" for name, row in t.items()}
+    pole, image = _against(latent, "range-vae-small-objects"), "image-vae-small-objects"
+    control = f"{_mean(pole['control_late_success']):.2f}"
+    x1000, paper = _against(latent, "range-vae-x1000"), _against(latent, "range-vae")
+    plain, beta = _against(latent, "image-vae"), _against(latent, "image-beta-vae")
+    scratch = _against(latent, "no-pretraining")
+    image10, range10 = _against(ten, image), _against(ten, "range-vae-small-objects")
+    refs = json_file("results/main_job/references.json")
+    walker = json_file("results/experiment/summary.json")["references"]["pole-blind"]
+    experiment, main_job = "docs/results/experiment.md", "docs/results/main-job.md"
+    first = _epochs(latent, "range-vae-small-objects")
+    return [
+        (experiment, f"reaches 0.9 first at epochs {first[0]}, {first[1]} and {first[2]}"),
+        (experiment, f"late success {_late(latent, 'range-vae-small-objects')} per seed)"),
+        (
+            experiment,
+            f"{pole['difference']:.2f} above the learned control at the same steps "
+            f"({control}; Welch {_p(pole['welch_p'])}",
+        ),
+        (experiment, f"late success of {_late(latent, image)})"),
+        (experiment, f"{_against(latent, image)['difference']:.2f} above its own"),
+        (
+            experiment,
+            f"late success {late['range-vae-x1000']} after 120,000 steps, "
+            f"{x1000['difference']:+.2f} over its own control "
+            f"({_mean(x1000['control_late_success']):.2f}; {_p(x1000['welch_p'])})",
+        ),
+        (
+            experiment,
+            f"{late['range-vae']} at 120,000 steps, the control's level "
+            f"({paper['difference']:+.2f}, {_p(paper['welch_p'])})",
+        ),
+        (
+            experiment,
+            f"late success {late['image-vae']} and {late['image-beta-vae']} after 60,000 steps, "
+            f"where the control stood at {_mean(plain['control_late_success']):.2f} "
+            f"({plain['difference']:+.2f}, {_p(plain['welch_p'])}; "
+            f"{beta['difference']:+.2f}, {_p(beta['welch_p'])}",
+        ),
+        (experiment, f"late success {late['oracle-observation']}): the ceiling"),
+        (
+            experiment,
+            f"late success {late['no-pretraining']} at 12,000-20,000 steps, "
+            f"{scratch['difference']:.2f} above the learned control "
+            f"({_mean(scratch['control_late_success']):.2f}, {_p(scratch['welch_p'])})",
+        ),
+        (
+            experiment,
+            f"its late success is {late10[image]} (sd {_sd(t[image]['late_success'])}) against "
+            f"the range latent's {late10['range-vae-small-objects']} "
+            f"(sd {_sd(t['range-vae-small-objects']['late_success'])}",
+        ),
+        (
+            experiment,
+            f"and {image10['difference']:.2f} above its own control "
+            f"({late10[image + '-pole-blind']}",
+        ),
+        (
+            experiment,
+            f"{range10['difference']:+.2f} above its control's {late10['learned-pole-blind']}",
+        ),
+        (
+            experiment,
+            f"({g['range-vae']['seeds_solved']}/{g['range-vae']['seeds']} seeds within "
+            f"{_span(_epochs(goal, 'range-vae'))} epochs)",
+        ),
+        (
+            experiment,
+            f"final success {min(g['image-vae']['final_success']):.2f}-"
+            f"{max(g['image-vae']['final_success']):.2f}, above the pole-blind walker's "
+            f"{walker['success_rate']:.2f}",
+        ),
+        (
+            experiment,
+            f"({g['image-beta-vae']['seeds_solved']}/3 seeds in "
+            f"{_span(_epochs(goal, 'image-beta-vae'))} epochs, with "
+            f"{_span(g['image-beta-vae']['forgetting_drops'])} forgetting drops)",
+        ),
+        (
+            experiment,
+            f"solves the task in {_span(_epochs(goal, 'oracle-observation'))} epochs: the ceiling",
+        ),
+        (main_job, "batched engine " + _main_job_row("main_job", bold=True)),
+        (main_job, "ratio 1) " + _main_job_row("main_job_sb3")),
+        (main_job, "stable-baselines3 " + _main_job_row("main_job_sb3_control")),
+        (
+            main_job,
+            "| pole-blind walker (scripted; reaches the pole by chance) | "
+            f"{refs['pole-blind']['success_rate']:.2f} |",
+        ),
+        (main_job, f"| random actions | {refs['random']['success_rate']:.2f} |"),
+        (
+            main_job,
+            "| scripted oracle (privileged geometry) | "
+            f"{refs['scripted-oracle']['success_rate']:.2f} |",
+        ),
+        (
+            main_job,
+            f"120,000 (late success {late['range-vae-small-objects']}, {pole['difference']:.2f} "
+            f"above the learned control, {_p(pole['welch_p'])})",
+        ),
+        (
+            "docs/models.md",
+            f"carries the pole (MLP gain {_gain('image-vae-simple-k16-small-objects-x1000')})",
+        ),
+        (
+            "docs/models.md",
+            f"at the same loss (gain {_gain('range-vae-simple-k16-small-objects-x1000')})",
+        ),
+    ]
+
+
+def json_file(path: str) -> dict:
+    import json
+
+    return json.loads((ROOT / path).read_text())
+
+
+RESULTS_FIGURES = _results_figures()
+
+
+@pytest.mark.parametrize(
+    ("page", "text"), RESULTS_FIGURES, ids=[f"{p}:{t[:40]}" for p, t in RESULTS_FIGURES]
+)
+def test_a_results_page_says_what_its_results_file_says(page, text):
+    prose = " ".join((ROOT / page).read_text().split())
+    assert text in prose, f"{page} does not say, as its results file does: {text!r}"
