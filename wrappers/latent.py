@@ -151,7 +151,7 @@ class LatentObservation(ScanObservationWrapper, gym.utils.RecordConstructorArgs)
         lidar: the sensor (default: the env's ``lidar`` attribute).
         precision: ``"fp32"`` (default, on every machine) or ``"bf16"`` for torch encoders
             (about 4x faster on CPUs with AMX, slower where torch emulates bf16; latents differ
-            by about 0.005, up to about 0.03: docs/reliability.md). An agent trained on bf16
+            by about 0.005, up to about 0.12: docs/reliability.md). An agent trained on bf16
             latents sees them again through its own ``policy.make_env()``.
 
     Observation: ``Box(-inf, inf, (k,) or (2k,), float32)``; in a ``Dict`` the key becomes

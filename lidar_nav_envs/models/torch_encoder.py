@@ -20,7 +20,7 @@ class TorchEncoder:
         precision: ``"fp32"`` (default: float32 latents) or ``"bf16"`` (only when asked for):
             autocast to bfloat16, about 3x faster on CPUs with AMX and 3-30x slower where torch
             emulates it; bf16 latents of the bundled encoders differ from fp32 by about 0.005
-            on average and up to about 0.03 (docs/reliability.md). Never chosen by the CPU.
+            on average and up to about 0.12 (docs/reliability.md). Never chosen by the CPU.
 
     Image encoders run in the channels-last memory format (``module`` is converted in place):
     in fp32 on one CPU core 1.5-2.6x faster than the default format (``speed/image_encoding.py``),
