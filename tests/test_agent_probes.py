@@ -6,6 +6,7 @@ import contextlib
 import csv
 import io
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -255,3 +256,26 @@ def test_bench_refuses_bad_agent_probe_arguments(tiny, tmp_path):
 
 def test_the_clis_default_probe_set_is_the_librarys():
     assert cli_encoders.PROBE_EPISODES == DEFAULT_EPISODES
+
+
+# -- the committed measurement -----------------------------------------------------------------
+
+ROOT = Path(__file__).resolve().parents[1]
+MEASURED = ROOT / "results" / "encoders" / "simple-agent-probes" / "results.json"
+
+
+def test_the_committed_range_encoders_cost_at_most_five_cpu_minutes_and_the_docs_say_theirs():
+    if not MEASURED.exists():
+        pytest.skip(f"no committed measurement in {MEASURED.parent}")
+    results = json.loads(MEASURED.read_text())
+    assert results["dataset"]["max_scans"] is None  # every scan of the collection
+    rows = {row["name"]: row for row in results["encoders"]}
+    for row in rows.values():
+        assert row["input_kind"] == "ranges" and 0 < row["bench_cpu_seconds"] <= 300
+    prose = " ".join((ROOT / "docs" / "benchmarking.md").read_text().split())
+    pole, plain = rows["range-vae-simple-k16-small-objects-x20"], rows["range-vae-simple-k16"]
+    said = (
+        "The {:.2f} / {:.2f} expert R² and {:.2f} / {:.2f} reward AUC of the x20 range VAE, "
+        "against {:.2f} / {:.2f} and {:.2f} / {:.2f} of the paper-ELBO one"
+    ).format(*(row[key] for row in (pole, plain) for key in HEADLINE_KEYS))
+    assert said in prose

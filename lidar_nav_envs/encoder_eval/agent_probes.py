@@ -25,10 +25,10 @@ Reward probe (:func:`reward_probe`)
     above it (those near the pole cluster where poles stand), which the reference rows show.
 
 Cost: CPU-seconds (``time.process_time``) per probe, and the encoding separately
-(:func:`score_agent_probes`). Measured on one core (SimpleRoom-v0, 200 episodes: 364 states,
-11,648 candidates; building the probe set once, about 2 s): range-vae-simple-k16 about 0.5 s
-to encode and 10 s for both probes; image-vae-simple-k16 about 20 s to encode, the probes
-alike (``docs/benchmarking.md``).
+(:func:`score_agent_probes`). Measured on one core (SimpleRoom-v0, 1,000 episodes: 1,794
+states, 28,704 candidates; building the probe set once, about 2 s): a range VAE about 0.3 s to
+encode and 3 s for both probes, the pole-position reference row about 6 s (its MLPs train
+longest); ``results/encoders/simple-agent-probes/`` and ``docs/benchmarking.md``.
 """
 
 from __future__ import annotations

@@ -257,8 +257,21 @@ def _gradients(
     return grads[::-1]
 
 
-def _adam(layers, grads, moments, squares, t: int, beta1: float = 0.9, beta2: float = 0.999):
-    updated = []
+Layers = list[tuple[FloatArray, FloatArray]]
+
+
+def _adam(
+    layers: Layers,
+    grads: Layers,
+    moments: list[list[FloatArray]],
+    squares: list[list[FloatArray]],
+    t: int,
+    beta1: float = 0.9,
+    beta2: float = 0.999,
+) -> Layers:
+    """One Adam step (:data:`MLP_LEARNING_RATE`) of every layer; ``moments`` and ``squares``
+    (the first and second moment estimates) are updated in place; ``t``: the step, from 1."""
+    updated: Layers = []
     for layer, grad, m, v in zip(layers, grads, moments, squares, strict=True):
         new = []
         for j, (p, g) in enumerate(zip(layer, grad, strict=True)):

@@ -322,7 +322,7 @@ def _agent_probe_lines(results: Mapping[str, Any], definitions: Mapping[str, str
         "| reference | expert R² ridge | expert R² MLP | reward AUC linear | reward AUC MLP |",
         "|---|---:|---:|---:|---:|",
     ]
-    for name, row in entry["references"].items():
+    for name, row in sorted(entry["references"].items()):  # results.json sorts its keys
         lines.append(f"| {name} | " + " | ".join(_number(row[k]) for k in HEADLINE_KEYS) + " |")
     lines += [
         "",
