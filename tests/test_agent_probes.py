@@ -279,3 +279,12 @@ def test_the_committed_range_encoders_cost_at_most_five_cpu_minutes_and_the_docs
         "against {:.2f} / {:.2f} and {:.2f} / {:.2f} of the paper-ELBO one"
     ).format(*(row[key] for row in (pole, plain) for key in HEADLINE_KEYS))
     assert said in prose
+    image = json.loads(
+        (MEASURED.parents[1] / "simple-agent-probes-image" / "results.json").read_text()
+    )
+    (row,) = image["encoders"]
+    assert (
+        f"`{row['name']}` with `--max-scans {image['dataset']['max_scans']}` took "
+        f"{row['bench_cpu_seconds']:.0f} CPU-seconds, its agent probes "
+        f"{row['probe_cpu_seconds']:.0f} of them"
+    ) in prose

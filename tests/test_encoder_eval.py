@@ -628,7 +628,9 @@ def test_a_new_probe_target_is_one_more_registry_entry(tiny):
 COMMITTED = Path(__file__).resolve().parents[1] / "results" / "encoders"
 
 
-@pytest.mark.parametrize("name", ["simple", "cluttered", "real", "simple-agent-probes"])
+@pytest.mark.parametrize(
+    "name", ["simple", "cluttered", "real", "simple-agent-probes", "simple-agent-probes-image"]
+)
 def test_report_writers_reproduce_the_committed_reports(name):
     """results.md and results.csv written again from a committed results.json are unchanged."""
     folder = COMMITTED / name
