@@ -1313,6 +1313,19 @@ def _experiment_figures() -> list[tuple[str, str]]:
             "epochs 21-60",
         ),
     ]
+    (end_to_end,) = [
+        row
+        for row in json_file("results/training_speed.json")["results"]
+        if row["setup"] == "no-pretraining"
+    ]
+    update = end_to_end["update_ms"] / 1000
+    found.append(
+        (
+            page,
+            f"{1000 * update:.0f} ms per batch-256 update on one core (`results/training_speed.md`), so "
+            f"16,000 steps would take {16000 * update / 3600:.1f} hours per seed",
+        )
+    )
     minutes, per_epoch = _wall(latent, image, 0)
     found.append(
         (
