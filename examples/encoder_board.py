@@ -23,7 +23,7 @@ Items:
 Every command an item runs is appended to ``results/board/commands.log`` as it starts. The
 dataset: ``lidar-nav collect --preset simple --out runs/data-simple``.
 
-``bench`` runs ``lidar-nav bench-encoders`` on every member made so far (``results/board/bench``);
+``bench`` runs ``lidar-nav bench-encoders`` on each member made so far (``runs/board/bench``);
 ``build`` sets each member's late success beside its metrics (:mod:`lidar_nav_envs.board`)
 into ``results/board/board.json``, a copy into the package (``lidar_nav_envs/board/board.json``,
 what ``bench-encoders``' verdict reads), and the board's figures.
@@ -47,7 +47,7 @@ AGENT_RUNS = Path("runs/board/agents")
 ENCODERS = Path("results/board/encoders")
 LOG = Path("results/board/commands.log")
 LOCKS = Path("runs/board/locks")
-BENCH = Path("results/board/bench")
+BENCH = Path("runs/board/bench")
 BENCH_MAX_SCANS = 1000
 """Scans per split of the board's benchmark (its cost is stated beside it)."""
 BOARD = Path("results/board/board.json")
@@ -239,14 +239,25 @@ def make() -> None:
 
 
 def bench() -> None:
-    """``bench-encoders`` of every member made so far, on the board's test scans."""
-    specs = [spec for name, spec in members().items() if _made(name)]
-    _run(
-        _lidar_nav(
-            "bench-encoders", "--dataset", DATASET, "--encoders", ",".join(specs),
-            "--max-scans", str(BENCH_MAX_SCANS), "--out", str(BENCH),
-        )
-    )  # fmt: skip
+    """``bench-encoders`` of every member made so far and not benchmarked yet, one member per
+    folder ``runs/board/bench/MEMBER`` (resumable: a member with its ``results.json`` is
+    skipped; the agent probes' probe set is built once and copied to each folder)."""
+    import shutil
+
+    for name, spec in members().items():
+        out = BENCH / name
+        if not _made(name) or (out / "results.json").is_file():
+            continue
+        probe_sets = sorted(BENCH.glob("*/probe_set.npz"))
+        out.mkdir(parents=True, exist_ok=True)
+        if probe_sets and not (out / "probe_set.npz").exists():
+            shutil.copyfile(probe_sets[0], out / "probe_set.npz")
+        _run(
+            _lidar_nav(
+                "bench-encoders", "--dataset", DATASET, "--encoders", spec,
+                "--max-scans", str(BENCH_MAX_SCANS), "--threads", "1", "--out", str(out),
+            )
+        )  # fmt: skip
 
 
 def _recorded_commands() -> list[str]:
@@ -274,7 +285,7 @@ def build() -> None:
     record = build_board(
         members=members(),
         agents=AGENT_RUNS,
-        bench_results=BENCH / "results.json",
+        bench_results=sorted(BENCH.glob("*/results.json")),
         control=CONTROL,
         budget_steps=BUDGET_STEPS,
         seeds=SEEDS,

@@ -243,3 +243,45 @@ def test_the_packaged_board_is_the_committed_one():
     assert json.loads(PACKAGED_BOARD.read_text()) == json.loads(committed.read_text())
     board = read_board()
     assert len(board.rows) >= 16 and board.predictor is not None
+
+
+def test_bench_encoders_gives_the_boards_verdict_in_results_and_on_the_terminal(
+    small_board, tmp_path, monkeypatch, capsys
+):
+    from lidar_nav_envs import board as board_package
+    from lidar_nav_envs.cli import main
+    from lidar_nav_envs.datasets import collect, preset
+    from lidar_nav_envs.encoder_eval import run
+
+    monkeypatch.setattr(run, "read_board", lambda: small_board)
+    monkeypatch.setattr(board_package, "read_board", lambda: small_board)
+    folder = tmp_path / "tiny"
+    collect(preset("simple", rooms=4, trajectories_per_room=2, max_steps=4), folder)
+    spec = "lidar_nav_envs.scan_features:SectorMinimum"
+    out = tmp_path / "out"
+    arguments = ["--dataset", str(folder), "--encoders", spec, "--out", str(out)]
+    code = main(["bench-encoders", *arguments, "--probe-episodes", "8", "--no-fast-cpu"])
+    assert code == 0
+    printed = capsys.readouterr().out
+    results = json.loads((out / "results.json").read_text())
+    row = results["encoders"][0]
+    assert {"predicted_late_success", "predicted_interval", "verdict"} <= set(row)
+    assert results["board"]["members"] == 8 and results["board"]["note"] is None
+    assert "agent verdict (encoder board: 8 SimpleRoom-v0 encoders" in printed
+    assert f"  {spec}: " in printed
+    assert "Agent verdict: late success predicted from" in (out / "results.md").read_text()
+    if row["predicted_interval"] is not None:
+        low, high = row["predicted_interval"]
+        assert low <= row["predicted_late_success"] <= high
+
+
+def test_a_dataset_of_another_room_gets_no_verdict_and_says_why(small_board, monkeypatch):
+    from lidar_nav_envs.encoder_eval import run
+
+    monkeypatch.setattr(run, "read_board", lambda: small_board)
+    rows = [{"name": "x", **_row(0.3, mse=1.0)}]
+    entry = run.agent_verdicts(rows, "ClutteredRoom-v0")
+    assert "the encoder board is of SimpleRoom-v0" in entry["note"]
+    assert rows[0]["predicted_late_success"] is None and rows[0]["predicted_interval"] is None
+    entry = run.agent_verdicts(rows, "SimpleRoom-v0")
+    assert entry["note"] is None and rows[0]["predicted_late_success"] is not None

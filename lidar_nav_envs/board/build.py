@@ -57,14 +57,20 @@ def agent_result(experiment: str | os.PathLike, setup: str) -> dict[str, Any]:
     }
 
 
-def bench_rows(results: str | os.PathLike) -> dict[str, dict[str, Any]]:
-    """The encoder rows of a ``bench-encoders`` ``results.json``, by their name (the spec)."""
-    path = Path(results)
-    try:
-        record = json.loads(path.read_text())
-        return {row["name"]: row for row in record["encoders"]}
-    except (OSError, json.JSONDecodeError, KeyError, TypeError) as error:
-        raise BoardError(f"{path} is not a bench-encoders results.json: {error}") from error
+def bench_rows(
+    results: str | os.PathLike | Sequence[str | os.PathLike],
+) -> dict[str, dict[str, Any]]:
+    """The encoder rows of one or more ``bench-encoders`` ``results.json``, by their name (the
+    spec; a later file's row replaces an earlier one's)."""
+    paths = [results] if isinstance(results, str | os.PathLike) else list(results)
+    rows: dict[str, dict[str, Any]] = {}
+    for path in map(Path, paths):
+        try:
+            record = json.loads(path.read_text())
+            rows.update({row["name"]: row for row in record["encoders"]})
+        except (OSError, json.JSONDecodeError, KeyError, TypeError) as error:
+            raise BoardError(f"{path} is not a bench-encoders results.json: {error}") from error
+    return rows
 
 
 def _finite(value: float | None) -> float:
@@ -75,7 +81,7 @@ def build_board(
     *,
     members: Mapping[str, str],
     agents: str | os.PathLike,
-    bench_results: str | os.PathLike,
+    bench_results: str | os.PathLike | Sequence[str | os.PathLike],
     control: str,
     budget_steps: int,
     seeds: Sequence[int],
@@ -85,9 +91,9 @@ def build_board(
 ) -> dict[str, Any]:
     """The board's record (``board.json``) of ``members`` (name -> encoder spec) whose agents
     trained in ``agents/NAME`` (an experiment folder with the setup ``NAME``) and whose
-    benchmark rows are in ``bench_results``; ``control``'s folder ``agents/CONTROL`` holds the
-    learned pole-blind control. Members without finished agent runs or benchmark rows are left
-    out and listed under ``missing``.
+    benchmark rows are in ``bench_results`` (one ``results.json`` or several); the folder
+    ``agents/CONTROL`` holds the learned pole-blind control. Members without finished agent
+    runs or benchmark rows are left out and listed under ``missing``.
     """
     agents = Path(agents)
     rows_by_spec = bench_rows(bench_results)
@@ -103,7 +109,7 @@ def build_board(
             continue
         bench = rows_by_spec.get(spec)
         if bench is None:
-            missing[name] = f"no row {spec!r} in {bench_results}"
+            missing[name] = f"no benchmark row {spec!r}"
             continue
         rows.append(
             {

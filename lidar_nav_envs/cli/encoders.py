@@ -141,6 +141,18 @@ def add_bench_encoders(commands) -> None:
     bench.set_defaults(run=_bench_encoders)
 
 
+def _print_verdicts(results: dict) -> None:
+    """The encoder board's verdict on each encoder, or why there is none."""
+    from lidar_nav_envs.board import read_board, verdict_lines
+    from lidar_nav_envs.board.verdict import row_verdict
+
+    if results["board"].get("note"):
+        print(f"note: {results['board']['note']}")
+        return
+    board = read_board()
+    print("\n".join(verdict_lines([row_verdict(row, board) for row in results["encoders"]], board)))
+
+
 def _bench_encoders(args: argparse.Namespace) -> int:
     from lidar_nav_envs.encoder_eval import bench_encoders, resolve_dataset, results_markdown
 
@@ -167,6 +179,7 @@ def _bench_encoders(args: argparse.Namespace) -> int:
     print(results_markdown(results))
     if not args.no_agent_probes and results["agent_probes"] is None:
         print(f"note: {results['agent_probes_note']}")
+    _print_verdicts(results)
     files = results["files"]
     print(
         "written: "

@@ -421,9 +421,43 @@ def results_markdown(results: Mapping[str, Any]) -> str:
         *_rl_lines(results, definitions),
         *_pole_lines(results),
         *_agent_probe_lines(results, definitions),
+        *_verdict_lines(results),
         *_welch_lines(results),
     ]
     return "\n".join(lines) + "\n"
+
+
+def _verdict_lines(results: Mapping[str, Any]) -> list[str]:
+    """The encoder board's verdict on each encoder (``results["board"]``; older results have
+    none)."""
+    board = results.get("board")
+    if not board:
+        return []
+    if board.get("note"):
+        return ["", f"Agent verdict: none ({board['note']})."]
+    lines = [
+        "",
+        f"Agent verdict: late success predicted from {board['metric']} by the encoder board "
+        f"({board['members']} {board['env_id']} encoders, latent-only TD3, "
+        f"{board['budget_steps']:,} steps x {len(board['seeds'])} seeds; learned pole-blind "
+        f"control {board['control_late_success']:.2f}; leave-one-encoder-out error "
+        f"{board['loo_mean_absolute_error']:.2f}; {board['coverage']:.0%} interval, trusted "
+        f"where narrower than {board['max_trusted_width']:g} and inside the board's range).",
+        "",
+        "| encoder | predicted late success | interval | place on the board | trusted |",
+        "|---|---:|---|---|---|",
+    ]
+    for entry in results["encoders"]:
+        found = entry.get("verdict") or {}
+        interval = entry.get("predicted_interval")
+        lines.append(
+            f"| {entry['name']} | {_number(entry.get('predicted_late_success'), '.2f')} | "
+            + (f"[{interval[0]:.2f}, {interval[1]:.2f}]" if interval else "–")
+            + f" | {found.get('place', '–')} | "
+            + ("yes" if found.get("trusted") else f"no: {found.get('reason') or 'no prediction'}")
+            + " |"
+        )
+    return lines
 
 
 # -- results.csv --------------------------------------------------------------------------------

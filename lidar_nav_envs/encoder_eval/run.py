@@ -30,6 +30,8 @@ import numpy as np
 from lidar_nav_envs import seeds
 from lidar_nav_envs._runtime import machine_record
 from lidar_nav_envs._validation import check_integer
+from lidar_nav_envs.board import BoardError, read_board
+from lidar_nav_envs.board.verdict import board_summary, row_verdict, verdict_entry
 from lidar_nav_envs.datasets import ScanDataset
 from lidar_nav_envs.encoder_eval.agent_probes import (
     NO_AGENT_PROBES,
@@ -540,9 +542,32 @@ def bench_encoders(
             **figures,
         },
     }
+    results["board"] = agent_verdicts(results["encoders"], results["dataset"]["env_id"])
     results = jsonable(results)
     write_report(out, results)
     return results
+
+
+def agent_verdicts(rows: list[dict[str, Any]], env_id: str | None) -> dict[str, Any]:
+    """The encoder board's verdict on each row (``predicted_late_success``,
+    ``predicted_interval``, ``verdict``, set in place; ``None`` where the board does not
+    apply), and ``results.json``'s ``board``: what the verdicts stand on, or why there are
+    none (:mod:`lidar_nav_envs.board`)."""
+    try:
+        board = read_board()
+    except BoardError as error:
+        board, note = None, f"no encoder board: {error}"
+    else:
+        note = None if env_id == board.env_id else (
+            f"the encoder board is of {board.env_id}; no verdict for a {env_id} dataset"
+        )  # fmt: skip
+    if board is None or board.predictor is None or note is not None:
+        for row in rows:
+            row.update(predicted_late_success=None, predicted_interval=None, verdict=None)
+        return {"note": note or "the encoder board has no predictor yet"}
+    for row in rows:
+        row.update(verdict_entry(row_verdict(row, board)))
+    return {**board_summary(board), "note": None}
 
 
 def _one_precision(resolved: Sequence[tuple[str, Encoder]]) -> str | None:
@@ -556,6 +581,7 @@ __all__ = [
     "PoleTruth",
     "RunSettings",
     "agent_probe_set",
+    "agent_verdicts",
     "bench_encoders",
     "dataset_entry",
     "figure_inputs",
