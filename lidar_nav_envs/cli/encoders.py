@@ -142,12 +142,11 @@ def add_bench_encoders(commands) -> None:
 
 
 def _print_verdicts(results: dict) -> None:
-    """The encoder board's verdict on each encoder, or why there is none."""
+    """The encoder board's verdict on each encoder, where it gives one."""
     from lidar_nav_envs.board import read_board, verdict_lines
     from lidar_nav_envs.board.verdict import row_verdict
 
-    if results["board"].get("note"):
-        print(f"note: {results['board']['note']}")
+    if results["board"].get("note"):  # results.md, printed above, says why there is none
         return
     board = read_board()
     print("\n".join(verdict_lines([row_verdict(row, board) for row in results["encoders"]], board)))
