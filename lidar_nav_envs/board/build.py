@@ -121,6 +121,7 @@ def build_board(
                 "auc": result["auc"],
                 "agent_seconds": result["agent_seconds"],
                 "bench_cpu_seconds": bench.get("bench_cpu_seconds"),
+                "probe_cpu_seconds": bench.get("probe_cpu_seconds"),
                 "input_kind": bench.get("input_kind"),
                 "latent_dim": bench.get("latent_dim"),
                 "metrics": metrics_of(bench),
@@ -149,6 +150,7 @@ def build_board(
         values = np.array([_finite(row["metrics"][best.metric]) for row in rows], np.float64)
         predictor = calibration_entry(calibrate(best.metric, values, late))
     return {
+        "cost": _cost(rows, predictor),
         "format": BOARD_FORMAT,
         "env_id": env_id,
         "budget_steps": int(budget_steps),
@@ -166,6 +168,32 @@ def build_board(
         "predictor": predictor,
         "missing": missing,
         "commands": list(commands),
+    }
+
+
+def _cost(rows: list[dict[str, Any]], predictor: dict[str, Any] | None) -> dict[str, Any]:
+    """What the metrics cost beside the agent runs they stand for (medians over the members
+    with both figures): the whole benchmark of one encoder, and the part that computes the
+    predictor's metric (the agent probes, where it is one of theirs; else the whole bench)."""
+    by_cost = {metric.name: metric.cost for metric in BOARD_METRICS}
+    part = "probe_cpu_seconds"
+    if predictor is None or by_cost.get(predictor["metric"]) != "agent probes":
+        part = "bench_cpu_seconds"
+
+    def median(key: str) -> float | None:
+        values = [r[key] for r in rows if r.get(key) is not None and r.get("agent_seconds")]
+        return float(np.median(values)) if values else None
+
+    agent, bench, metric = median("agent_seconds"), median("bench_cpu_seconds"), median(part)
+    return {
+        "agent_seconds_median": agent,
+        "bench_cpu_seconds_median": bench,
+        "predictor_cpu_seconds_median": metric,
+        "predictor_part": part,
+        "agent_over_bench": agent / bench if agent and bench else None,
+        "agent_over_predictor": agent / metric if agent and metric else None,
+        "note": "agent seconds: wall time of a member's three seeds trained together on one "
+        "core (batched engine); bench: CPU-seconds of one encoder's bench-encoders evaluation",
     }
 
 

@@ -75,6 +75,17 @@ def board_table(record: dict[str, Any]) -> str:
             f"absolute error {predictor['loo_mean_absolute_error']:.3f}; {best} on the board "
             f"spans [{predictor['metric_range'][0]:.3g}, {predictor['metric_range'][1]:.3g}].",
         ]
+    cost = record.get("cost") or {}
+    if cost.get("agent_over_bench"):
+        lines += [
+            "",
+            f"Cost, medians over the members: the agents {cost['agent_seconds_median']:.0f} s "
+            f"(the three seeds trained together on one core); one encoder's whole benchmark "
+            f"{cost['bench_cpu_seconds_median']:.1f} CPU-s ({cost['agent_over_bench']:.0f}x "
+            f"cheaper), the part that computes {best} "
+            f"{cost['predictor_cpu_seconds_median']:.1f} CPU-s "
+            f"({cost['agent_over_predictor']:.0f}x cheaper).",
+        ]
     return "\n".join(lines) + "\n"
 
 
