@@ -310,17 +310,9 @@ def walk_shell_commands(text: str, example_help, committed: Path = ROOT) -> list
 SHELL_PAGES = [p for p in PAGES if shell_commands(p.read_text())]
 
 
-ELSEWHERE_OWNED = {
-    "docs/benchmarking.md": "its pole-curve example reads runs/my-vae, made by no command there",
-}
-"""Pages whose walk fails on a part being rewritten in another change (issue 41)."""
-
-
 @pytest.mark.parametrize("page", SHELL_PAGES, ids=_ids(SHELL_PAGES))
-def test_the_shell_commands_of_a_page_run_in_order(page, example_help, request):
+def test_the_shell_commands_of_a_page_run_in_order(page, example_help):
     where = page.relative_to(ROOT).as_posix()
-    if where in ELSEWHERE_OWNED:
-        request.applymarker(pytest.mark.xfail(reason=ELSEWHERE_OWNED[where], strict=False))
     problems = walk_shell_commands(page.read_text(), example_help)
     assert not problems, f"{where}:\n" + "\n".join(problems)
 
