@@ -1314,7 +1314,8 @@ def _experiment_figures() -> list[tuple[str, str]]:
     found.append(
         (
             page,
-            f"{1000 * update:.0f} ms per batch-256 update on one core (`results/training_speed.md`), so "
+            f"{1000 * update:.0f} ms per batch-256 update on one core "
+            "(`results/training_speed.md`), so "
             f"16,000 steps would take {16000 * update / 3600:.1f} hours per seed",
         )
     )
