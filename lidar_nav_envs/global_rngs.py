@@ -20,7 +20,8 @@ import numpy as np
 def global_rngs_kept() -> Iterator[None]:
     """Python's, numpy's and torch's global generators as they were on entry, again on exit
     (CUDA's too where torch sees a GPU; torch's only where torch is installed)."""
-    python_state, numpy_state = random.getstate(), np.random.get_state()
+    # the legacy global generator is what is kept here, on purpose
+    python_state, numpy_state = random.getstate(), np.random.get_state()  # noqa: NPY002
     with ExitStack() as stack:
         try:
             import torch
@@ -33,4 +34,4 @@ def global_rngs_kept() -> Iterator[None]:
             yield
         finally:
             random.setstate(python_state)
-            np.random.set_state(numpy_state)
+            np.random.set_state(numpy_state)  # noqa: NPY002
