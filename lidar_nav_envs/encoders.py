@@ -63,7 +63,9 @@ def _load_named(spec: str) -> Any:
     from lidar_nav_envs.pretrained import list_models, load
 
     path = Path(spec)
-    if spec in list_models() or not (path.exists() or path.with_suffix(".json").exists()):
+    # FOLDER/NAME names FOLDER/NAME.json, dots in NAME included (``range-x20-beta0.3``)
+    sidecar = path.with_name(path.name + ".json")
+    if spec in list_models() or not (path.exists() or sidecar.exists()):
         return load(spec)  # a KeyError names the bundled models
     if path.is_dir():
         if (path / "config.json").is_file():

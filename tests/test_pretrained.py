@@ -3,6 +3,7 @@ damaged files and unknown names fail clearly."""
 
 from __future__ import annotations
 
+import json
 import shutil
 import subprocess
 import sys
@@ -203,3 +204,18 @@ def test_an_exported_model_is_an_encoder_spec(tmp_path):
         resolve_encoder(str(folder))
     with pytest.raises(KeyError, match="bundled models"):
         resolve_encoder("no-such-model")
+
+
+def test_an_exported_model_whose_name_has_a_dot_is_an_encoder_spec(tmp_path):
+    """``FOLDER/range-x20-beta0.3`` names ``range-x20-beta0.3.json`` (not ``...beta0.json``)."""
+    pytest.importorskip("torch")
+    from lidar_nav_envs.encoders import resolve_encoder
+
+    name, dotted = "range-vae-simple-k16", "range-x20-beta0.3"
+    sidecar = json.loads((ROOT / "pretrained" / f"{name}.json").read_text())
+    weights = {**sidecar["weights"], "file": f"{dotted}.safetensors"}
+    (tmp_path / f"{dotted}.json").write_text(
+        json.dumps({**sidecar, "name": dotted, "weights": weights})
+    )
+    shutil.copy(ROOT / "pretrained" / f"{name}.safetensors", tmp_path / f"{dotted}.safetensors")
+    assert resolve_encoder(str(tmp_path / dotted)).latent_dim == 16
