@@ -105,6 +105,7 @@ nav:
       - Encoders and the pole: results/pole.md
       - The paper's experiment: results/experiment.md
       - Table I (encoder benchmark): results/table-1.md
+      - The encoder board (what predicts the agent): results/board.md
   - Engineering:
       - Speed: speed.md
       - Reliability: reliability.md

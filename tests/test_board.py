@@ -285,3 +285,15 @@ def test_a_dataset_of_another_room_gets_no_verdict_and_says_why(small_board, mon
     assert rows[0]["predicted_late_success"] is None and rows[0]["predicted_interval"] is None
     entry = run.agent_verdicts(rows, "SimpleRoom-v0")
     assert entry["note"] is None and rows[0]["predicted_late_success"] is not None
+
+
+def test_the_readme_says_the_boards_result_as_board_json_has_it():
+    committed = ROOT / "results" / "board" / "board.json"
+    if not committed.exists():
+        pytest.skip("a source checkout's results/board/board.json (not in an sdist)")
+    from lidar_nav_envs.board.report import board_table, readme_sentences
+
+    record = json.loads(committed.read_text())
+    readme = " ".join((ROOT / "README.md").read_text().split())
+    assert readme_sentences(record) in readme
+    assert (ROOT / "results" / "board" / "board.md").read_text() == board_table(record)

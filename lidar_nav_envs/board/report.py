@@ -89,6 +89,29 @@ def board_table(record: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def readme_sentences(record: dict[str, Any]) -> str:
+    """The README's two sentences of the board's result, written from ``board.json`` (a test
+    checks the README says them)."""
+    by_metric = {c["metric"]: c for c in record["correlations"]}
+    mse = by_metric["reconstruction_mse"]
+    predictor = record["predictor"]
+    best = by_metric[predictor["metric"]]
+    cost = record["cost"]
+    return (
+        f"On a board of {len(record['encoders'])} SimpleRoom-v0 encoders, each with its agent "
+        f"trained ({record['budget_steps']:,} steps x {len(record['seeds'])} seeds), "
+        f"reconstruction MSE ranks the agents' late success with Spearman's rho "
+        f"{_number(mse['spearman'])} [{_number(mse['ci'][0])}, {_number(mse['ci'][1])}] "
+        f"({mse['n']} encoders with a decoder), while {predictor['metric']} ranks it with "
+        f"{_number(best['spearman'])} [{_number(best['ci'][0])}, {_number(best['ci'][1])}] and "
+        f"predicts it within {predictor['loo_mean_absolute_error']:.2f} (leave-one-encoder-out "
+        f"mean absolute error) at {cost['predictor_cpu_seconds_median']:.1f} CPU-seconds, "
+        f"{cost['agent_over_predictor']:.0f}x cheaper than the agent runs. "
+        "`lidar-nav bench-encoders` prints that prediction for your encoder, with its interval "
+        "and its place on the board."
+    )
+
+
 def _finite(value: Any) -> float:
     return float(value) if isinstance(value, int | float) and math.isfinite(value) else 0.0
 
@@ -140,4 +163,4 @@ def write_board_report(record: dict[str, Any], folder: str | os.PathLike) -> lis
     return written
 
 
-__all__ = ["FIGURES", "board_table", "write_board_report"]
+__all__ = ["FIGURES", "board_table", "readme_sentences", "write_board_report"]
