@@ -234,6 +234,8 @@ def make() -> None:
                 _train_vae(next(r for r in VAE_RUNS_OF_BOARD if r.name == name))
             else:
                 _agents(name)
+        except subprocess.CalledProcessError as error:  # the next items need not wait for it
+            print(f"== {item} failed ({error}); the queue goes on", flush=True)
         finally:
             lock.rmdir()
 

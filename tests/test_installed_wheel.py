@@ -10,6 +10,7 @@ with).
 
 from __future__ import annotations
 
+import json
 import os
 import shlex
 import subprocess
@@ -120,6 +121,19 @@ def test_every_command_runs_from_the_installed_wheel(command, venv, user):
         poses = np.column_stack([np.linspace(0.0, 4.0, 40), np.zeros(40), np.zeros(40)])
         (user / "log.clf").write_text(flaser_log(ranges, poses))
     run([venv / "lidar-nav", *argv], cwd=user)
+
+
+def test_bench_encoders_gives_the_packaged_boards_verdict(venv, user):
+    """The encoder board travels in the wheel: bench-encoders predicts the agent from it."""
+    if not (user / "bench" / "results.json").exists():
+        run([venv / "lidar-nav", "collect", "--rooms", "4", "--trajectories", "2",
+             "--max-steps", "6", "--out", "data"], cwd=user)  # fmt: skip
+        run([venv / "lidar-nav", "bench-encoders", "--dataset", "data", "--encoders",
+             "range-vae-simple-k16", "--out", "bench", "--max-scans", "8"], cwd=user)  # fmt: skip
+    results = json.loads((user / "bench" / "results.json").read_text())
+    assert results["board"]["note"] is None and results["board"]["members"] >= 16
+    row = results["encoders"][0]
+    assert "predicted_late_success" in row and "predicted_interval" in row
 
 
 def test_a_trained_agent_loads_and_acts_from_the_installed_wheel(venv, user):
