@@ -22,7 +22,12 @@ from lidar_nav_envs.board import (
 )
 from lidar_nav_envs.board.build import build_board
 from lidar_nav_envs.board.records import board_from_record
-from lidar_nav_envs.board.statistics import best_metric, calibrate, rank_correlation
+from lidar_nav_envs.board.statistics import (
+    best_metric,
+    calibrate,
+    rank_correlation,
+    selection_loo_error,
+)
 from lidar_nav_envs.board.verdict import board_summary, verdict_entry
 from lidar_nav_envs.scan_features import RandomProjection, SectorMean, SectorMinimum
 
@@ -126,6 +131,15 @@ def test_calibration_on_a_line_predicts_it_and_its_interval_covers_the_encoders(
         calibrate("m", x[:3], y[:3])
 
 
+def test_the_recipes_error_chooses_the_metric_again_without_each_encoder():
+    pytest.importorskip("scipy")
+    x = np.linspace(0.0, 1.0, 12)
+    y = 0.2 + 0.6 * x
+    noise = np.random.default_rng(2).permutation(x)
+    error, chosen = selection_loo_error({"line": x, "noise": noise, "none": [np.nan] * 12}, y)
+    assert chosen == ["line"] * 12 and error == pytest.approx(0.0, abs=1e-9)
+
+
 # -- the board's file and verdict ------------------------------------------------------------
 
 
@@ -195,6 +209,7 @@ def test_the_board_correlates_every_metric_and_calibrates_the_best(small_board):
     assert board.predictor is not None
     assert board.predictor.metric in {"pole_gain_ridge", "pole_gain_knn", "expert_action_r2_ridge"}
     assert board.predictor.loo_mean_absolute_error < 0.02
+    assert board.record["predictor"]["selection_loo_mean_absolute_error"] < 0.05
 
 
 def test_the_verdict_predicts_places_and_says_when_it_cannot_be_trusted(small_board):

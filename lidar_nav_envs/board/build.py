@@ -19,7 +19,12 @@ import numpy as np
 
 from lidar_nav_envs.board.metrics import BOARD_METRICS, metrics_of
 from lidar_nav_envs.board.records import BOARD_FORMAT, BoardError, calibration_entry
-from lidar_nav_envs.board.statistics import best_metric, calibrate, rank_correlation
+from lidar_nav_envs.board.statistics import (
+    best_metric,
+    calibrate,
+    rank_correlation,
+    selection_loo_error,
+)
 from lidar_nav_envs.io import read_csv_rows
 from lidar_nav_envs.success import LATE_EPOCHS, late_success, success_area
 
@@ -149,6 +154,15 @@ def build_board(
         best = best_metric(found_all)
         values = np.array([_finite(row["metrics"][best.metric]) for row in rows], np.float64)
         predictor = calibration_entry(calibrate(best.metric, values, late))
+        columns = {
+            metric.name: [_finite(row["metrics"][metric.name]) for row in rows]
+            for metric in BOARD_METRICS
+        }
+        error, chosen = selection_loo_error(columns, late)
+        # the predictor's own error refits its line without each encoder; this one also
+        # chooses the metric again without it (the recipe's error, selection included)
+        predictor["selection_loo_mean_absolute_error"] = error
+        predictor["selection_loo_metrics"] = chosen
     return {
         "cost": _cost(rows, predictor),
         "format": BOARD_FORMAT,

@@ -72,7 +72,10 @@ def board_table(record: dict[str, Any]) -> str:
             "",
             f"Predictor: late success = {predictor['slope']:.3f} x {best} "
             f"{predictor['intercept']:+.3f} (clipped to [0, 1]); leave-one-encoder-out mean "
-            f"absolute error {predictor['loo_mean_absolute_error']:.3f}; {best} on the board "
+            f"absolute error {predictor['loo_mean_absolute_error']:.3f} (with the metric chosen "
+            f"again without each encoder: "
+            f"{_number(predictor.get('selection_loo_mean_absolute_error'), '.3f')}); {best} on "
+            f"the board "
             f"spans [{predictor['metric_range'][0]:.3g}, {predictor['metric_range'][1]:.3g}].",
         ]
     cost = record.get("cost") or {}

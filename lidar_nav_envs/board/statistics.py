@@ -152,6 +152,44 @@ def calibrate(metric: str, x: ArrayLike, y: ArrayLike) -> Calibration:
     )
 
 
+def spearman(x: ArrayLike, y: ArrayLike) -> float:
+    """Spearman's rho of ``x`` against ``y`` alone (NaN pairs left out; NaN with fewer than 4
+    pairs or a constant side)."""
+    try:
+        from scipy import stats
+    except ImportError as error:
+        raise ImportError(MISSING_SCIPY) from error
+
+    x, y = _finite_pairs(x, y)
+    if len(x) < 4 or np.ptp(x) == 0 or np.ptp(y) == 0:
+        return math.nan
+    return float(stats.spearmanr(x, y).statistic)
+
+
+def selection_loo_error(metrics: dict[str, ArrayLike], y: ArrayLike) -> tuple[float, list[str]]:
+    """The leave-one-encoder-out error of the whole recipe, the metric's choice included: for
+    each encoder, the metric with the highest ``|rho|`` on the others is chosen, its line
+    fitted on them, and the encoder predicted; returns the mean absolute error (encoders with
+    a finite prediction) and the metric chosen for each encoder (``""`` where none)."""
+    y = np.asarray(y, dtype=np.float64)
+    columns = {name: np.asarray(values, dtype=np.float64) for name, values in metrics.items()}
+    errors, chosen = [], []
+    for i in range(len(y)):
+        keep = np.arange(len(y)) != i
+        rhos = {name: spearman(x[keep], y[keep]) for name, x in columns.items()}
+        usable = {name: abs(r) for name, r in rhos.items() if math.isfinite(r)}
+        if not usable or not math.isfinite(columns[max(usable, key=usable.get)][i]):
+            chosen.append("")
+            continue
+        name = max(usable, key=usable.get)
+        x, ys = _finite_pairs(columns[name][keep], y[keep])
+        slope, intercept = _fit_line(x, ys)
+        prediction = float(np.clip(slope * columns[name][i] + intercept, 0.0, 1.0))
+        errors.append(abs(float(y[i]) - prediction))
+        chosen.append(name)
+    return (float(np.mean(errors)) if errors else math.nan), chosen
+
+
 def best_metric(correlations: Sequence[RankCorrelation]) -> RankCorrelation:
     """The metric whose interval's lower bound of ``|rho|`` is highest (the one most surely
     tied to the agent), ties broken by ``|rho|``."""
