@@ -417,3 +417,12 @@ def test_the_image_encoder_reads_the_occupancy_image_as_0_and_1(monkeypatch):
     images = seen[0]
     assert images.max() == 1.0 and set(torch.unique(images).tolist()) <= {0.0, 1.0}
     venv.close()
+
+
+def test_an_encoder_that_does_not_load_is_refused_before_any_folder_is_written(tmp_path):
+    """The batched engine resolves the encoder first: a failed start leaves nothing that a
+    second start would have to resume (it refused "is not empty" before)."""
+    config = AgentConfig(observation="latent", encoder="no-such-model", **TINY)
+    with pytest.raises(KeyError, match="bundled models"):
+        rl.train_agents(config, [0, 1], tmp_path / "stack", progress=False)
+    assert not list(tmp_path.rglob("config.json"))

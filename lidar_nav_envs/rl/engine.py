@@ -37,6 +37,8 @@ def train_with_engine(
 
     config = configs[0]
     with torch_threads_set(config.torch_threads):
+        # the encoder first: one that does not load is refused before any folder is written
+        encoder = frozen_encoder(config)
         for c, folder in zip(configs, folders, strict=True):
             open_run(c, folder, resume=resume)
         references = reference_levels(config, folders[0])
@@ -56,7 +58,7 @@ def train_with_engine(
                 seeds=[c.seed for c in configs],
                 td3=shared_fields(TD3Config, config),
                 schedule=shared_fields(Schedule, config),
-                encoder=frozen_encoder(config),
+                encoder=encoder,
                 encoder_precision=config.encoder_precision,
                 resume=resume,
                 device=resolve_device(device),
