@@ -12,3 +12,15 @@ TINY_TD3 = dict(
     buffer_size=2000,
 )
 """AgentConfig fields of a TD3 run of three short epochs on two envs."""
+
+TINIEST_TD3 = dict(
+    total_steps=40,
+    epoch_steps=20,
+    learning_starts=20,
+    batch_size=8,
+    buffer_size=200,
+    eval_episodes=1,
+    num_envs=2,
+)
+"""AgentConfig fields of a TD3 run of two epochs of 20 steps: for tests of what a run leaves
+behind, not of what it learns."""

@@ -12,6 +12,7 @@ import random
 
 import numpy as np
 import pytest
+from budgets_for_tests import TINIEST_TD3
 
 pytest.importorskip("torch")
 pytest.importorskip("stable_baselines3")
@@ -21,16 +22,7 @@ import torch
 from lidar_nav_envs.global_rngs import global_rngs_kept
 from lidar_nav_envs.rl import AgentConfig, load_agent, train_agent
 
-TINY = dict(
-    observation="ranges",
-    total_steps=40,
-    epoch_steps=20,
-    learning_starts=20,
-    batch_size=8,
-    buffer_size=200,
-    eval_episodes=1,
-    num_envs=2,
-)
+TINY = {**TINIEST_TD3, "observation": "ranges"}
 ENGINES = ("batched", "sb3")
 
 

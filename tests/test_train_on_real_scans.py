@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 
 import pytest
+from budgets_for_tests import TINIEST_TD3
 
 pytest.importorskip("rtbdata")
 pytest.importorskip("scipy")
@@ -17,15 +18,7 @@ pytest.importorskip("scipy")
 from lidar_nav_envs.io import read_csv_rows
 from lidar_nav_envs.rl import AgentConfig, train_agent
 
-TINY = dict(
-    total_steps=40,
-    epoch_steps=20,
-    learning_starts=20,
-    batch_size=8,
-    buffer_size=200,
-    eval_episodes=1,
-    num_envs=2,
-)
+TINY = TINIEST_TD3
 
 
 @pytest.mark.parametrize("engine", ["batched", "sb3"])
