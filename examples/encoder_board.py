@@ -11,10 +11,12 @@ lock folder per item::
     python examples/encoder_board.py list                       # what is done, what is left
     python examples/encoder_board.py bench                      # the cheap metrics of all
     python examples/encoder_board.py build                      # results/board/board.json
+    python examples/encoder_board.py verdicts                   # the predictor's cost
 
 Items:
 
-- ``vae:RUN``: ``lidar-nav train-vae`` of one range VAE on ``runs/data-simple``, then
+- ``vae:RUN``: ``lidar-nav train-vae`` of one range VAE on ``runs/data-simple`` (or the
+  fine-tuning of a bundled image VAE, :data:`IMAGE_VAE_RUNS_OF_BOARD`), then
   ``lidar-nav export-vae`` of the run (and of its snapshots) into ``results/board/encoders``
   (the weights live there, outside the wheel);
 - ``agents:MEMBER``: the experiment's latent-only TD3 on the member's latent,
@@ -26,7 +28,9 @@ dataset: ``lidar-nav collect --preset simple --out runs/data-simple``.
 ``bench`` runs ``lidar-nav bench-encoders`` on each member made so far (``runs/board/bench``);
 ``build`` sets each member's late success beside its metrics (:mod:`lidar_nav_envs.board`)
 into ``results/board/board.json``, a copy into the package (``lidar_nav_envs/board/board.json``,
-what ``bench-encoders``' verdict reads), and the board's figures.
+what ``bench-encoders``' verdict reads), and the board's figures. ``verdicts`` runs
+``bench-encoders --verdict-only`` on the members (``runs/board/verdicts``): the predictor's own
+cost, which a second ``build`` puts on the board.
 """
 
 from __future__ import annotations
@@ -48,6 +52,7 @@ ENCODERS = Path("results/board/encoders")
 LOG = Path("results/board/commands.log")
 LOCKS = Path("runs/board/locks")
 BENCH = Path("runs/board/bench")
+VERDICTS = Path("runs/board/verdicts")
 BENCH_MAX_SCANS = 1000
 """Scans per split of the board's benchmark (its cost is stated beside it)."""
 BOARD = Path("results/board/board.json")
@@ -92,6 +97,36 @@ VAE_RUNS_OF_BOARD: tuple[VAERun, ...] = (
     VAERun("range-x20-k32", latent_dim=32),
 )
 
+
+@dataclass(frozen=True)
+class ImageVAERun:
+    """One image-VAE fine-tuning of the board: a bundled image VAE trained on for
+    :data:`IMAGE_VAE_IMAGES` more images with another small-object weight (the recipe tries
+    for an image VAE that carries the pole and draws the room)."""
+
+    name: str
+    init_from: str
+    small_object_weight: float
+
+    @property
+    def members(self) -> dict[str, str]:
+        """Member name -> encoder spec (the exported model in :data:`ENCODERS`)."""
+        return {self.name: str(ENCODERS / self.name)}
+
+
+IMAGE_VAE_IMAGES = 16_000
+"""Training images of every image-VAE fine-tuning (batch 32, bf16 autocast: about 25 images/s
+on one core of a CPU with AVX512-BF16, against 6 in fp32; the bundled image VAEs were trained
+in bf16 too)."""
+IMAGE_SNAPSHOT_EVERY = 4_000
+
+IMAGE_VAE_RUNS_OF_BOARD: tuple[ImageVAERun, ...] = (
+    # the paper's ELBO model, then the pole's pixels weighted 30 times: keep the walls, add the pole
+    ImageVAERun("image-elbo-then-x30", "image-vae-simple-k16", 30.0),
+    # the x1000 model (carries the pole), then a weight of 10: draw the walls again
+    ImageVAERun("image-x1000-then-x10", "image-vae-simple-k16-small-objects-x1000", 10.0),
+)
+
 FIXED_MEMBERS: dict[str, str] = {
     # the bundled SimpleRoom encoders
     "bundled-range-vae": "range-vae-simple-k16",
@@ -118,7 +153,13 @@ def members() -> dict[str, str]:
     for run in VAE_RUNS_OF_BOARD:
         found.update(run.members)
     found.update(IMAGE_MEMBERS)
+    for image_run in IMAGE_VAE_RUNS_OF_BOARD:
+        found.update(image_run.members)
     return found
+
+
+def _vae_run(name: str) -> VAERun | ImageVAERun:
+    return next(r for r in (*VAE_RUNS_OF_BOARD, *IMAGE_VAE_RUNS_OF_BOARD) if r.name == name)
 
 
 def items() -> list[str]:
@@ -133,6 +174,9 @@ def items() -> list[str]:
             queue.append(f"agents:{next(iter(IMAGE_MEMBERS))}")
     queue += [f"agents:{m}" for m in FIXED_MEMBERS if m not in first]
     queue += [f"agents:{m}" for m in IMAGE_MEMBERS if f"agents:{m}" not in queue]
+    for image_run in IMAGE_VAE_RUNS_OF_BOARD:
+        queue.append(f"vae:{image_run.name}")
+        queue += [f"agents:{m}" for m in image_run.members]
     return queue
 
 
@@ -147,19 +191,33 @@ def _lidar_nav(*args: str) -> list[str]:
     return [sys.executable, "-m", "lidar_nav_envs.cli", *args]
 
 
-def _train_vae(run: VAERun) -> None:
+def _training_command(run: VAERun | ImageVAERun) -> list[str]:
+    folder = VAE_RUNS / run.name
+    if isinstance(run, ImageVAERun):
+        return _lidar_nav(
+            "train-vae", "--model", "image", "--dataset", DATASET, "--run-dir", str(folder),
+            "--init-from", run.init_from, "--small-object-weight", str(run.small_object_weight),
+            "--max-images", str(IMAGE_VAE_IMAGES), "--batch-size", "32",
+            "--precision", "bf16", "--threads", "1", "--seed", "0",
+            "--snapshot-every", str(IMAGE_SNAPSHOT_EVERY),
+        )  # fmt: skip
+    command = _lidar_nav(
+        "train-vae", "--model", "range", "--dataset", DATASET, "--run-dir", str(folder),
+        "--latent-dim", str(run.latent_dim), "--beta", str(run.beta),
+        "--small-object-weight", str(run.small_object_weight),
+        "--max-images", str(VAE_IMAGES), "--batch-size", "64", "--threads", "1",
+        "--precision", "fp32", "--seed", "0",
+    )  # fmt: skip
+    if run.snapshots:
+        command += ["--snapshot-every", str(SNAPSHOT_EVERY)]
+    return command
+
+
+def _train_vae(run: VAERun | ImageVAERun) -> None:
     folder = VAE_RUNS / run.name
     exported = ENCODERS / f"{run.name}.json"
     if not exported.is_file():
-        command = _lidar_nav(
-            "train-vae", "--model", "range", "--dataset", DATASET, "--run-dir", str(folder),
-            "--latent-dim", str(run.latent_dim), "--beta", str(run.beta),
-            "--small-object-weight", str(run.small_object_weight),
-            "--max-images", str(VAE_IMAGES), "--batch-size", "64", "--threads", "1",
-            "--precision", "fp32", "--seed", "0",
-        )  # fmt: skip
-        if run.snapshots:
-            command += ["--snapshot-every", str(SNAPSHOT_EVERY)]
+        command = _training_command(run)
         if (folder / "checkpoint.pt").is_file():
             command.append("--resume")
         _run(command)
@@ -198,7 +256,7 @@ def _agents_now(member: str, encoder: str | None) -> None:
 def _done(item: str) -> bool:
     kind, _, name = item.partition(":")
     if kind == "vae":
-        run = next(r for r in VAE_RUNS_OF_BOARD if r.name == name)
+        run = _vae_run(name)
         return all(Path(spec + ".json").is_file() for spec in run.members.values())
     curves = AGENT_RUNS / name / "curves.csv"
     epochs = (BUDGET_STEPS // 2000) * len(SEEDS)
@@ -231,7 +289,7 @@ def make() -> None:
             kind, _, name = item.partition(":")
             print(f"== {item}", flush=True)
             if kind == "vae":
-                _train_vae(next(r for r in VAE_RUNS_OF_BOARD if r.name == name))
+                _train_vae(_vae_run(name))
             else:
                 _agents(name)
         except subprocess.CalledProcessError as error:  # the next items need not wait for it
@@ -260,6 +318,22 @@ def bench() -> None:
                 "--max-scans", str(BENCH_MAX_SCANS), "--threads", "1", "--out", str(out),
             )
         )  # fmt: skip
+
+
+def verdicts() -> None:
+    """``bench-encoders --verdict-only`` of every member on the board, in one call (the
+    predictor's metric alone, timed per encoder): the predictor's cost on the board."""
+    from lidar_nav_envs.board import read_board
+
+    on_board = {row.encoder for row in read_board(BOARD).rows}
+    specs = [spec for name, spec in members().items() if name in on_board]
+    _run(
+        _lidar_nav(
+            "bench-encoders", "--dataset", DATASET, "--encoders", ",".join(specs),
+            "--max-scans", str(BENCH_MAX_SCANS), "--threads", "1", "--verdict-only",
+            "--out", str(VERDICTS),
+        )
+    )  # fmt: skip
 
 
 def _recorded_commands() -> list[str]:
@@ -292,6 +366,8 @@ def build() -> None:
         budget_steps=BUDGET_STEPS,
         seeds=SEEDS,
         commands=_recorded_commands(),
+        bench_max_scans=BENCH_MAX_SCANS,
+        verdict_results=found if (found := VERDICTS / "verdict.json").is_file() else None,
     )
     record["bench"] = (
         f"lidar-nav bench-encoders --dataset runs/data-simple --max-scans {BENCH_MAX_SCANS} "
@@ -312,6 +388,7 @@ def main() -> None:
     sub.add_parser("list", help="each item, done or not")
     sub.add_parser("bench", help="bench-encoders of every member made so far")
     sub.add_parser("build", help="results/board/board.json from the agents and the bench")
+    sub.add_parser("verdicts", help="bench-encoders --verdict-only of the board's members")
     agents = sub.add_parser("agents", help="one member's agent runs, in this process")
     agents.add_argument("member")
     agents.add_argument("--encoder", default=None)
@@ -327,6 +404,8 @@ def main() -> None:
         bench()
     elif args.command == "build":
         build()
+    elif args.command == "verdicts":
+        verdicts()
     elif args.command == "list":
         for item in items():
             print(f"{'done' if _done(item) else '    '}  {item}")

@@ -93,15 +93,23 @@ def build_board(
     env_id: str = "SimpleRoom-v0",
     commands: Sequence[str] = (),
     seed: int = 0,
+    bench_max_scans: int | None = None,
+    verdict_results: str | os.PathLike | None = None,
 ) -> dict[str, Any]:
     """The board's record (``board.json``) of ``members`` (name -> encoder spec) whose agents
     trained in ``agents/NAME`` (an experiment folder with the setup ``NAME``) and whose
     benchmark rows are in ``bench_results`` (one ``results.json`` or several); the folder
     ``agents/CONTROL`` holds the learned pole-blind control. Members without finished agent
     runs or benchmark rows are left out and listed under ``missing``.
+
+    ``bench_max_scans``: the benchmark's scans per split (recorded: ``bench-encoders
+    --verdict-only`` uses it). ``verdict_results``: a ``verdict.json`` of ``bench-encoders
+    --verdict-only`` on the members, whose CPU-seconds per encoder are the predictor's cost
+    (used where its metric is the predictor's).
     """
     agents = Path(agents)
     rows_by_spec = bench_rows(bench_results)
+    verdict = _verdict_costs(verdict_results)
     rows, missing = [], {}
     for name, spec in members.items():
         try:
@@ -127,6 +135,7 @@ def build_board(
                 "agent_seconds": result["agent_seconds"],
                 "bench_cpu_seconds": bench.get("bench_cpu_seconds"),
                 "probe_cpu_seconds": bench.get("probe_cpu_seconds"),
+                "verdict_cpu_seconds": verdict["seconds"].get(spec),
                 "input_kind": bench.get("input_kind"),
                 "latent_dim": bench.get("latent_dim"),
                 "metrics": metrics_of(bench),
@@ -164,8 +173,9 @@ def build_board(
         predictor["selection_loo_mean_absolute_error"] = error
         predictor["selection_loo_metrics"] = chosen
     return {
-        "cost": _cost(rows, predictor),
+        "cost": _cost(rows, predictor, verdict),
         "format": BOARD_FORMAT,
+        "bench_max_scans": bench_max_scans,
         "env_id": env_id,
         "budget_steps": int(budget_steps),
         "seeds": [int(s) for s in seeds],
@@ -185,29 +195,68 @@ def build_board(
     }
 
 
-def _cost(rows: list[dict[str, Any]], predictor: dict[str, Any] | None) -> dict[str, Any]:
+def _verdict_costs(path: str | os.PathLike | None) -> dict[str, Any]:
+    """``{"metric", "seconds": {spec: CPU-s}, "dataset_cpu_seconds"}`` of a ``verdict.json``
+    (empty where none is given)."""
+    if path is None:
+        return {"metric": None, "seconds": {}, "dataset_cpu_seconds": None}
+    try:
+        record = json.loads(Path(path).read_text())
+        return {
+            "metric": record["metric"],
+            "seconds": {row["name"]: row["verdict_cpu_seconds"] for row in record["encoders"]},
+            "dataset_cpu_seconds": record["dataset_cpu_seconds"],
+        }
+    except (OSError, json.JSONDecodeError, KeyError, TypeError) as error:
+        raise BoardError(
+            f"{path} is not a bench-encoders --verdict-only verdict.json: {error}"
+        ) from error
+
+
+def _cost(
+    rows: list[dict[str, Any]], predictor: dict[str, Any] | None, verdict: dict[str, Any]
+) -> dict[str, Any]:
     """What the metrics cost beside the agent runs they stand for (medians over the members
-    with both figures): the whole benchmark of one encoder, and the part that computes the
-    predictor's metric (the agent probes, where it is one of theirs; else the whole bench)."""
+    with both figures): the whole benchmark of one encoder, and the predictor's metric alone
+    (``bench-encoders --verdict-only``, where its ``verdict.json`` is of the predictor's
+    metric; else the part of the benchmark that computes it)."""
     by_cost = {metric.name: metric.cost for metric in BOARD_METRICS}
     part = "probe_cpu_seconds"
     if predictor is None or by_cost.get(predictor["metric"]) != "agent probes":
         part = "bench_cpu_seconds"
+    if predictor is not None and verdict["metric"] == predictor["metric"]:
+        part = "verdict_cpu_seconds"
 
-    def median(key: str) -> float | None:
-        values = [r[key] for r in rows if r.get(key) is not None and r.get("agent_seconds")]
+    def median(key: str, among: list[dict[str, Any]] = rows) -> float | None:
+        values = [r[key] for r in among if r.get(key) is not None and r.get("agent_seconds")]
         return float(np.median(values)) if values else None
 
     agent, bench, metric = median("agent_seconds"), median("bench_cpu_seconds"), median(part)
+    by_kind = {}
+    for kind in sorted({str(r.get("input_kind")) for r in rows}):
+        among = [r for r in rows if str(r.get("input_kind")) == kind]
+        agent_k, metric_k = median("agent_seconds", among), median(part, among)
+        by_kind[kind] = {
+            "members": len(among),
+            "agent_seconds_median": agent_k,
+            "predictor_cpu_seconds_median": metric_k,
+            "agent_over_predictor": agent_k / metric_k if agent_k and metric_k else None,
+        }
     return {
         "agent_seconds_median": agent,
         "bench_cpu_seconds_median": bench,
         "predictor_cpu_seconds_median": metric,
         "predictor_part": part,
+        "dataset_cpu_seconds": verdict["dataset_cpu_seconds"]
+        if part == "verdict_cpu_seconds"
+        else None,
         "agent_over_bench": agent / bench if agent and bench else None,
         "agent_over_predictor": agent / metric if agent and metric else None,
+        "by_input_kind": by_kind,
         "note": "agent seconds: wall time of a member's three seeds trained together on one "
-        "core (batched engine); bench: CPU-seconds of one encoder's bench-encoders evaluation",
+        "core (batched engine); bench: CPU-seconds of one encoder's bench-encoders evaluation; "
+        "verdict: CPU-seconds of one encoder's bench-encoders --verdict-only (its latents and "
+        "the predictor's probe), the dataset's part (once for any number of encoders) apart",
     }
 
 

@@ -67,13 +67,15 @@ BOARD_METRICS: tuple[BoardMetric, ...] = (
     BoardMetric(
         "pole_gain_knn",
         ("pole_information", "knn", "gain"),
-        "the same gain with a k-nearest-neighbour probe",
+        "R^2 of the pole position from latent and pole-blind room minus from the room alone "
+        "(k-nearest-neighbour probe)",
         "pole probes",
     ),
     BoardMetric(
         "pole_gain_mlp",
         ("pole_information", "mlp", "gain"),
-        "the same gain with a small MLP probe",
+        "R^2 of the pole position from latent and pole-blind room minus from the room alone "
+        "(an MLP probe of the agent's size)",
         "pole probes",
     ),
     BoardMetric(
@@ -97,7 +99,7 @@ BOARD_METRICS: tuple[BoardMetric, ...] = (
     BoardMetric(
         "expert_action_r2_mlp",
         ("expert_action_r2_mlp",),
-        "the same with a small MLP",
+        "R^2 of the scripted oracle's next target from the latent, held-out episodes (small MLP)",
         "agent probes",
     ),
     BoardMetric(
@@ -110,7 +112,8 @@ BOARD_METRICS: tuple[BoardMetric, ...] = (
     BoardMetric(
         "reward_auc_mlp",
         ("reward_auc_mlp",),
-        "the same with a small MLP",
+        "AUC of whether a candidate target reaches the pole, from the latent and the target "
+        "(small MLP), held-out episodes",
         "agent probes",
     ),
 )

@@ -80,16 +80,38 @@ def board_table(record: dict[str, Any]) -> str:
         ]
     cost = record.get("cost") or {}
     if cost.get("agent_over_bench"):
-        lines += [
-            "",
-            f"Cost, medians over the members: the agents {cost['agent_seconds_median']:.0f} s "
-            f"(the three seeds trained together on one core); one encoder's whole benchmark "
-            f"{cost['bench_cpu_seconds_median']:.1f} CPU-s ({cost['agent_over_bench']:.0f}x "
-            f"cheaper), the part that computes {best} "
-            f"{cost['predictor_cpu_seconds_median']:.1f} CPU-s "
-            f"({cost['agent_over_predictor']:.0f}x cheaper).",
-        ]
+        lines += ["", _cost_sentence(cost, best)]
     return "\n".join(lines) + "\n"
+
+
+def _cost_sentence(cost: dict[str, Any], best: str | None) -> str:
+    """The board page's cost line: the agents, the whole benchmark and the predictor's metric
+    (per input kind where ``--verdict-only`` timed it)."""
+    text = (
+        f"Cost, medians over the members: the agents {cost['agent_seconds_median']:.0f} s "
+        f"(the three seeds trained together on one core); one encoder's whole benchmark "
+        f"{cost['bench_cpu_seconds_median']:.1f} CPU-s ({cost['agent_over_bench']:.0f}x "
+        "cheaper)"
+    )
+    if cost.get("predictor_part") != "verdict_cpu_seconds":
+        return (
+            f"{text}, the part that computes {best} "
+            f"{cost['predictor_cpu_seconds_median']:.1f} CPU-s "
+            f"({cost['agent_over_predictor']:.0f}x cheaper)."
+        )
+    kinds = [
+        f"{kind} encoders {k['predictor_cpu_seconds_median']:.1f} CPU-s against agents of "
+        f"{k['agent_seconds_median']:.0f} s ({k['agent_over_predictor']:.0f}x cheaper)"
+        for kind, k in (cost.get("by_input_kind") or {}).items()
+        if k.get("agent_over_predictor")
+    ]
+    return (
+        f"{text}; {best} alone (`bench-encoders --verdict-only`: the encoder's latents and the "
+        f"probe) {cost['predictor_cpu_seconds_median']:.1f} CPU-s per encoder "
+        f"({cost['agent_over_predictor']:.0f}x cheaper; {'; '.join(kinds)}), and "
+        f"{cost['dataset_cpu_seconds']:.1f} CPU-s once for the dataset, whatever the number of "
+        "encoders."
+    )
 
 
 def readme_sentences(record: dict[str, Any]) -> str:

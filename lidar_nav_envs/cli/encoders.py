@@ -130,6 +130,13 @@ def add_bench_encoders(commands) -> None:
         help="oracle episodes of the agent probes' probe set, kept in --out as probe_set.npz "
         "and reused by a later run with the same settings",
     )
+    bench.add_argument(
+        "--verdict-only",
+        action="store_true",
+        help="compute only the encoder board's predicting metric and its agent verdict, in "
+        "seconds per encoder; writes verdict.md/json into --out (default: the whole benchmark; "
+        "--max-scans defaults to the board's)",
+    )
     bench.add_argument("--threads", type=POSITIVE, help="torch threads (default: torch's choice)")
     bench.add_argument(
         "--record-in-sidecars",
@@ -152,27 +159,65 @@ def _print_verdicts(results: dict) -> None:
     print("\n".join(verdict_lines([row_verdict(row, board) for row in results["encoders"]], board)))
 
 
-def _bench_encoders(args: argparse.Namespace) -> int:
-    from lidar_nav_envs.encoder_eval import bench_encoders, resolve_dataset, results_markdown
+VERDICT_ONLY_EXCLUDES = ("rl_results", "no_agent_probes", "record_in_sidecars")
+"""Options of the whole benchmark that ``--verdict-only`` does not take."""
 
-    set_torch_threads(args.threads)
-    specs = [name.strip() for name in args.encoders.split(",") if name.strip()]
-    encoders = [_agent_encoder_or_spec(spec) for spec in specs]
+
+def _bench_call(function: Any, args: argparse.Namespace, encoders: list[Any], **more: Any):
+    """``function`` (the whole benchmark or the verdict alone) with the options both take."""
+    from lidar_nav_envs.encoder_eval import resolve_dataset
+
     try:
-        results = bench_encoders(
+        return function(
             resolve_dataset(args.dataset),
             encoders,
             args.out,
             max_scans=args.max_scans,
-            rl_results=args.rl_results,
             seed=args.seed,
             batch_size=args.batch_size,
             command=args.command_line,
-            agent_probes=not args.no_agent_probes,
             probe_episodes=args.probe_episodes,
+            **more,
         )
     except KeyError as error:  # an unknown bundled name: its message, without the quotes
         raise CliError(str(error.args[0]) if error.args else str(error)) from error
+
+
+def _bench_verdict(args: argparse.Namespace, encoders: list[Any]) -> int:
+    from lidar_nav_envs.board import read_board, verdict_lines
+    from lidar_nav_envs.board.verdict import row_verdict
+    from lidar_nav_envs.encoder_eval.verdict_only import bench_verdict
+
+    given = [f"--{name.replace('_', '-')}" for name in VERDICT_ONLY_EXCLUDES if getattr(args, name)]
+    if given:
+        raise CliError(f"--verdict-only computes one metric and takes no {', '.join(given)}")
+    results = _bench_call(bench_verdict, args, encoders)
+    board = read_board()
+    print("\n".join(verdict_lines([row_verdict(row, board) for row in results["encoders"]], board)))
+    for row in results["encoders"]:
+        print(f"  {row['name']}: {results['metric']} in {row['verdict_cpu_seconds']:.1f} CPU-s")
+    print(
+        f"  once for the dataset: {results['dataset_cpu_seconds']:.1f} CPU-s; written: "
+        f"{results['files']['markdown']}, {results['files']['json']}"
+    )
+    return 0
+
+
+def _bench_encoders(args: argparse.Namespace) -> int:
+    from lidar_nav_envs.encoder_eval import bench_encoders, results_markdown
+
+    set_torch_threads(args.threads)
+    specs = [name.strip() for name in args.encoders.split(",") if name.strip()]
+    encoders = [_agent_encoder_or_spec(spec) for spec in specs]
+    if args.verdict_only:
+        return _bench_verdict(args, encoders)
+    results = _bench_call(
+        bench_encoders,
+        args,
+        encoders,
+        rl_results=args.rl_results,
+        agent_probes=not args.no_agent_probes,
+    )
     if args.record_in_sidecars:
         _record_pole_metrics(results, args.record_in_sidecars, args.command_line)
     print(results_markdown(results))

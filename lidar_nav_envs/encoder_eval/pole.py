@@ -302,7 +302,7 @@ class PoleInformation:
         """``R^2(combined) - R^2(baseline)``: what the latent adds about the pole (NaN when
         that probe did not run)."""
         scores = getattr(self, kind)
-        if not scores:
+        if "combined" not in scores or "baseline" not in scores:
             return math.nan
         return float(scores["combined"].r2 - scores["baseline"].r2)
 
@@ -424,11 +424,88 @@ def mlp_probe(
     return ProbeScore(r2, rmse, float(best_epoch), len(tx), len(sx))
 
 
+POLE_INPUTS: tuple[str, ...] = ("baseline", "latent", "combined")
+"""What each pole probe reads: the pole-blind room, the latent, and both side by side."""
+
+
+def _torch_available() -> bool:
+    try:
+        import torch  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _input_scores(
+    x: Mapping[str, np.ndarray],
+    y: Mapping[str, np.ndarray],
+    kinds: Sequence[str],
+    *,
+    subset: np.ndarray,
+    mlp_seed: int | None,
+    blocks: Sequence[int] | None = None,
+) -> dict[str, ProbeScore]:
+    """``{kind: ProbeScore}`` of one probe input (``x``/``y``: train, validation, test)."""
+    data = [a for split in ("train", "validation", "test") for a in (x[split], y[split])]
+    scores = {}
+    if "ridge" in kinds:
+        scores["ridge"] = ridge_probe(*data)
+    if "knn" in kinds:
+        train = (x["train"][subset], y["train"][subset])
+        scores["knn"] = knn_probe(*train, *data[2:], blocks=blocks)
+    if "mlp" in kinds and mlp_seed is not None:
+        scores["mlp"] = mlp_probe(*data, seed=mlp_seed)
+    return scores
+
+
+def _probe_draws(
+    n_train: int, knn_train_scans: int, rng: np.random.Generator
+) -> tuple[np.ndarray, dict[str, int | None]]:
+    """The k-NN probe's training subset and each input's MLP seed (``None`` without torch),
+    drawn in one fixed order, so that any part of the probes scores as in the whole."""
+    subset = rng.permutation(n_train)[:knn_train_scans]
+    available = _torch_available()
+    seeds = {name: int(rng.integers(2**31)) if available else None for name in POLE_INPUTS}
+    return subset, seeds
+
+
+def _pole_rows(
+    inputs: Mapping[str, Mapping[str, ArrayLike]], targets: Mapping[str, ArrayLike]
+) -> tuple[dict[str, dict[str, np.ndarray]], dict[str, np.ndarray]]:
+    splits = ("train", "validation", "test")
+    keep = {s: np.isfinite(np.asarray(targets[s], float)).all(axis=1) for s in splits}
+    y = {s: np.asarray(targets[s], float)[keep[s]] for s in splits}
+    x = {
+        name: {s: np.asarray(features[s], float)[keep[s]] for s in splits}
+        for name, features in inputs.items()
+    }
+    return x, y
+
+
+def pole_baseline_scores(
+    baselines: Mapping[str, ArrayLike],
+    targets: Mapping[str, ArrayLike],
+    *,
+    kinds: Sequence[str] = PoleInformation.PROBES,
+    knn_train_scans: int = 10_000,
+    rng: np.random.Generator,
+) -> dict[str, ProbeScore]:
+    """The pole-blind baseline's probe scores alone, as :func:`pole_information` scores them
+    with the same ``rng`` state: they depend on the dataset only, so a run with several
+    encoders scores them once and passes them as its ``baseline_scores``."""
+    x, y = _pole_rows({"baseline": baselines}, targets)
+    subset, mlp_seeds = _probe_draws(len(y["train"]), knn_train_scans, rng)
+    return _input_scores(x["baseline"], y, kinds, subset=subset, mlp_seed=mlp_seeds["baseline"])
+
+
 def pole_information(
     latents: Mapping[str, ArrayLike],
     baselines: Mapping[str, ArrayLike],
     targets: Mapping[str, ArrayLike],
     *,
+    kinds: Sequence[str] = PoleInformation.PROBES,
+    inputs: Sequence[str] = POLE_INPUTS,
+    baseline_scores: Mapping[str, ProbeScore] | None = None,
     knn_train_scans: int = 10_000,
     rng: np.random.Generator,
 ) -> PoleInformation:
@@ -437,44 +514,44 @@ def pole_information(
     Each mapping holds the ``"train"``, ``"validation"`` and ``"test"`` split (rows: scans; the
     targets ``(n, 2)`` metres, robot frame; rows with a NaN target are left out). The k-NN probe
     keeps at most ``knn_train_scans`` training rows (a draw from ``rng``).
+
+    ``kinds`` (of ``ridge``, ``knn``, ``mlp``) and ``inputs`` (of :data:`POLE_INPUTS`) choose
+    which probes run (a gain needs ``baseline`` and ``combined``); ``baseline_scores``
+    (:func:`pole_baseline_scores` of the same ``rng`` state) stand in for the baseline's. Each
+    probe scores the same whichever others run.
     """
-    splits = ("train", "validation", "test")
-    keep = {s: np.isfinite(np.asarray(targets[s], float)).all(axis=1) for s in splits}
-    y = {s: np.asarray(targets[s], float)[keep[s]] for s in splits}
-    inputs = {
-        "baseline": {s: np.asarray(baselines[s], float)[keep[s]] for s in splits},
-        "latent": {s: np.asarray(latents[s], float)[keep[s]] for s in splits},
+    unknown = sorted(set(kinds) - set(PoleInformation.PROBES)) + sorted(
+        set(inputs) - set(POLE_INPUTS)
+    )
+    if unknown:
+        raise ValueError(f"unknown pole probe kinds or inputs: {', '.join(unknown)}")
+    x, y = _pole_rows(
+        {"baseline": baselines, "latent": latents, "combined": _side_by_side(latents, baselines)},
+        targets,
+    )
+    subset, mlp_seeds = _probe_draws(len(y["train"]), knn_train_scans, rng)
+    found: dict[str, dict[str, ProbeScore]] = {kind: {} for kind in PoleInformation.PROBES}
+    for name in POLE_INPUTS:
+        if name not in inputs:
+            continue
+        if name == "baseline" and baseline_scores is not None:
+            scores = {k: v for k, v in baseline_scores.items() if k in kinds}
+        else:
+            blocks = None
+            if name == "combined":
+                blocks = [x["latent"]["train"].shape[1], x["baseline"]["train"].shape[1]]
+            scores = _input_scores(
+                x[name], y, kinds, subset=subset, mlp_seed=mlp_seeds[name], blocks=blocks
+            )
+        for kind, score in scores.items():
+            found[kind][name] = score
+    return PoleInformation(**found)
+
+
+def _side_by_side(
+    latents: Mapping[str, ArrayLike], baselines: Mapping[str, ArrayLike]
+) -> dict[str, np.ndarray]:
+    return {
+        s: np.concatenate([np.asarray(latents[s], float), np.asarray(baselines[s], float)], axis=1)
+        for s in ("train", "validation", "test")
     }
-    inputs["combined"] = {
-        s: np.concatenate([inputs["latent"][s], inputs["baseline"][s]], axis=1) for s in splits
-    }
-    subset = rng.permutation(len(y["train"]))[:knn_train_scans]
-    ridge, knn, mlp = {}, {}, {}
-    try:
-        import torch  # noqa: F401
-    except ImportError:
-        torch_available = False
-    else:
-        torch_available = True
-    for name, x in inputs.items():
-        ridge[name] = ridge_probe(
-            x["train"], y["train"], x["validation"], y["validation"], x["test"], y["test"]
-        )
-        blocks = None
-        if name == "combined":
-            blocks = [inputs["latent"]["train"].shape[1], inputs["baseline"]["train"].shape[1]]
-        knn[name] = knn_probe(
-            x["train"][subset],
-            y["train"][subset],
-            x["validation"],
-            y["validation"],
-            x["test"],
-            y["test"],
-            blocks=blocks,
-        )
-        if torch_available:
-            mlp[name] = mlp_probe(
-                x["train"], y["train"], x["validation"], y["validation"], x["test"], y["test"],
-                seed=int(rng.integers(2**31)),
-            )  # fmt: skip
-    return PoleInformation(ridge=ridge, knn=knn, mlp=mlp)

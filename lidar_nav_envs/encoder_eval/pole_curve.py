@@ -48,6 +48,7 @@ CURVE_COLUMNS = (
     "ridge_gain",
     "knn_gain",
     "active_dims",
+    "reconstruction_mse",
 )
 
 
@@ -66,6 +67,7 @@ def _row(run: str, images: int, entry: dict[str, Any]) -> dict[str, Any]:
         "ridge_gain": (info.get("ridge") or {}).get("gain", math.nan),
         "knn_gain": (info.get("knn") or {}).get("gain", math.nan),
         "active_dims": active_dims(entry),
+        "reconstruction_mse": (entry.get("mse") or {}).get("mean", math.nan),
     }
 
 

@@ -48,6 +48,9 @@ from lidar_nav_envs.encoder_eval.latents import (
 )
 from lidar_nav_envs.encoder_eval.pole import (
     POLE_RADIUS_BY_ENV,
+    PoleInformation,
+    ProbeScore,
+    pole_baseline_scores,
     pole_beams,
     pole_blind_features,
     pole_information,
@@ -233,16 +236,27 @@ class PoleTruth:
         radius: the pole's (bounding) radius in metres.
         baselines: ``{split: pole-blind features}``; controls: the test split's control
             positions (``(N, 2)``, another scan's pole).
+        baseline_scores: the baseline's pole probes (``{kind: ProbeScore}``), scored once.
     """
 
     radius: float
     baselines: Mapping[str, np.ndarray]
     controls: np.ndarray
+    baseline_scores: Mapping[str, ProbeScore] | None = None
 
 
-def pole_truth(splits: Splits, seed: int) -> PoleTruth | None:
+def pole_probe_rng(seed: int) -> np.random.Generator:
+    """The pole probes' random stream of a run with ``seed``: a fresh one for every encoder."""
+    return seeds.stream(seed, seeds.BENCHMARK_POLE_PROBES)
+
+
+def pole_truth(
+    splits: Splits, seed: int, *, kinds: Sequence[str] = PoleInformation.PROBES
+) -> PoleTruth | None:
     """The pole metrics' inputs, or ``None`` when the dataset has no target pole (recorded
-    scans) or comes from an env whose pole size is unknown."""
+    scans) or comes from an env whose pole size is unknown. The pole-blind baseline's probes
+    of ``kinds`` are scored here, once for every encoder (they depend on the dataset only;
+    none where the dataset has no validation split)."""
     radius = POLE_RADIUS_BY_ENV.get(str(splits.test.collection.get("env_id")))
     named = dict(splits.named())
     if radius is None or not all(has_target(s.target_relative) for s in named.values()):
@@ -256,7 +270,55 @@ def pole_truth(splits: Splits, seed: int) -> PoleTruth | None:
         for name, split in named.items()
     }  # fmt: skip
     order = seeds.stream(seed, seeds.BENCHMARK_POLE_CONTROLS).permutation(len(splits.test))
-    return PoleTruth(radius, baselines, splits.test.target_relative[order])
+    scores = None
+    if splits.validation is not None:
+        targets = {name: split.target_relative for name, split in named.items()}
+        scores = pole_baseline_scores(baselines, targets, kinds=kinds, rng=pole_probe_rng(seed))
+    return PoleTruth(radius, baselines, splits.test.target_relative[order], scores)
+
+
+def reconstruct_test(
+    encoder: Encoder, label: str, splits: Splits, settings: RunSettings, pole: PoleTruth | None
+) -> ReconstructionResult:
+    """The reconstruction metrics of the test split (and its latents, as measured)."""
+    return reconstruction_metrics(
+        encoder,
+        splits.test,
+        image_config=settings.image_config,
+        batch_size=settings.batch_size,
+        seed=settings.seed,
+        keep=settings.figure_scans,
+        progress=settings.progress,
+        label=label,
+        pole_radius=None if pole is None else pole.radius,
+        pole_controls=None if pole is None else pole.controls,
+    )
+
+
+def encoder_entries(encoder: Encoder, label: str) -> dict[str, Any]:
+    """An encoder row's first entries: its name, input kind, latent size and beam count."""
+    return {
+        "name": label,
+        "input_kind": encoder.input_kind,
+        "latent_dim": int(encoder.latent_dim),
+        "num_beams": getattr(encoder, "num_beams", None),
+    }
+
+
+def reconstruction_entries(result: ReconstructionResult) -> dict[str, Any]:
+    """An encoder row's reconstruction entries: the true images' geometry, how it was
+    decoded, each metric's summary over the test scans (``None`` without a decoder) and the
+    pole reconstruction (``None`` without a pole)."""
+    return {
+        "image_size": result.image_config.size,
+        "image_extent_m": result.image_config.extent,
+        "reconstruction": result.method,
+        **{
+            metric: (summarize(result.errors[metric]) if result.errors is not None else None)
+            for metric in RECONSTRUCTION_METRICS
+        },
+        "pole_reconstruction": None if result.pole is None else asdict(result.pole),
+    }
 
 
 def score_encoder(
@@ -275,44 +337,23 @@ def score_encoder(
     else their entries hold ``None``), and ``bench_cpu_seconds``: all of it timed by
     ``time.process_time`` (CPU-seconds of every thread of the process)."""
     started = time.process_time()
-    result = reconstruction_metrics(
-        encoder,
-        splits.test,
-        image_config=settings.image_config,
-        batch_size=settings.batch_size,
-        seed=settings.seed,
-        keep=settings.figure_scans,
-        progress=settings.progress,
-        label=label,
-        pole_radius=None if pole is None else pole.radius,
-        pole_controls=None if pole is None else pole.controls,
-    )
+    result = reconstruct_test(encoder, label, splits, settings, pole)
     latents = split_latents(encoder, label, splits, result.latents, settings)
     probes = probe_latents(latents, targets)
-    pole_entries = {"pole_reconstruction": None, "pole_information": None}
+    pole_entries = {"pole_information": None}
     if pole is not None and splits.validation is not None:
         information = pole_information(
             latents,
             pole.baselines,
             {name: split.target_relative for name, split in splits.named()},
-            rng=seeds.stream(settings.seed, seeds.BENCHMARK_POLE_PROBES),
+            baseline_scores=pole.baseline_scores,
+            rng=pole_probe_rng(settings.seed),
         )
         pole_entries["pole_information"] = information.as_dict()
-    if result.pole is not None:
-        pole_entries["pole_reconstruction"] = asdict(result.pole)
     entry = {
-        "name": label,
-        "input_kind": encoder.input_kind,
-        "latent_dim": int(encoder.latent_dim),
+        **encoder_entries(encoder, label),
         "latent_activity": latent_activity(result.latents),
-        "num_beams": getattr(encoder, "num_beams", None),
-        "image_size": result.image_config.size,
-        "image_extent_m": result.image_config.extent,
-        "reconstruction": result.method,
-        **{
-            metric: (summarize(result.errors[metric]) if result.errors is not None else None)
-            for metric in RECONSTRUCTION_METRICS
-        },
+        **reconstruction_entries(result),
         **{target.key: probes[target.name].as_dict() for target in PROBE_TARGETS},
         **pole_entries,
         "rl": rl.entry(label),
@@ -534,7 +575,7 @@ def bench_encoders(
         },
         "figure_scans": list(settings.figure_scans),
         "command": command,
-        "machine": machine_record(precision=_one_precision(resolved)),
+        "machine": machine_record(precision=shared_precision(resolved)),
         "files": {
             "markdown": str(out / "results.md"),
             "csv": str(out / "results.csv"),
@@ -570,7 +611,7 @@ def agent_verdicts(rows: list[dict[str, Any]], env_id: str | None) -> dict[str, 
     return {**board_summary(board), "note": None}
 
 
-def _one_precision(resolved: Sequence[tuple[str, Encoder]]) -> str | None:
+def shared_precision(resolved: Sequence[tuple[str, Encoder]]) -> str | None:
     """The encoders' precision where they share one (torch encoders: theirs; others fp32)."""
     found = {str(getattr(encoder, "precision", "fp32")) for _, encoder in resolved}
     return found.pop() if len(found) == 1 else None
@@ -584,12 +625,17 @@ __all__ = [
     "agent_verdicts",
     "bench_encoders",
     "dataset_entry",
+    "encoder_entries",
     "figure_inputs",
     "figure_scans",
     "per_scan_errors",
+    "pole_probe_rng",
     "pole_truth",
+    "reconstruct_test",
+    "reconstruction_entries",
     "resolve_encoders",
     "score_encoder",
+    "shared_precision",
     "split_latents",
     "welch_rows",
 ]
