@@ -125,6 +125,10 @@ IMAGE_VAE_RUNS_OF_BOARD: tuple[ImageVAERun, ...] = (
     ImageVAERun("image-elbo-then-x30", "image-vae-simple-k16", 30.0),
     # the x1000 model (carries the pole), then a weight of 10: draw the walls again
     ImageVAERun("image-x1000-then-x10", "image-vae-simple-k16-small-objects-x1000", 10.0),
+    # the paper's ELBO model, then a weight of 300
+    ImageVAERun("image-elbo-then-x300", "image-vae-simple-k16", 300.0),
+    # the x1000 model, then a weight of 100
+    ImageVAERun("image-x1000-then-x100", "image-vae-simple-k16-small-objects-x1000", 100.0),
 )
 
 FIXED_MEMBERS: dict[str, str] = {
@@ -275,10 +279,11 @@ def _ready(item: str) -> bool:
     return kind != "agents" or name == CONTROL or _made(name)
 
 
-def make() -> None:
+def make(only: list[str]) -> None:
+    """Work through the queue (or only the items ``only`` names, in the queue's order)."""
     LOCKS.mkdir(parents=True, exist_ok=True)
     for item in items():
-        if _done(item) or not _ready(item):
+        if (only and item not in only) or _done(item) or not _ready(item):
             continue
         lock = LOCKS / item.replace(":", "-")
         try:
@@ -384,7 +389,10 @@ def build() -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
-    sub.add_parser("make", help="work through the queue (resumable)")
+    make_parser = sub.add_parser("make", help="work through the queue (resumable)")
+    make_parser.add_argument(
+        "only", nargs="*", metavar="ITEM", help="only these items (as 'list' names them)"
+    )
     sub.add_parser("list", help="each item, done or not")
     sub.add_parser("bench", help="bench-encoders of every member made so far")
     sub.add_parser("build", help="results/board/board.json from the agents and the bench")
@@ -394,9 +402,12 @@ def main() -> None:
     agents.add_argument("--encoder", default=None)
     args = parser.parse_args()
     if args.command == "make":
+        unknown = sorted(set(args.only) - set(items()))
+        if unknown:
+            parser.error(f"not items of the board: {', '.join(unknown)} (see: list)")
         while True:  # agents waiting for an export become ready as the queue goes on
             before = [i for i in items() if not _done(i)]
-            make()
+            make(args.only)
             after = [i for i in items() if not _done(i)]
             if not after or after == before:
                 break

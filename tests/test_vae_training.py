@@ -202,6 +202,18 @@ def test_resume_may_extend_the_budget(dataset, tmp_path):
         assert torch.equal(a, b)
 
 
+def test_resuming_a_finished_run_reports_its_last_losses(dataset, tmp_path):
+    from dataclasses import replace
+
+    config = replace(RANGE, epochs=1, max_images=16)
+    done = train_vae(config, dataset, tmp_path / "run")
+    again = train_vae(config, dataset, tmp_path / "run", resume=True)  # nothing left to train
+    assert again.images_seen == done.images_seen
+    assert again.final_validation_loss == pytest.approx(done.final_validation_loss, rel=1e-5)
+    assert again.final_train_loss == pytest.approx(done.final_train_loss, rel=1e-5)
+    assert again.images_per_second == 0
+
+
 def test_init_from_a_run_starts_from_its_weights_and_snapshots_trace_training(dataset, tmp_path):
     from dataclasses import replace
 

@@ -200,10 +200,15 @@ def _train_vae(args: argparse.Namespace) -> int:
             progress=bar_factory(f"train {args.model} VAE", unit="batch"),
             stop=stop,
         )
+    speed = (
+        f"{result.images_per_second:.1f} images/s"
+        if result.images_per_second > 0
+        else "nothing left to train"
+    )
     print(
         f"{result.images_seen} images seen, {result.epochs_done} epochs; final train loss "
         f"{result.final_train_loss:.1f}, validation loss {result.final_validation_loss:.1f} "
-        f"(nats per scan); {result.images_per_second:.1f} images/s; run in {result.run_dir}"
+        f"(nats per scan); {speed}; run in {result.run_dir}"
     )
     return 0
 

@@ -360,7 +360,9 @@ class _VAETraining:
             self.on_checkpoint()
 
     def result(self) -> TrainingResult:
-        rows = self.rows
+        log = self.run_dir / "log.csv"
+        # a resumed run with nothing left to train reports its log's last losses
+        rows = self.rows or (read_csv_rows(log) if log.is_file() else [])
         return TrainingResult(
             run_dir=self.run_dir,
             images_seen=self.position.images_seen,
