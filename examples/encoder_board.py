@@ -36,6 +36,7 @@ cost, which a second ``build`` puts on the board.
 from __future__ import annotations
 
 import argparse
+import json
 import shlex
 import subprocess
 import sys
@@ -129,6 +130,8 @@ IMAGE_VAE_RUNS_OF_BOARD: tuple[ImageVAERun, ...] = (
     ImageVAERun("image-elbo-then-x300", "image-vae-simple-k16", 300.0),
     # the x1000 model, then a weight of 100
     ImageVAERun("image-x1000-then-x100", "image-vae-simple-k16-small-objects-x1000", 100.0),
+    # that one, then a weight of 30 (the pole's weight lowered in two steps)
+    ImageVAERun("image-x1000-then-x100-then-x30", str(VAE_RUNS / "image-x1000-then-x100"), 30.0),
 )
 
 FIXED_MEMBERS: dict[str, str] = {
@@ -381,9 +384,80 @@ def build() -> None:
     write_json(BOARD, record)
     write_json(PACKAGED, record)
     write_board_report(record, BOARD.parent)
-    print(f"{len(record['encoders'])} members on the board; {BOARD} and {PACKAGED}")
+    write_recipe(recipe_rows())
+    print(f"{len(record['encoders'])} members on the board; {BOARD} and {PACKAGED}; {RECIPE}")
     for name, why in record["missing"].items():
         print(f"  not on it yet: {name}: {why}")
+
+
+RECIPE = Path("results/board/image_recipe.md")
+"""The image-VAE recipe tries beside the bundled image VAEs (written by ``build``)."""
+RECIPE_GOAL_MSE = 1.1
+"""The recipe's goal: MSE within this factor of the paper-ELBO image VAE's..."""
+RECIPE_GOAL_POLE = 0.5
+"""...and the pole's pixels drawn at least this share as surely as the walls'."""
+
+
+def recipe_rows() -> list[dict[str, object]]:
+    """Per image VAE (the bundled ones, then each fine-tuning) its pole and wall probability,
+    MSE and pole gain from its benchmark row, and whether it meets the recipe's goal."""
+    tries = {run.name: run for run in IMAGE_VAE_RUNS_OF_BOARD}
+    found = []
+    for member in [*IMAGE_MEMBERS, *tries]:
+        path = BENCH / member / "results.json"
+        if not path.is_file():
+            continue
+        row = json.loads(path.read_text())["encoders"][0]
+        pole = row["pole_reconstruction"] or {}
+        found.append(
+            {
+                "member": member,
+                "start": tries[member].init_from if member in tries else "(bundled)",
+                "weight": tries[member].small_object_weight if member in tries else None,
+                "pole_probability": pole.get("pole_probability"),
+                "wall_probability": pole.get("wall_probability"),
+                "mse": (row.get("mse") or {}).get("mean"),
+                "pole_gain_mlp": ((row.get("pole_information") or {}).get("mlp") or {}).get("gain"),
+            }
+        )
+    elbo = next((r["mse"] for r in found if r["member"] == "bundled-image-vae"), None)
+    for row in found:
+        row["meets_goal"] = bool(
+            elbo is not None
+            and row["mse"] is not None
+            and row["mse"] <= RECIPE_GOAL_MSE * elbo
+            and row["pole_probability"] >= RECIPE_GOAL_POLE * row["wall_probability"]
+            and row["pole_gain_mlp"] > 0.1
+        )
+    return found
+
+
+def write_recipe(rows: list[dict[str, object]]) -> None:
+    from lidar_nav_envs.io import write_text
+
+    lines = [
+        "| image VAE | trained from | pole weight | p(pole) | p(wall) | MSE | pole gain (MLP) "
+        "| goal met |",
+        "|---|---|---:|---:|---:|---:|---:|---|",
+    ]
+    for r in rows:
+        weight = "-" if r["weight"] is None else f"{r['weight']:g}"
+        lines.append(
+            f"| {r['member']} | {r['start']} | {weight} | {r['pole_probability']:.3f} | "
+            f"{r['wall_probability']:.3f} | {r['mse']:.0f} | {r['pole_gain_mlp']:+.2f} | "
+            f"{'yes' if r['meets_goal'] else 'no'} |"
+        )
+    lines += [
+        "",
+        f"Goal: MSE at most {RECIPE_GOAL_MSE:g} x the paper-ELBO image VAE's "
+        f"(bundled-image-vae), the pole's pixels drawn at least {RECIPE_GOAL_POLE:g} as surely "
+        "as the walls' (p(pole) >= 0.5 p(wall), the decoder's mean occupancy at those pixels) "
+        "and the latent carrying the pole (MLP gain above 0.1). Each fine-tuning trained "
+        f"{IMAGE_VAE_IMAGES:,} more images; figures from the board's benchmark (at most "
+        f"{BENCH_MAX_SCANS:,} test scans).",
+        "",
+    ]
+    write_text(RECIPE, "\n".join(lines))
 
 
 def main() -> None:

@@ -84,6 +84,10 @@ def board_table(record: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+KIND_WORDS = {"ranges": "range", "image": "image"}
+"""An encoder's input kind as the board's prose says it."""
+
+
 def _cost_sentence(cost: dict[str, Any], best: str | None) -> str:
     """The board page's cost line: the agents, the whole benchmark and the predictor's metric
     (per input kind where ``--verdict-only`` timed it)."""
@@ -100,7 +104,8 @@ def _cost_sentence(cost: dict[str, Any], best: str | None) -> str:
             f"({cost['agent_over_predictor']:.0f}x cheaper)."
         )
     kinds = [
-        f"{kind} encoders {k['predictor_cpu_seconds_median']:.1f} CPU-s against agents of "
+        f"{KIND_WORDS.get(kind, kind)} encoders {k['predictor_cpu_seconds_median']:.1f} CPU-s "
+        f"against agents of "
         f"{k['agent_seconds_median']:.0f} s ({k['agent_over_predictor']:.0f}x cheaper)"
         for kind, k in (cost.get("by_input_kind") or {}).items()
         if k.get("agent_over_predictor")
@@ -122,6 +127,11 @@ def readme_sentences(record: dict[str, Any]) -> str:
     predictor = record["predictor"]
     best = by_metric[predictor["metric"]]
     cost = record["cost"]
+    per_encoder = (
+        " per encoder (`bench-encoders --verdict-only`)"
+        if cost.get("predictor_part") == "verdict_cpu_seconds"
+        else ""
+    )
     return (
         f"On a board of {len(record['encoders'])} SimpleRoom-v0 encoders, each with its agent "
         f"trained ({record['budget_steps']:,} steps x {len(record['seeds'])} seeds), "
@@ -132,8 +142,8 @@ def readme_sentences(record: dict[str, Any]) -> str:
         f"predicts it within {predictor['loo_mean_absolute_error']:.2f} (leave-one-encoder-out "
         f"mean absolute error; "
         f"{_number(predictor.get('selection_loo_mean_absolute_error'))} with the metric chosen "
-        f"again without each encoder) at {cost['predictor_cpu_seconds_median']:.1f} CPU-seconds, "
-        f"{cost['agent_over_predictor']:.0f}x cheaper than the agent runs. "
+        f"again without each encoder) at {cost['predictor_cpu_seconds_median']:.1f} CPU-seconds"
+        f"{per_encoder}, {cost['agent_over_predictor']:.0f}x cheaper than the agent runs. "
         "`lidar-nav bench-encoders` prints that prediction for your encoder, with its interval "
         "and its place on the board."
     )
