@@ -132,6 +132,8 @@ IMAGE_VAE_RUNS_OF_BOARD: tuple[ImageVAERun, ...] = (
     ImageVAERun("image-x1000-then-x100", "image-vae-simple-k16-small-objects-x1000", 100.0),
     # that one, then a weight of 30 (the pole's weight lowered in two steps)
     ImageVAERun("image-x1000-then-x100-then-x30", str(VAE_RUNS / "image-x1000-then-x100"), 30.0),
+    # the paper's ELBO model, then a weight of 1000
+    ImageVAERun("image-elbo-then-x1000", "image-vae-simple-k16", 1000.0),
 )
 
 FIXED_MEMBERS: dict[str, str] = {
@@ -390,8 +392,12 @@ def build() -> None:
         print(f"  not on it yet: {name}: {why}")
 
 
-RECIPE = Path("results/board/image_recipe.md")
-"""The image-VAE recipe tries beside the bundled image VAEs (written by ``build``)."""
+RECIPE_DIR = Path("results/board/image_recipe")
+"""The image-VAE recipe tries: ``recipe.md`` (written by ``build``: each try beside the bundled
+image VAEs) and ``pole_curve.csv``/``.png`` (``recipe``: each try's snapshots)."""
+RECIPE = RECIPE_DIR / "recipe.md"
+RECIPE_CURVE_SCANS = 300
+"""Scans per split of the recipe's pole curves (a quick look along each try's training)."""
 RECIPE_GOAL_MSE = 1.1
 """The recipe's goal: MSE within this factor of the paper-ELBO image VAE's..."""
 RECIPE_GOAL_POLE = 0.5
@@ -460,6 +466,20 @@ def write_recipe(rows: list[dict[str, object]]) -> None:
     write_text(RECIPE, "\n".join(lines))
 
 
+def recipe_curves() -> None:
+    """``lidar-nav pole-curve`` of every image-VAE fine-tuning's snapshots (resumable: the
+    snapshots scored before are kept)."""
+    runs = [str(VAE_RUNS / run.name) for run in IMAGE_VAE_RUNS_OF_BOARD]
+    found = [run for run in runs if (Path(run) / "snapshots").is_dir()]
+    _run(
+        _lidar_nav(
+            "pole-curve", *(a for run in found for a in ("--run-dir", run)), "--dataset",
+            DATASET, "--out", str(RECIPE_DIR), "--max-scans", str(RECIPE_CURVE_SCANS),
+            "--threads", "1",
+        )
+    )  # fmt: skip
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -471,6 +491,7 @@ def main() -> None:
     sub.add_parser("bench", help="bench-encoders of every member made so far")
     sub.add_parser("build", help="results/board/board.json from the agents and the bench")
     sub.add_parser("verdicts", help="bench-encoders --verdict-only of the board's members")
+    sub.add_parser("recipe", help="pole-curve of every image-VAE fine-tuning's snapshots")
     agents = sub.add_parser("agents", help="one member's agent runs, in this process")
     agents.add_argument("member")
     agents.add_argument("--encoder", default=None)
@@ -491,6 +512,8 @@ def main() -> None:
         build()
     elif args.command == "verdicts":
         verdicts()
+    elif args.command == "recipe":
+        recipe_curves()
     elif args.command == "list":
         for item in items():
             print(f"{'done' if _done(item) else '    '}  {item}")

@@ -134,6 +134,12 @@ def test_bench_encoders_gives_the_packaged_boards_verdict(venv, user):
     assert results["board"]["note"] is None and results["board"]["members"] >= 16
     row = results["encoders"][0]
     assert "predicted_late_success" in row and "predicted_interval" in row
+    run([venv / "lidar-nav", "bench-encoders", "--dataset", "data", "--encoders",
+         "range-vae-simple-k16", "--out", "verdict", "--verdict-only"], cwd=user)  # fmt: skip
+    alone = json.loads((user / "verdict" / "verdict.json").read_text())
+    assert alone["metric"] == results["board"]["metric"]
+    assert alone["encoders"][0]["verdict_cpu_seconds"] > 0
+    assert "predicted_interval" in alone["encoders"][0]
 
 
 def test_a_trained_agent_loads_and_acts_from_the_installed_wheel(venv, user):
