@@ -86,6 +86,11 @@ class VAERun:
             names[member] = str(ENCODERS / member)
         return names
 
+    @property
+    def exports(self) -> dict[str, str]:
+        """What its ``vae`` item exports (its members): name -> encoder spec."""
+        return self.members
+
 
 VAE_RUNS_OF_BOARD: tuple[VAERun, ...] = (
     VAERun("range-x20", snapshots=(SNAPSHOT_EVERY, 2 * SNAPSHOT_EVERY)),
@@ -108,10 +113,17 @@ class ImageVAERun:
     name: str
     init_from: str
     small_object_weight: float
+    member: bool = False
+    """Whether the board trains agents on it (a member); else a recipe try only."""
 
     @property
     def members(self) -> dict[str, str]:
         """Member name -> encoder spec (the exported model in :data:`ENCODERS`)."""
+        return self.exports if self.member else {}
+
+    @property
+    def exports(self) -> dict[str, str]:
+        """What its ``vae`` item exports: name -> encoder spec."""
         return {self.name: str(ENCODERS / self.name)}
 
 
@@ -127,13 +139,24 @@ IMAGE_VAE_RUNS_OF_BOARD: tuple[ImageVAERun, ...] = (
     # the x1000 model (carries the pole), then a weight of 10: draw the walls again
     ImageVAERun("image-x1000-then-x10", "image-vae-simple-k16-small-objects-x1000", 10.0),
     # the paper's ELBO model, then a weight of 300
-    ImageVAERun("image-elbo-then-x300", "image-vae-simple-k16", 300.0),
+    ImageVAERun("image-elbo-then-x300", "image-vae-simple-k16", 300.0, member=True),
     # the x1000 model, then a weight of 100
     ImageVAERun("image-x1000-then-x100", "image-vae-simple-k16-small-objects-x1000", 100.0),
     # that one, then a weight of 30 (the pole's weight lowered in two steps)
-    ImageVAERun("image-x1000-then-x100-then-x30", str(VAE_RUNS / "image-x1000-then-x100"), 30.0),
+    ImageVAERun(
+        "image-x1000-then-x100-then-x30",
+        str(VAE_RUNS / "image-x1000-then-x100"),
+        30.0,
+        member=True,
+    ),
     # the paper's ELBO model, then a weight of 1000
     ImageVAERun("image-elbo-then-x1000", "image-vae-simple-k16", 1000.0),
+    # the two-step one, then a weight of 10 (1000 -> 100 -> 30 -> 10)
+    ImageVAERun(
+        "image-x1000-then-x100-then-x30-then-x10",
+        str(VAE_RUNS / "image-x1000-then-x100-then-x30"),
+        10.0,
+    ),
 )
 
 FIXED_MEMBERS: dict[str, str] = {
@@ -164,6 +187,14 @@ def members() -> dict[str, str]:
     found.update(IMAGE_MEMBERS)
     for image_run in IMAGE_VAE_RUNS_OF_BOARD:
         found.update(image_run.members)
+    return found
+
+
+def benchmarked() -> dict[str, str]:
+    """What ``bench`` benchmarks: every member and every image-VAE recipe try."""
+    found = members()
+    for image_run in IMAGE_VAE_RUNS_OF_BOARD:
+        found.update(image_run.exports)
     return found
 
 
@@ -230,7 +261,7 @@ def _train_vae(run: VAERun | ImageVAERun) -> None:
         if (folder / "checkpoint.pt").is_file():
             command.append("--resume")
         _run(command)
-    for member, spec in run.members.items():
+    for member, spec in run.exports.items():
         if Path(spec + ".json").is_file():
             continue
         command = _lidar_nav("export-vae", "--run-dir", str(folder), "--name", member)
@@ -266,7 +297,7 @@ def _done(item: str) -> bool:
     kind, _, name = item.partition(":")
     if kind == "vae":
         run = _vae_run(name)
-        return all(Path(spec + ".json").is_file() for spec in run.members.values())
+        return all(Path(spec + ".json").is_file() for spec in run.exports.values())
     curves = AGENT_RUNS / name / "curves.csv"
     epochs = (BUDGET_STEPS // 2000) * len(SEEDS)
     return curves.is_file() and len(curves.read_text().splitlines()) - 1 >= epochs
@@ -274,7 +305,7 @@ def _done(item: str) -> bool:
 
 def _made(member: str) -> bool:
     """Whether the member's encoder exists (bundled, a fixed map, or exported by its item)."""
-    spec = members()[member]
+    spec = benchmarked()[member]
     return not spec.startswith(str(ENCODERS)) or Path(spec + ".json").is_file()
 
 
@@ -314,7 +345,7 @@ def bench() -> None:
     skipped; the agent probes' probe set is built once and copied to each folder)."""
     import shutil
 
-    for name, spec in members().items():
+    for name, spec in benchmarked().items():
         out = BENCH / name
         if not _made(name) or (out / "results.json").is_file():
             continue
