@@ -137,7 +137,9 @@ IMAGE_VAE_RUNS_OF_BOARD: tuple[ImageVAERun, ...] = (
     # the paper's ELBO model, then the pole's pixels weighted 30 times: keep the walls, add the pole
     ImageVAERun("image-elbo-then-x30", "image-vae-simple-k16", 30.0),
     # the x1000 model (carries the pole), then a weight of 10: draw the walls again
-    ImageVAERun("image-x1000-then-x10", "image-vae-simple-k16-small-objects-x1000", 10.0),
+    ImageVAERun(
+        "image-x1000-then-x10", "image-vae-simple-k16-small-objects-x1000", 10.0, member=True
+    ),
     # the paper's ELBO model, then a weight of 300
     ImageVAERun("image-elbo-then-x300", "image-vae-simple-k16", 300.0, member=True),
     # the x1000 model, then a weight of 100
@@ -156,6 +158,7 @@ IMAGE_VAE_RUNS_OF_BOARD: tuple[ImageVAERun, ...] = (
         "image-x1000-then-x100-then-x30-then-x10",
         str(VAE_RUNS / "image-x1000-then-x100-then-x30"),
         10.0,
+        member=True,
     ),
 )
 
@@ -470,7 +473,7 @@ def recipe_rows() -> list[dict[str, object]]:
 
 
 def write_recipe(rows: list[dict[str, object]]) -> None:
-    from lidar_nav_envs.io import write_text
+    from lidar_nav_envs.io import write_json, write_text
 
     lines = [
         "| image VAE | trained from | pole weight | p(pole) | p(wall) | MSE | pole gain (MLP) "
@@ -495,6 +498,7 @@ def write_recipe(rows: list[dict[str, object]]) -> None:
         "",
     ]
     write_text(RECIPE, "\n".join(lines))
+    write_json(RECIPE.with_suffix(".json"), rows)
 
 
 def recipe_curves() -> None:

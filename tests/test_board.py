@@ -312,3 +312,23 @@ def test_the_readme_says_the_boards_result_as_board_json_has_it():
     readme = " ".join((ROOT / "README.md").read_text().split())
     assert readme_sentences(record) in readme
     assert (ROOT / "results" / "board" / "board.md").read_text() == board_table(record)
+
+
+def test_the_board_page_says_the_image_recipe_as_its_results_have_it():
+    found = ROOT / "results" / "board" / "image_recipe" / "recipe.json"
+    if not found.exists():
+        pytest.skip("a source checkout's results/board/image_recipe (not in an sdist)")
+    rows = {row["member"]: row for row in json.loads(found.read_text())}
+    page = " ".join((ROOT / "docs" / "results" / "board.md").read_text().split())
+    chain = ["bundled-image-x1000", "image-x1000-then-x100", "image-x1000-then-x100-then-x30"]
+    chain.append("image-x1000-then-x100-then-x30-then-x10")
+    steps = ", ".join(f"{rows[name]['mse']:.0f}" for name in chain)
+    assert f"lowers the MSE ({steps})" in page
+    closest, elbo = rows[chain[-1]], rows["bundled-image-vae"]
+    above = round(100 * (closest["mse"] / elbo["mse"] - 1))
+    assert (
+        f"(gain {closest['pole_gain_mlp']:.2f}) at MSE {closest['mse']:.0f}, {above} % above the "
+        f"paper-ELBO model's {elbo['mse']:.0f}"
+    ) in page
+    met = any(row["meets_goal"] for row in rows.values())
+    assert ("No try met the goal" in page) == (not met)
