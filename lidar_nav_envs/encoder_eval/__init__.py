@@ -24,7 +24,9 @@ The modules, in the order a run uses them:
 - :mod:`~lidar_nav_envs.encoder_eval.rl_results`: success rates of an RL experiment folder;
 - :mod:`~lidar_nav_envs.encoder_eval.report`: ``results.md``, ``results.csv``, ``results.json``;
 - :mod:`~lidar_nav_envs.encoder_eval.figures`: ``reconstructions.png`` and ``errors.png``;
-- :mod:`~lidar_nav_envs.encoder_eval.run`: :func:`bench_encoders`, the steps above in order.
+- :mod:`~lidar_nav_envs.encoder_eval.run`: :func:`bench_encoders`, the steps above in order;
+- :mod:`~lidar_nav_envs.encoder_eval.verdict_only`: :func:`bench_verdict`, the encoder board's
+  predicting metric alone and its verdict (``bench-encoders --verdict-only``).
 """
 
 from __future__ import annotations
@@ -59,6 +61,7 @@ from lidar_nav_envs.encoder_eval.rl_results import read_rl_experiment
 from lidar_nav_envs.encoder_eval.run import bench_encoders
 from lidar_nav_envs.encoder_eval.splits import resolve_dataset
 from lidar_nav_envs.encoder_eval.stats import WelchResult, welch_t_test
+from lidar_nav_envs.encoder_eval.verdict_only import bench_verdict
 
 __all__ = [
     "CSV_COLUMNS",
@@ -77,6 +80,7 @@ __all__ = [
     "RidgeModel",
     "WelchResult",
     "bench_encoders",
+    "bench_verdict",
     "encode_dataset",
     "fit_ridge",
     "linear_probe",

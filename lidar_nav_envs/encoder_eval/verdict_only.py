@@ -155,8 +155,20 @@ def bench_verdict(
     """The encoder board's verdict on each encoder, computing only the board's predicting
     metric; writes ``verdict.json`` and ``verdict.md`` (atomically) into ``out_dir``.
 
-    Args: as :func:`~lidar_nav_envs.encoder_eval.run.bench_encoders`; ``max_scans`` defaults
-    to the scans per split the board's metrics were measured with.
+    Args:
+        dataset_folder: a folder made by ``lidar-nav collect`` (or a preset name) of the
+            board's env, with train, validation and test splits.
+        encoders: encoder specs or objects, as
+            :func:`~lidar_nav_envs.encoder_eval.run.bench_encoders` takes them.
+        out_dir: created if needed; ``verdict.md`` and ``verdict.json`` are written into it
+            (and the agent probes' ``probe_set.npz``, where the metric is one of theirs).
+        max_scans: at most this many scans per split (a seeded subset); default: the scans
+            per split the board's metrics were measured with.
+        seed: seeds the subsets and the probes, as in the whole benchmark.
+        batch_size: scans per encoder call.
+        progress: tqdm bars over the batches (on stderr).
+        command: the command line, recorded in ``verdict.json``.
+        probe_episodes: oracle episodes of the agent probes' probe set.
 
     Returns:
         The content of ``verdict.json``: ``metric`` (the board's predictor), ``dataset``,
