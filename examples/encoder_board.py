@@ -452,7 +452,7 @@ def recipe_rows() -> list[dict[str, object]]:
         found.append(
             {
                 "member": member,
-                "start": tries[member].init_from if member in tries else "(bundled)",
+                "start": Path(tries[member].init_from).name if member in tries else "(bundled)",
                 "weight": tries[member].small_object_weight if member in tries else None,
                 "pole_probability": pole.get("pole_probability"),
                 "wall_probability": pole.get("wall_probability"),
@@ -499,6 +499,43 @@ def write_recipe(rows: list[dict[str, object]]) -> None:
     ]
     write_text(RECIPE, "\n".join(lines))
     write_json(RECIPE.with_suffix(".json"), rows)
+    _recipe_figure(rows)
+
+
+def _recipe_figure(rows: list[dict[str, object]]) -> None:
+    """``recipe.png``: each image VAE's MSE against its pole gain, the goal's corner shaded."""
+    from lidar_nav_envs import plotting
+
+    if not plotting.plotting_available():
+        return
+    elbo = next(r["mse"] for r in rows if r["member"] == "bundled-image-vae")
+    figure, axes = plotting.new_figure(figsize=(7.0, 4.6))
+    top = max(float(r["pole_gain_mlp"]) for r in rows) + 0.05
+    axes.fill_between(
+        [0.0, RECIPE_GOAL_MSE * elbo], 0.1, top, color="tab:green", alpha=0.12, zorder=0,
+        label="the goal",
+    )  # fmt: skip
+    for index, row in enumerate(sorted(rows, key=lambda r: (r["mse"], r["pole_gain_mlp"]))):
+        bundled = row["weight"] is None
+        axes.scatter(row["mse"], row["pole_gain_mlp"], marker="s" if bundled else "o", zorder=2)
+        axes.annotate(
+            str(row["member"]).replace("image-", "").replace("bundled-", "bundled "),
+            (row["mse"], row["pole_gain_mlp"]), fontsize=7, xytext=(5, 3 - 10 * (index % 3)),
+            textcoords="offset points",
+        )  # fmt: skip
+    axes.legend(loc="upper right", fontsize=8)
+    axes.axvline(RECIPE_GOAL_MSE * elbo, color="0.5", linestyle=":", linewidth=1)
+    axes.axhline(0.1, color="0.5", linestyle=":", linewidth=1)
+    axes.set_xlim(0.0, max(float(r["mse"]) for r in rows) * 1.25)
+    axes.set_ylim(-0.08, top)
+    axes.set_xlabel("reconstruction MSE (pixels, per test scan)")
+    axes.set_ylabel("pole gain (MLP probe)")
+    axes.set_title(
+        "image VAEs: squares bundled, circles fine-tuned for the board (pole gain against MSE)",
+        fontsize=9,
+    )
+    figure.tight_layout()
+    plotting.save_figure(RECIPE.with_suffix(".png"), figure)
 
 
 def recipe_curves() -> None:
