@@ -153,6 +153,8 @@ IMAGE_VAE_RUNS_OF_BOARD: tuple[ImageVAERun, ...] = (
     ),
     # the paper's ELBO model, then a weight of 1000
     ImageVAERun("image-elbo-then-x1000", "image-vae-simple-k16", 1000.0),
+    # the ELBO-then-1000 one (its latent begins to carry the pole), then a weight of 100
+    ImageVAERun("image-elbo-then-x1000-then-x100", str(VAE_RUNS / "image-elbo-then-x1000"), 100.0),
     # the two-step one, then a weight of 10 (1000 -> 100 -> 30 -> 10)
     ImageVAERun(
         "image-x1000-then-x100-then-x30-then-x10",

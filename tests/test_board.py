@@ -330,5 +330,9 @@ def test_the_board_page_says_the_image_recipe_as_its_results_have_it():
         f"(gain {closest['pole_gain_mlp']:.2f}) at MSE {closest['mse']:.0f}, {above} % above the "
         f"paper-ELBO model's {elbo['mse']:.0f}"
     ) in page
+    elbo_chain = rows["image-elbo-then-x1000-then-x100"]
+    assert (
+        f"it keeps the pole (gain {elbo_chain['pole_gain_mlp']:.2f}) at MSE {elbo_chain['mse']:.0f}"
+    ) in page
     met = any(row["meets_goal"] for row in rows.values())
     assert ("No try met the goal" in page) == (not met)
