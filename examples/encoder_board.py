@@ -12,6 +12,7 @@ lock folder per item::
     python examples/encoder_board.py bench                      # the cheap metrics of all
     python examples/encoder_board.py build                      # results/board/board.json
     python examples/encoder_board.py verdicts                   # the predictor's cost
+    python examples/encoder_board.py recipe                     # the image-VAE tries' curves
 
 Items:
 
