@@ -104,3 +104,34 @@ def test_the_pole_baseline_is_scored_once_and_the_same(tiny):
     mlp_only = run_module.pole_truth(splits, 0, kinds=("mlp",))
     assert set(both.baseline_scores) == {"ridge", "knn", "mlp"}
     assert mlp_only.baseline_scores == {"mlp": both.baseline_scores["mlp"]}
+
+
+def test_baseline_scores_of_other_kinds_are_scored_not_left_out(tiny):
+    from lidar_nav_envs.encoder_eval.pole import pole_information
+    from lidar_nav_envs.encoder_eval.splits import load_splits
+
+    splits = load_splits(tiny, None, 0)
+    mlp_only = run_module.pole_truth(splits, 0, kinds=("mlp",))
+    latents = {name: split.ranges[:, ::90] for name, split in splits.named()}
+    targets = {name: split.target_relative for name, split in splits.named()}
+    arguments = (latents, mlp_only.baselines, targets)
+    kinds = ("ridge", "mlp")
+    given = pole_information(
+        *arguments, kinds=kinds, baseline_scores=mlp_only.baseline_scores,
+        rng=run_module.pole_probe_rng(0),
+    )  # fmt: skip
+    scored = pole_information(*arguments, kinds=kinds, rng=run_module.pole_probe_rng(0))
+    assert given.ridge == scored.ridge and given.mlp == scored.mlp
+    assert given.gain("ridge") == pytest.approx(scored.gain("ridge"))
+
+
+def test_a_pole_gain_verdict_needs_a_validation_split(tiny, tmp_path):
+    import dataclasses
+
+    from lidar_nav_envs.board.metrics import BOARD_METRICS
+    from lidar_nav_envs.encoder_eval.splits import load_splits
+
+    splits = dataclasses.replace(load_splits(tiny, None, 0), validation=None)
+    metric = next(m for m in BOARD_METRICS if m.name == "pole_gain_mlp")
+    with pytest.raises(BenchmarkError, match="has none"):
+        verdict_only._dataset_part(metric, splits, tmp_path, seed=0, episodes=8, progress=False)

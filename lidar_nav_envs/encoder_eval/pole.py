@@ -517,8 +517,8 @@ def pole_information(
 
     ``kinds`` (of ``ridge``, ``knn``, ``mlp``) and ``inputs`` (of :data:`POLE_INPUTS`) choose
     which probes run (a gain needs ``baseline`` and ``combined``); ``baseline_scores``
-    (:func:`pole_baseline_scores` of the same ``rng`` state) stand in for the baseline's. Each
-    probe scores the same whichever others run.
+    (:func:`pole_baseline_scores` of the same ``rng`` state) stand in for the baseline's of
+    their kinds (the others are scored here). Each probe scores the same whichever others run.
     """
     unknown = sorted(set(kinds) - set(PoleInformation.PROBES)) + sorted(
         set(inputs) - set(POLE_INPUTS)
@@ -534,15 +534,15 @@ def pole_information(
     for name in POLE_INPUTS:
         if name not in inputs:
             continue
-        if name == "baseline" and baseline_scores is not None:
-            scores = {k: v for k, v in baseline_scores.items() if k in kinds}
-        else:
-            blocks = None
-            if name == "combined":
-                blocks = [x["latent"]["train"].shape[1], x["baseline"]["train"].shape[1]]
-            scores = _input_scores(
-                x[name], y, kinds, subset=subset, mlp_seed=mlp_seeds[name], blocks=blocks
-            )
+        known = dict(baseline_scores or {}) if name == "baseline" else {}
+        blocks = None
+        if name == "combined":
+            blocks = [x["latent"]["train"].shape[1], x["baseline"]["train"].shape[1]]
+        scores = {k: known[k] for k in kinds if k in known}
+        scores |= _input_scores(
+            x[name], y, [k for k in kinds if k not in known], subset=subset,
+            mlp_seed=mlp_seeds[name], blocks=blocks,
+        )  # fmt: skip
         for kind, score in scores.items():
             found[kind][name] = score
     return PoleInformation(**found)

@@ -201,10 +201,11 @@ def split_latents(
     encoder: Encoder,
     label: str,
     splits: Splits,
-    test_latents: np.ndarray,
+    test_latents: np.ndarray | None,
     settings: RunSettings,
 ) -> dict[str, np.ndarray]:
-    """``{split: posterior means}``: train (and validation) encoded here, test as measured."""
+    """``{split: posterior means}``: train (and validation) encoded here, test as measured
+    (``test_latents``; encoded here too where ``None``)."""
     latents = {
         name: encode_dataset(
             encoder,
@@ -214,9 +215,10 @@ def split_latents(
             label=label,
         )
         for name, split in splits.named()
-        if name != "test"
+        if name != "test" or test_latents is None
     }
-    latents["test"] = test_latents
+    if test_latents is not None:
+        latents["test"] = test_latents
     return latents
 
 

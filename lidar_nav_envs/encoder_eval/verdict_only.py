@@ -15,6 +15,7 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -25,9 +26,9 @@ from lidar_nav_envs.board.records import Board
 from lidar_nav_envs.board.verdict import board_summary, row_verdict, verdict_entry
 from lidar_nav_envs.encoder_eval.agent_probes import score_agent_probes
 from lidar_nav_envs.encoder_eval.errors import BenchmarkError
-from lidar_nav_envs.encoder_eval.latents import DEFAULT_BATCH_SIZE, encode_dataset
+from lidar_nav_envs.encoder_eval.latents import DEFAULT_BATCH_SIZE
 from lidar_nav_envs.encoder_eval.pole import POLE_INPUTS, pole_information
-from lidar_nav_envs.encoder_eval.probe_set import DEFAULT_EPISODES
+from lidar_nav_envs.encoder_eval.probe_set import DEFAULT_EPISODES, ProbeSet
 from lidar_nav_envs.encoder_eval.probes import PROBE_TARGETS, probe_latents, probe_targets
 from lidar_nav_envs.encoder_eval.report import jsonable
 from lidar_nav_envs.encoder_eval.run import (
@@ -42,6 +43,7 @@ from lidar_nav_envs.encoder_eval.run import (
     reconstruction_entries,
     resolve_encoders,
     shared_precision,
+    split_latents,
 )
 from lidar_nav_envs.encoder_eval.splits import Splits, load_splits, resolve_dataset
 from lidar_nav_envs.encoders import Encoder
@@ -73,14 +75,13 @@ def _predicting_metric(board: Board, splits: Splits) -> BoardMetric:
     return {m.name: m for m in BOARD_METRICS}[board.predictor.metric]
 
 
-def _all_latents(encoder: Encoder, label: str, splits: Splits, settings: RunSettings):
-    return {
-        name: encode_dataset(
-            encoder, split, batch_size=settings.batch_size, progress=settings.progress,
-            label=label,
-        )
-        for name, split in splits.named()
-    }  # fmt: skip
+@dataclass(frozen=True, eq=False)
+class DatasetPart:
+    """What the predicting metric needs of the dataset alone, computed once per call: the
+    pole metrics' inputs (pole probes, reconstruction) or the agent probes' probe set."""
+
+    pole: PoleTruth | None = None
+    probe_set: ProbeSet | None = None
 
 
 def _metric_entries(
@@ -89,30 +90,27 @@ def _metric_entries(
     label: str,
     splits: Splits,
     settings: RunSettings,
-    shared: dict[str, Any],
+    shared: DatasetPart,
 ) -> dict[str, Any]:
     """The row entries that hold ``metric``, computed as the whole benchmark does."""
-    part = metric.path[0]
     if metric.cost == "reconstruction":
         return reconstruction_entries(
-            reconstruct_test(encoder, label, splits, settings, shared.get("pole"))
+            reconstruct_test(encoder, label, splits, settings, shared.pole)
         )
     if metric.cost == "agent probes":
         probes = score_agent_probes(
-            encoder, label, shared["probe_set"], seed=settings.seed,
-            batch_size=settings.batch_size,
-        )  # fmt: skip
+            encoder, label, shared.probe_set, seed=settings.seed, batch_size=settings.batch_size
+        )
         return probes.entry()
-    latents = _all_latents(encoder, label, splits, settings)
-    if part == "pole_information":
-        pole: PoleTruth = shared["pole"]
+    latents = split_latents(encoder, label, splits, None, settings)
+    if metric.path[0] == "pole_information":
         information = pole_information(
             latents,
-            pole.baselines,
+            shared.pole.baselines,
             {name: split.target_relative for name, split in splits.named()},
             kinds=(metric.path[1],),
             inputs=tuple(name for name in POLE_INPUTS if name != "latent"),
-            baseline_scores=pole.baseline_scores,
+            baseline_scores=shared.pole.baseline_scores,
             rng=pole_probe_rng(settings.seed),
         )
         return {"pole_information": information.as_dict()}
@@ -122,22 +120,32 @@ def _metric_entries(
 
 def _dataset_part(
     metric: BoardMetric, splits: Splits, out: Path, *, seed: int, episodes: int, progress: bool
-) -> dict[str, Any]:
-    """What ``metric`` needs of the dataset alone, computed once."""
-    shared: dict[str, Any] = {}
+) -> DatasetPart:
+    """What ``metric`` needs of the dataset alone, computed once.
+
+    Raises:
+        BenchmarkError: the dataset lacks it (an oracle, a target pole, a validation split).
+    """
     if metric.cost == "agent probes":
         probe_set, note = agent_probe_set(
             splits, out, episodes=episodes, seed=seed, progress=progress
         )
         if probe_set is None:
             raise BenchmarkError(f"no verdict from {metric.name}: {note}")
-        shared["probe_set"] = probe_set
-    elif metric.path[0] == "pole_information" or metric.cost == "reconstruction":
-        kinds = (metric.path[1],) if metric.path[0] == "pole_information" else ()
-        shared["pole"] = pole_truth(splits, seed, kinds=kinds)
-        if shared["pole"] is None and metric.cost != "reconstruction":
-            raise BenchmarkError(f"no verdict from {metric.name}: the dataset has no target pole")
-    return shared
+        return DatasetPart(probe_set=probe_set)
+    if metric.cost == "reconstruction":
+        return DatasetPart(pole=pole_truth(splits, seed, kinds=()))
+    if metric.path[0] != "pole_information":
+        return DatasetPart()
+    if splits.validation is None:
+        raise BenchmarkError(
+            f"no verdict from {metric.name}: its probes choose their settings on a validation "
+            f"split, and {splits.folder} has none"
+        )
+    pole = pole_truth(splits, seed, kinds=(metric.path[1],))
+    if pole is None:
+        raise BenchmarkError(f"no verdict from {metric.name}: the dataset has no target pole")
+    return DatasetPart(pole=pole)
 
 
 def bench_verdict(
@@ -259,4 +267,4 @@ def verdict_markdown(results: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["VERDICT_FILES", "bench_verdict", "verdict_markdown"]
+__all__ = ["VERDICT_FILES", "DatasetPart", "bench_verdict", "verdict_markdown"]
