@@ -116,6 +116,8 @@ class ImageVAERun:
     small_object_weight: float
     member: bool = False
     """Whether the board trains agents on it (a member); else a recipe try only."""
+    beta: float = 1.0
+    """KL weight of the fine-tuning (1: the paper's)."""
 
     @property
     def members(self) -> dict[str, str]:
@@ -162,6 +164,21 @@ IMAGE_VAE_RUNS_OF_BOARD: tuple[ImageVAERun, ...] = (
         str(VAE_RUNS / "image-x1000-then-x100-then-x30"),
         10.0,
         member=True,
+    ),
+    # the x1000-then-x100 one, then a weight of 30 at a KL weight of 0.3 (more of the latent
+    # for the walls than the same step at the paper's KL weight)
+    ImageVAERun(
+        "image-x1000-then-x100-then-x30-beta0.3",
+        str(VAE_RUNS / "image-x1000-then-x100"),
+        30.0,
+        beta=0.3,
+    ),
+    # the two-step one, then a weight of 10 at a KL weight of 0.3
+    ImageVAERun(
+        "image-x1000-then-x100-then-x30-then-x10-beta0.3",
+        str(VAE_RUNS / "image-x1000-then-x100-then-x30"),
+        10.0,
+        beta=0.3,
     ),
 )
 
@@ -243,7 +260,7 @@ def _training_command(run: VAERun | ImageVAERun) -> list[str]:
         return _lidar_nav(
             "train-vae", "--model", "image", "--dataset", DATASET, "--run-dir", str(folder),
             "--init-from", run.init_from, "--small-object-weight", str(run.small_object_weight),
-            "--max-images", str(IMAGE_VAE_IMAGES), "--batch-size", "32",
+            "--beta", str(run.beta), "--max-images", str(IMAGE_VAE_IMAGES), "--batch-size", "32",
             "--precision", "bf16", "--threads", "1", "--seed", "0",
             "--snapshot-every", str(IMAGE_SNAPSHOT_EVERY),
         )  # fmt: skip

@@ -10,6 +10,9 @@ works anywhere (a class is called without arguments). They are deterministic: ``
   (metres): a down-sampled scan.
 - :class:`RandomProjection`: a fixed Gaussian projection of the normalised scan (a random
   linear map, the same for one ``seed`` on every machine).
+- :class:`ScanBlind`: the scan left out, a latent of zeros: with the goal observed, the agent
+  on it sees the goal alone (the *learned scan-blind control* of an obstacle-avoidance task: a
+  latent helps avoid obstacles only where its agent beats this one).
 
 The untrained networks of the VAEs' architectures are in
 :func:`lidar_nav_envs.models.untrained.untrained_range_vae` (torch).
@@ -21,7 +24,7 @@ import numpy as np
 
 from lidar_nav_envs._validation import check_integer, check_number
 
-__all__ = ["RandomProjection", "SectorMean", "SectorMinimum"]
+__all__ = ["RandomProjection", "ScanBlind", "SectorMean", "SectorMinimum"]
 
 _MAX_RANGE = 10.0
 """The envs' lidar range (metres): where a beam without a valid return (``0.0``) is put."""
@@ -115,3 +118,16 @@ class RandomProjection(_FixedMap):
                 f"RandomProjection was drawn for {self.num_beams} beams, got {filled.shape[1]}"
             )
         return (filled / self.max_range - 0.5) @ self._weights
+
+
+class ScanBlind(_FixedMap):
+    """A latent of ``latent_dim`` zeros, whatever the scan: what an agent learns without the
+    scan (beside an observed goal)."""
+
+    def __init__(self, *, latent_dim: int = 1) -> None:
+        check_integer("ScanBlind", "latent_dim", latent_dim, low=1, high=100_000)
+        self.latent_dim = latent_dim
+        self.max_range = _MAX_RANGE
+
+    def features(self, filled: np.ndarray) -> np.ndarray:
+        return np.zeros((len(filled), self.latent_dim))

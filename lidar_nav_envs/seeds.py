@@ -66,7 +66,7 @@ cross-validation folds of the others."""
 
 AGENT_PROBE_FITS = 0xA9E3
 """``[seed, AGENT_PROBE_FITS, probe]``: the agent probes' MLP initialisation and batch order
-(``probe``: 0 the expert-action probe, 1 the reward probe)."""
+(``probe``: 0 the expert-action probe, 1 the reward probe, 2 the collision probe)."""
 
 TD3_NETWORKS = 0x7D3
 """``[seed, TD3_NETWORKS]``: a TD3 engine agent's initial actor and critic weights."""

@@ -1,4 +1,5 @@
-"""The agent probes (expert action, reward) on the oracle's probe set, and bench-encoders' use."""
+"""The agent probes (expert action, reward, collision) on the oracle's probe set, and
+bench-encoders' use."""
 
 from __future__ import annotations
 
@@ -69,6 +70,8 @@ def test_probe_set_holds_the_oracles_states_with_both_outcomes(probe_set):
     assert probe_set.scans.shape == (n, probe_set.lidar.num_beams)
     assert probe_set.candidates.shape == (n, SMALL.candidates, 2)
     assert 0.05 < probe_set.reaches.mean() < 0.6  # both outcomes occur
+    assert 0.02 < probe_set.collides.mean() < 0.5  # some paths hit a wall first
+    assert not (probe_set.reaches & probe_set.collides).any()  # the first event decides
     assert set(np.unique(probe_set.episode)) == set(range(SMALL.episodes))
     limit = 2.0  # the action box (TaskConfig.action_limit)
     assert np.abs(probe_set.candidates).max() <= limit and np.abs(probe_set.actions).max() <= limit
@@ -95,6 +98,23 @@ def test_probe_set_file_is_reused_and_another_configuration_refused(probe_set, t
         probe_set_for(tmp_path, ProbeSetConfig(episodes=9, candidates=4))
 
 
+def test_probe_set_of_an_older_format_is_built_again(tmp_path):
+    config = ProbeSetConfig(episodes=8, candidates=4)
+    built = probe_set_for(tmp_path, config)
+    path = tmp_path / PROBE_SET_FILE
+    with np.load(path) as data:
+        header = json.loads(str(data["header"]))
+        arrays = {name: data[name] for name in ARRAYS if name != "collides"}
+    header["identity"]["format"] = 1  # as written before the collision probe
+    np.savez(path, header=np.array(json.dumps(header)), **arrays)
+    with pytest.raises(BenchmarkError, match="is not a readable probe set"):
+        load_probe_set(path)
+    again = probe_set_for(tmp_path, config)
+    for name in ARRAYS:
+        np.testing.assert_array_equal(getattr(again, name), getattr(built, name), name)
+    assert load_probe_set(path).config == config  # written in the current format
+
+
 # -- the probes --------------------------------------------------------------------------------
 
 
@@ -110,6 +130,16 @@ def test_probes_tell_a_latent_that_holds_the_pole_from_one_that_does_not(probe_s
         assert pole["reward_auc_mlp"] > other["reward_auc_mlp"] + 0.1
     assert pole["expert_action_r2_ridge"] > 0.7 and pole["reward_auc_linear"] > 0.85
     assert random["expert_action_r2_ridge"] < 0.2
+
+
+def test_collision_probe_reads_the_walls(probe_set):
+    """A few of the scan's ranges tell which targets run into a wall; noise does not."""
+    walls = np.minimum(probe_set.scans[:, ::60], 10.0).astype(np.float64)
+    seen = probe_latents(walls, probe_set, seed=0).headline()
+    random = probe_latents(noise(probe_set), probe_set, seed=0).headline()
+    assert seen["collision_auc_linear"] > random["collision_auc_linear"] + 0.2
+    assert seen["collision_auc_mlp"] > random["collision_auc_mlp"] + 0.1
+    assert random["collision_auc_linear"] < 0.65
 
 
 def test_probes_are_deterministic_for_a_seed(probe_set):
@@ -277,7 +307,7 @@ def test_the_committed_range_encoders_cost_at_most_five_cpu_minutes_and_the_docs
     said = (
         "The {:.2f} / {:.2f} expert R² and {:.2f} / {:.2f} reward AUC of the x20 range VAE, "
         "against {:.2f} / {:.2f} and {:.2f} / {:.2f} of the paper-ELBO one"
-    ).format(*(row[key] for row in (pole, plain) for key in HEADLINE_KEYS))
+    ).format(*(row[key] for row in (pole, plain) for key in HEADLINE_KEYS[:4]))
     assert said in prose
     image = json.loads(
         (MEASURED.parents[1] / "simple-agent-probes-image" / "results.json").read_text()

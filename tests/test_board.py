@@ -29,7 +29,7 @@ from lidar_nav_envs.board.statistics import (
     selection_loo_error,
 )
 from lidar_nav_envs.board.verdict import board_summary, verdict_entry
-from lidar_nav_envs.scan_features import RandomProjection, SectorMean, SectorMinimum
+from lidar_nav_envs.scan_features import RandomProjection, ScanBlind, SectorMean, SectorMinimum
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -81,6 +81,21 @@ def test_members_that_are_not_vaes_plug_into_the_latent_observation(spec):
     env = gym.make("SimpleRoom-v0", observation="latent", encoder=spec)
     obs, _ = env.reset(seed=0)
     assert obs.shape == (16,) and np.isfinite(obs).all()
+    env.close()
+
+
+def test_the_scan_blind_map_leaves_the_agent_the_goal_alone():
+    mean, std = ScanBlind(latent_dim=2).encode(np.full((3, 1080), 4.0, np.float32))
+    assert mean.shape == std.shape == (3, 2) and not mean.any() and not std.any()
+    with pytest.raises(ValueError, match=r"ScanBlind\.latent_dim"):
+        ScanBlind(latent_dim=0)
+    env = gym.make(
+        "ClutteredRoom-v0", observation="latent", encoder="lidar_nav_envs.scan_features:ScanBlind"
+    )
+    first, _ = env.reset(seed=0)
+    later, *_ = env.step(np.array([1.0, 0.5], np.float32))
+    assert not first["latent"].any() and not later["latent"].any()
+    assert np.isfinite(first["goal"]).all()
     env.close()
 
 

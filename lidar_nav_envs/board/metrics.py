@@ -116,6 +116,20 @@ BOARD_METRICS: tuple[BoardMetric, ...] = (
         "(small MLP), held-out episodes",
         "agent probes",
     ),
+    BoardMetric(
+        "collision_auc_linear",
+        ("collision_auc_linear",),
+        "AUC of whether the path to a candidate target hits a wall or another obstacle first, "
+        "from the latent and the target (logistic regression), held-out episodes",
+        "agent probes",
+    ),
+    BoardMetric(
+        "collision_auc_mlp",
+        ("collision_auc_mlp",),
+        "AUC of whether the path to a candidate target hits a wall or another obstacle first, "
+        "from the latent and the target (small MLP), held-out episodes",
+        "agent probes",
+    ),
 )
 """Every metric the board correlates with the agent's late success, in the page's order."""
 

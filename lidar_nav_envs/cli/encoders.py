@@ -26,9 +26,9 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "bench-encoders": (
         "Benchmark encoders on a dataset's test scans: reconstruction FP/FN/MSE with Welch "
         "tests, linear probes of the pole and obstacles, the pole metrics, the agent probes (the "
-        "scripted oracle's action and the reward read from the latent, on a probe set of oracle "
-        "episodes in the dataset's env) with each encoder's cost in CPU-seconds, and RL success "
-        "from an experiment.",
+        "scripted oracle's action, the reward and the collision read from the latent, on a "
+        "probe set of oracle episodes in the dataset's env) with each encoder's cost in "
+        "CPU-seconds, and RL success from an experiment.",
         "lidar-nav bench-encoders --dataset data/simple --encoders image-vae-simple-k16,"
         "range-vae-simple-k16 --out results/encoders",
     ),
@@ -120,7 +120,7 @@ def add_bench_encoders(commands) -> None:
     bench.add_argument(
         "--no-agent-probes",
         action="store_true",
-        help="skip the agent probes (expert action, reward); their entries hold None "
+        help="skip the agent probes (expert action, reward, collision); their entries hold None "
         "(default: run them where the dataset comes from a simulated room)",
     )
     bench.add_argument(

@@ -1,8 +1,9 @@
-"""The agent probes: does the latent tell what the expert does, and which targets pay?
+"""The agent probes: does the latent tell what the expert does, which targets pay, and which
+are safe?
 
 Light-weight probes of frozen features in the manner of Zhang et al. 2022 ("Light-weight probing
 of unsupervised representations for reinforcement learning"), on the fixed seeded probe set of
-:mod:`~lidar_nav_envs.encoder_eval.probe_set` (the scripted oracle's states). Both read the
+:mod:`~lidar_nav_envs.encoder_eval.probe_set` (the scripted oracle's states). All read the
 encoder's latent (posterior mean) of each state's scan and are scored on held-out *episodes*: a
 seeded half of the episodes (:data:`~lidar_nav_envs.seeds.AGENT_PROBE_SPLIT`) is held out, the
 other half fits, its penalties chosen by :data:`CV_FOLDS`-fold cross-validation grouped by
@@ -24,18 +25,25 @@ Reward probe (:func:`reward_probe`)
     the AUC on the held-out candidates. 0.5: chance; the candidates alone (no latent) score
     above it (those near the pole cluster where poles stand), which the reference rows show.
 
+Collision probe (:func:`collision_probe`)
+    The same two models and candidates, for whether the straight path hits a wall or another
+    pole first (the env's own outcome, the ``-1`` of that step): does the latent tell which
+    targets are safe? In an obstacle-avoidance task (ClutteredRoom-v0 with the goal observed)
+    this is what the scan must give the agent; in SimpleRoom only the walls stop a path.
+
 Cost: CPU-seconds (``time.process_time``) per probe, and the encoding separately
 (:func:`score_agent_probes`). Measured on one core (SimpleRoom-v0, 1,000 episodes: 1,794
 states, 28,704 candidates; building the probe set once, about 2 s): a range VAE about 0.3 s to
-encode and 3 s for both probes, the pole-position reference row about 6 s (its MLPs train
-longest); ``results/encoders/simple-agent-probes/`` and ``docs/benchmarking.md``.
+encode and 3 s for the expert-action and reward probes, the pole-position reference row about
+6 s (its MLPs train longest); ``results/encoders/simple-agent-probes/`` and
+``docs/benchmarking.md``. The collision probe costs about as much as the reward probe.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -65,7 +73,7 @@ HELD_OUT_FRACTION = 0.5
 CV_FOLDS = 5
 """Cross-validation folds (of episodes) of the fit half; the first one early-stops the MLPs."""
 
-EXPERT_PROBE, REWARD_PROBE = 0, 1
+EXPERT_PROBE, REWARD_PROBE, COLLISION_PROBE = 0, 1, 2
 """The parts of the named stream :data:`~lidar_nav_envs.seeds.AGENT_PROBE_FITS` per probe."""
 
 HEADLINE_KEYS = (
@@ -73,6 +81,8 @@ HEADLINE_KEYS = (
     "expert_action_r2_mlp",
     "reward_auc_linear",
     "reward_auc_mlp",
+    "collision_auc_linear",
+    "collision_auc_mlp",
 )
 """The agent probes' figures in each encoder's row of ``results.json`` (beside
 ``probe_cpu_seconds``)."""
@@ -162,14 +172,16 @@ def interaction_features(z: FloatArray, a: FloatArray) -> FloatArray:
 
 
 @dataclass(frozen=True)
-class RewardResult:
-    """The reward probe on held-out episodes (see the module docstring).
+class OutcomeResult:
+    """A candidate-outcome probe (the reward or the collision probe) on held-out episodes (see
+    the module docstring).
 
     Attributes:
-        auc_linear, auc_mlp: AUC of "the path to the candidate reaches the pole".
+        auc_linear, auc_mlp: AUC of the outcome ("the path to the candidate reaches the pole";
+            "it hits an obstacle first").
         logistic_lambda: chosen by cross-validation; mlp_epochs: the MLP's kept epoch.
         fit_candidates, test_candidates: (state, candidate) pairs fitted on / scored on;
-        test_reaching_fraction: the share of the scored pairs that reach the pole;
+        test_outcome_fraction: the share of the scored pairs with the outcome;
         cpu_seconds: the probe's cost.
     """
 
@@ -179,19 +191,33 @@ class RewardResult:
     mlp_epochs: int
     fit_candidates: int
     test_candidates: int
-    test_reaching_fraction: float
+    test_outcome_fraction: float
     cpu_seconds: float
 
 
-def reward_probe(latents: np.ndarray, probe_set: ProbeSet, *, seed: int) -> RewardResult:
+def reward_probe(latents: np.ndarray, probe_set: ProbeSet, *, seed: int) -> OutcomeResult:
     """Logistic regression on :func:`interaction_features` and a small MLP on ``[z, a]``:
     whether each candidate's path reaches the pole, AUC on the held-out episodes' candidates."""
+    return _outcome_probe(latents, probe_set, probe_set.reaches, seed=seed, part=REWARD_PROBE)
+
+
+def collision_probe(latents: np.ndarray, probe_set: ProbeSet, *, seed: int) -> OutcomeResult:
+    """As :func:`reward_probe`, for whether each candidate's path hits a wall or another
+    obstacle first."""
+    return _outcome_probe(latents, probe_set, probe_set.collides, seed=seed, part=COLLISION_PROBE)
+
+
+def _outcome_probe(
+    latents: np.ndarray, probe_set: ProbeSet, outcome: np.ndarray, *, seed: int, part: int
+) -> OutcomeResult:
+    """Both models for ``outcome`` ``(S, C)`` of the candidates; ``part``: the MLP's part of
+    the named stream :data:`~lidar_nav_envs.seeds.AGENT_PROBE_FITS`."""
     started = time.process_time()
     z = _check(latents, probe_set)
     per_state = probe_set.candidates.shape[1]
     state = np.repeat(np.arange(probe_set.states), per_state)
     a = probe_set.candidates.reshape(-1, 2).astype(np.float64)
-    y = probe_set.reaches.ravel().astype(np.float64)
+    y = outcome.ravel().astype(np.float64)
     state_folds = episode_folds(probe_set.episode, seed)
     folds = state_folds[state]
     fit, test = folds >= 0, folds < 0
@@ -204,26 +230,27 @@ def reward_probe(latents: np.ndarray, probe_set: ProbeSet, *, seed: int) -> Rewa
     inputs = np.hstack([zs, as_])
     mlp = fit_mlp(
         inputs[train], y[train], (inputs[stop], y[stop]), loss="logistic",
-        rng=seeds.stream(seed, seeds.AGENT_PROBE_FITS, REWARD_PROBE),
+        rng=seeds.stream(seed, seeds.AGENT_PROBE_FITS, part),
     )  # fmt: skip
-    return RewardResult(
+    return OutcomeResult(
         auc_linear=auc(y[test], linear),
         auc_mlp=auc(y[test], mlp.predict(inputs[test])),
         logistic_lambda=penalty,
         mlp_epochs=mlp.epochs,
         fit_candidates=int(fit.sum()),
         test_candidates=int(test.sum()),
-        test_reaching_fraction=float(y[test].mean()) if test.any() else math.nan,
+        test_outcome_fraction=float(y[test].mean()) if test.any() else math.nan,
         cpu_seconds=time.process_time() - started,
     )
 
 
 @dataclass(frozen=True)
 class AgentProbes:
-    """Both agent probes of one latent, and what encoding the probe set cost."""
+    """The agent probes of one latent, and what encoding the probe set cost."""
 
     expert_action: ExpertActionResult
-    reward: RewardResult
+    reward: OutcomeResult
+    collision: OutcomeResult
     encoding_cpu_seconds: float = 0.0
 
     def headline(self) -> dict[str, float]:
@@ -233,12 +260,15 @@ class AgentProbes:
             "expert_action_r2_mlp": self.expert_action.r2_mlp,
             "reward_auc_linear": self.reward.auc_linear,
             "reward_auc_mlp": self.reward.auc_mlp,
+            "collision_auc_linear": self.collision.auc_linear,
+            "collision_auc_mlp": self.collision.auc_mlp,
         }
 
     @property
     def cpu_seconds(self) -> float:
-        """Encoding and both probes."""
-        return self.encoding_cpu_seconds + self.expert_action.cpu_seconds + self.reward.cpu_seconds
+        """Encoding and the three probes."""
+        probes = (self.expert_action, self.reward, self.collision)
+        return self.encoding_cpu_seconds + sum(probe.cpu_seconds for probe in probes)
 
     def entry(self) -> dict[str, Any]:
         """The encoder row's entries: :data:`HEADLINE_KEYS`, ``probe_cpu_seconds`` and
@@ -248,7 +278,10 @@ class AgentProbes:
             "expert_action": {
                 k: v for k, v in asdict(self.expert_action).items() if not k.startswith("r2_")
             },
-            "reward": {k: v for k, v in asdict(self.reward).items() if not k.startswith("auc_")},
+            **{
+                name: {k: v for k, v in asdict(probe).items() if not k.startswith("auc_")}
+                for name, probe in (("reward", self.reward), ("collision", self.collision))
+            },
         }
         return {**self.headline(), "probe_cpu_seconds": self.cpu_seconds, "agent_probes": detail}
 
@@ -262,10 +295,11 @@ NO_AGENT_PROBES: dict[str, Any] = {
 
 
 def probe_latents(latents: np.ndarray, probe_set: ProbeSet, *, seed: int) -> AgentProbes:
-    """Both probes of ``latents`` (one row per probe state; no encoding)."""
+    """The three probes of ``latents`` (one row per probe state; no encoding)."""
     return AgentProbes(
         expert_action_probe(latents, probe_set, seed=seed),
         reward_probe(latents, probe_set, seed=seed),
+        collision_probe(latents, probe_set, seed=seed),
     )
 
 
@@ -278,7 +312,7 @@ def score_agent_probes(
     batch_size: int = DEFAULT_BATCH_SIZE,
 ) -> AgentProbes:
     """Encode the probe set's scans with ``encoder`` (posterior means, the wrappers' pipeline)
-    and run both probes, timing the encoding and each probe in CPU-seconds.
+    and run the three probes, timing the encoding and each probe in CPU-seconds.
 
     Raises:
         EncoderError: the encoder does not take the probe set's scans (naming it).
@@ -293,7 +327,7 @@ def score_agent_probes(
         ) from error
     encoding = time.process_time() - started
     probes = probe_latents(latents, probe_set, seed=seed)
-    return AgentProbes(probes.expert_action, probes.reward, encoding)
+    return replace(probes, encoding_cpu_seconds=encoding)
 
 
 def reference_features(probe_set: ProbeSet) -> dict[str, FloatArray]:
@@ -344,7 +378,8 @@ __all__ = [
     "NO_AGENT_PROBES",
     "AgentProbes",
     "ExpertActionResult",
-    "RewardResult",
+    "OutcomeResult",
+    "collision_probe",
     "episode_folds",
     "expert_action_probe",
     "interaction_features",

@@ -20,11 +20,14 @@ in (every step of every episode):
   outcomes occur;
 - ``reaches`` ``(S, C)``: whether the straight path to that candidate reaches the pole, decided
   as the env decides it (:func:`lidar_nav_envs.task.resolve_path` on the env's own backend and
-  configuration space: the first event on the path is ``"reached"``).
+  configuration space: the first event on the path is ``"reached"``);
+- ``collides`` ``(S, C)``: whether it hits a wall or another obstacle first (the first event is
+  ``"collision"``; the collision probe's label).
 
 :func:`probe_set_for` keeps one probe set in a folder (``probe_set.npz``, written atomically):
-it reuses the one there when its configuration matches and refuses, in one line, one of another
-configuration.
+it reuses the one there when its configuration matches, builds it again over one of an older
+:data:`PROBE_SET_FORMAT` (a probe set is derived from its configuration alone, so nothing is
+lost), and refuses, in one line, one of another configuration.
 """
 
 from __future__ import annotations
@@ -52,8 +55,9 @@ from lidar_nav_envs.registration import SIMULATED_ENV_IDS
 from lidar_nav_envs.sensor import LidarConfig
 from lidar_nav_envs.task import configuration_space, resolve_path
 
-PROBE_SET_FORMAT = 1
-"""The version of ``probe_set.npz``'s layout (part of a probe set's identity)."""
+PROBE_SET_FORMAT = 2
+"""The version of ``probe_set.npz``'s layout (part of a probe set's identity; 2 added
+``collides``)."""
 
 PROBE_SET_FILE = "probe_set.npz"
 """The probe set's file in its folder."""
@@ -79,6 +83,7 @@ ARRAYS = (
     "episode_seed",
     "candidates",
     "reaches",
+    "collides",
 )
 """The arrays of a probe set, one row per state (see the module docstring)."""
 
@@ -151,6 +156,7 @@ class ProbeSet:
     episode_seed: np.ndarray
     candidates: np.ndarray
     reaches: np.ndarray
+    collides: np.ndarray
     record: dict[str, Any]
 
     def __post_init__(self) -> None:
@@ -160,6 +166,7 @@ class ProbeSet:
             "scans": (states, self.config.lidar.num_beams),
             "candidates": (states, self.config.candidates, 2),
             "reaches": (states, self.config.candidates),
+            "collides": (states, self.config.candidates),
         }
         wrong += [name for name, shape in shapes.items() if getattr(self, name).shape != shape]
         if wrong or states == 0:
@@ -185,6 +192,7 @@ class ProbeSet:
             "states": self.states,
             "candidates": int(self.reaches.size),
             "reaching_fraction": float(self.reaches.mean()) if self.reaches.size else math.nan,
+            "colliding_fraction": float(self.collides.mean()) if self.collides.size else math.nan,
             "num_beams": self.lidar.num_beams,
             **self.record,
         }
@@ -214,9 +222,8 @@ class _RecordingOracle:
         candidates = self._candidates(pole, task.action_limit)
         space = configuration_space(world, task)
         ends = to_world_frame(pose, candidates)
-        reaches = [
-            resolve_path(base.backend, space, pose[:2], end, float(pose[2])).event == "reached"
-            for end in ends
+        events = [
+            resolve_path(base.backend, space, pose[:2], end, float(pose[2])).event for end in ends
         ]
         scan = observation["scan"] if isinstance(observation, dict) else observation
         for name, value in (
@@ -228,7 +235,8 @@ class _RecordingOracle:
             ("target_relative", pole),
             ("episode_seed", self.seed),
             ("candidates", candidates.astype(np.float32)),
-            ("reaches", np.array(reaches, dtype=bool)),
+            ("reaches", np.array([event == "reached" for event in events], dtype=bool)),
+            ("collides", np.array([event == "collision" for event in events], dtype=bool)),
         ):
             self.rows[name].append(value)
         self.step += 1
@@ -267,7 +275,13 @@ def build_probe_set(config: ProbeSetConfig, *, progress: bool = False) -> ProbeS
 
 
 def _typed(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    types = {"episode": np.int64, "step": np.int64, "episode_seed": np.int64, "reaches": bool}
+    types = {
+        "episode": np.int64,
+        "step": np.int64,
+        "episode_seed": np.int64,
+        "reaches": bool,
+        "collides": bool,
+    }
     floats = {"scans": np.float32, "actions": np.float32, "candidates": np.float32}
     return {
         name: np.asarray(arrays[name], dtype=types.get(name, floats.get(name, np.float64)))
@@ -307,18 +321,30 @@ def load_probe_set(path: str | os.PathLike) -> ProbeSet:
         ) from error
 
 
+def _format_of(path: Path) -> int:
+    """The :data:`PROBE_SET_FORMAT` a probe-set file was written in (the current one where the
+    file cannot tell: :func:`load_probe_set` then says what is wrong with it)."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            found = json.loads(str(data["header"]))["identity"]["format"]
+    except (OSError, zipfile.BadZipFile, KeyError, ValueError, TypeError):
+        return PROBE_SET_FORMAT
+    return found if isinstance(found, int) else PROBE_SET_FORMAT
+
+
 def probe_set_for(
     folder: str | os.PathLike, config: ProbeSetConfig, *, progress: bool = False
 ) -> ProbeSet:
     """The probe set of ``config`` kept in ``folder``: the one there when it has the same
-    configuration, else built and written there (``probe_set.npz``).
+    configuration, else built and written there (``probe_set.npz``; also over one of an older
+    :data:`PROBE_SET_FORMAT`, which lacks arrays the probes need).
 
     Raises:
         BenchmarkError: ``folder`` holds a probe set of another configuration (one line: the
             fields that differ, and what to do).
     """
     path = Path(folder) / PROBE_SET_FILE
-    if path.exists():
+    if path.exists() and _format_of(path) >= PROBE_SET_FORMAT:
         kept = load_probe_set(path)
         if kept.config.identity() != config.identity():
             wanted = config.identity()

@@ -77,13 +77,27 @@ METRIC_DEFINITIONS = {
         "reward), from the latent and the candidate: logistic regression on [z, a, z a_x, "
         "z a_y, z^2, a^2, a_x a_y] (linear) / a small MLP on [z, a]; 0.5 is chance"
     ),
+    "collision": (
+        "AUC of whether the straight path to a candidate target hits a wall or another "
+        "obstacle first (the env's collision), with the reward probe's candidates and models"
+    ),
     "bench_cpu_seconds": (
         "CPU-seconds (time.process_time, every thread) of the encoder's whole evaluation: "
         "reconstruction, probes, pole metrics and agent probes (probe_cpu_seconds: encoding "
-        "the probe set and both agent probes)"
+        "the probe set and the agent probes)"
     ),
 }
 """The definitions written into ``results.json`` and ``results.md``."""
+
+HEADLINE_HEADINGS: dict[str, str] = {
+    "expert_action_r2_ridge": "expert R² ridge",
+    "expert_action_r2_mlp": "expert R² MLP",
+    "reward_auc_linear": "reward AUC linear",
+    "reward_auc_mlp": "reward AUC MLP",
+    "collision_auc_linear": "collision AUC linear",
+    "collision_auc_mlp": "collision AUC MLP",
+}
+"""The tables' heading of each of the agent probes' :data:`HEADLINE_KEYS`."""
 
 CSV_COLUMNS = (
     "encoder",
@@ -115,6 +129,16 @@ def has_costs(results: Mapping[str, Any]) -> bool:
     """Whether ``results`` hold the agent probes' entries and the encoders' CPU-seconds
     (results written before are rendered as they were written)."""
     return any("bench_cpu_seconds" in entry for entry in results["encoders"])
+
+
+def held_headline_keys(results: Mapping[str, Any]) -> tuple[str, ...]:
+    """The agent probes' :data:`HEADLINE_KEYS` that ``results`` hold (results written before
+    the collision probe lack its two, and are rendered as they were written)."""
+    return tuple(k for k in HEADLINE_KEYS if any(k in entry for entry in results["encoders"]))
+
+
+def _headline_cells(keys: tuple[str, ...]) -> str:
+    return "".join(f" {HEADLINE_HEADINGS[key]} |" for key in keys)
 
 
 def counts_active_dims(results: Mapping[str, Any]) -> bool:
@@ -193,23 +217,20 @@ def _table_lines(results: Mapping[str, Any]) -> list[str]:
         f"probe {t.heading} R² | probe {t.heading} RMSE (m) | " for t in PROBE_TARGETS
     )
     costs = has_costs(results)
+    held = held_headline_keys(results)
     lines = [
         "| encoder | input | k | "
         + ("active dims | " if counted else "")
         + "FP (mean ± std) | FN | MSE (sum over pixels) | "
         + probe_headings
         + "RL late success |"
-        + (
-            " expert R² ridge | expert R² MLP | reward AUC linear | reward AUC MLP | CPU-s |"
-            if costs
-            else ""
-        ),
+        + (f"{_headline_cells(held)} CPU-s |" if costs else ""),
         "|---|---|---:|"
         + ("---:|" if counted else "")
         + "---:|---:|---:|"
         + "---:|---:|" * len(PROBE_TARGETS)
         + "---:|"
-        + ("---:|" * 5 if costs else ""),
+        + ("---:|" * (len(held) + 1) if costs else ""),
     ]
     for entry in results["encoders"]:
         rl = entry.get("rl") or {}
@@ -224,7 +245,7 @@ def _table_lines(results: Mapping[str, Any]) -> list[str]:
             + probes
             + f"{_number(rl.get('success'), '.2f')} |"
             + (
-                "".join(f" {_number(entry.get(key))} |" for key in HEADLINE_KEYS)
+                "".join(f" {_number(entry.get(key))} |" for key in held)
                 + f" {_number(entry.get('bench_cpu_seconds'), '.0f')} |"
                 if costs
                 else ""
@@ -306,24 +327,32 @@ def _agent_probe_lines(results: Mapping[str, Any], definitions: Mapping[str, str
         return [*lines, f"{results.get('agent_probes_note') or 'agent probes not run'}."]
     probe_set = entry["probe_set"]
     config = probe_set["config"]
+    held = held_headline_keys(results)
     lines += [
         f"Agent probes: {definitions['agent_probes']}. Expert action: "
-        f"{definitions['expert_action']}. Reward: {definitions['reward']}. CPU-s: "
-        f"{definitions['bench_cpu_seconds']}.",
+        f"{definitions['expert_action']}. Reward: {definitions['reward']}. "
+        + (f"Collision: {definitions['collision']}. " if "collision_auc_mlp" in held else "")
+        + f"CPU-s: {definitions['bench_cpu_seconds']}.",
         "",
         f"Probe set: {config['episodes']:,} {config['env_id']} episodes of the {config['agent']} "
         f"(seed {config['seed']}): {probe_set['states']:,} states, {probe_set['candidates']:,} "
-        f"candidates ({_number(probe_set['reaching_fraction'], '.2f')} reach the pole); "
-        f"{entry['fit_episodes']} episodes fit, {entry['held_out_episodes']} held out; built in "
+        f"candidates ({_number(probe_set['reaching_fraction'], '.2f')} reach the pole"
+        + (
+            f", {_number(probe_set['colliding_fraction'], '.2f')} hit an obstacle first); "
+            if "colliding_fraction" in probe_set
+            else "); "
+        )
+        + f"{entry['fit_episodes']} episodes fit, {entry['held_out_episodes']} held out; built in "
         f"{_number(probe_set['cpu_seconds'], '.1f')} CPU-s"
         + (" (reused from its file)" if entry.get("reused") else "")
         + ".",
         "",
-        "| reference | expert R² ridge | expert R² MLP | reward AUC linear | reward AUC MLP |",
-        "|---|---:|---:|---:|---:|",
+        f"| reference |{_headline_cells(held)}",
+        "|---|" + "---:|" * len(held),
     ]
     for name, row in sorted(entry["references"].items()):  # results.json sorts its keys
-        lines.append(f"| {name} | " + " | ".join(_number(row[k]) for k in HEADLINE_KEYS) + " |")
+        cells = " | ".join(_number(row.get(key)) for key in held)
+        lines.append(f"| {name} | {cells} |")
     lines += [
         "",
         "References, probed alike: pole-position, the pole's true centre in the robot frame "
@@ -492,7 +521,8 @@ def results_csv(results: Mapping[str, Any]) -> str:
     """The ``results.csv`` text: :data:`CSV_COLUMNS`, one row per encoder (without
     ``active_dims`` for results written before the benchmark counted them)."""
     if has_costs(results):
-        columns = CSV_COLUMNS
+        held = held_headline_keys(results)
+        columns = tuple(c for c in CSV_COLUMNS if c not in HEADLINE_KEYS or c in held)
     elif counts_active_dims(results):
         columns = tuple(c for c in CSV_COLUMNS if c not in _COST_COLUMNS)
     else:

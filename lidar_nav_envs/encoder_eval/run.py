@@ -483,11 +483,11 @@ def bench_encoders(
     over its scans; see :mod:`~lidar_nav_envs.encoder_eval.reconstruction` for their exact
     definitions), the linear probes of :data:`~lidar_nav_envs.encoder_eval.probes.PROBE_TARGETS`
     (pole position, nearest-obstacle distance: fit on train, lambda chosen on validation,
-    scored on test), the pole metrics, the agent probes (the expert's action and the reward
-    read from the latent, :mod:`~lidar_nav_envs.encoder_eval.agent_probes`, on a probe set of
-    ``probe_episodes`` oracle episodes in the dataset's env), where given the RL agent's late
-    success, and the CPU-seconds the encoder's evaluation cost; between every pair of encoders
-    Welch's t-test per reconstruction metric.
+    scored on test), the pole metrics, the agent probes (the expert's action, the reward and
+    the collision read from the latent, :mod:`~lidar_nav_envs.encoder_eval.agent_probes`, on a
+    probe set of ``probe_episodes`` oracle episodes in the dataset's env), where given the RL
+    agent's late success, and the CPU-seconds the encoder's evaluation cost; between every pair
+    of encoders Welch's t-test per reconstruction metric.
 
     Args:
         dataset_folder: a folder made by ``lidar-nav collect`` (or a preset name, see
@@ -517,7 +517,8 @@ def bench_encoders(
     Returns:
         The content of ``results.json`` (NaN as ``None``): ``dataset``, ``encoders`` (one entry
         per encoder: among others ``expert_action_r2_ridge``, ``expert_action_r2_mlp``,
-        ``reward_auc_linear``, ``reward_auc_mlp``, ``probe_cpu_seconds``, ``agent_probes``,
+        ``reward_auc_linear``, ``reward_auc_mlp``, ``collision_auc_linear``,
+        ``collision_auc_mlp``, ``probe_cpu_seconds``, ``agent_probes``,
         ``bench_cpu_seconds``), ``welch``, ``rl``, ``agent_probes`` (the probe set, its split,
         seeds and reference rows; ``None`` when not run) and ``agent_probes_note`` (why not),
         ``metric_definitions``, ``per_scan``, ``files``.
