@@ -473,3 +473,26 @@ def test_a_snapshot_exports_with_its_own_images_and_validation_losses(dataset, t
     record_path.write_text(json.dumps(record))
     with pytest.raises(RunError, match=r"the run's dataset, which is gone from .*moved"):
         export_pretrained(tmp_path / "run", "m8", tmp_path / "again", snapshot=8)
+
+
+def test_decoder_only_trains_the_decoder_and_keeps_the_encoder_and_its_latent(dataset, tmp_path):
+    with pytest.raises(ValueError, match="decoder_only keeps the encoder as it is; it needs"):
+        TrainingConfig(decoder_only=True)
+    first = tmp_path / "first"
+    train_vae(dataclasses.replace(RANGE, epochs=1), dataset, first)
+    source, _, _ = trained_model(first)
+    config = dataclasses.replace(RANGE, epochs=1, init_from=str(first), decoder_only=True)
+    train_vae(config, dataset, tmp_path / "second")
+    tuned, _, _ = trained_model(tmp_path / "second")
+    before, after = source.state_dict(), tuned.state_dict()
+    encoder = [key for key in before if key.startswith("encoder.")]
+    assert any("running_mean" in key for key in encoder)  # batch-norm statistics kept too
+    for key in encoder:
+        assert torch.equal(before[key], after[key]), key
+    assert any(not torch.equal(before[k], after[k]) for k in before if k.startswith("decoder."))
+    scans = torch.as_tensor(load_split(dataset, "test").ranges[:4])
+    source.eval(), tuned.eval()
+    with torch.no_grad():
+        assert torch.equal(source.encode(scans)[0], tuned.encode(scans)[0])
+    sidecar = json.loads(export_pretrained(tmp_path / "second", "m", tmp_path / "m").read_text())
+    assert sidecar["training"]["decoder_only"] is True

@@ -162,6 +162,12 @@ def add_train_vae(commands) -> None:
         "the paper's layers)",
     )
     train_vae.add_argument(
+        "--decoder-only",
+        action="store_true",
+        help="with --init-from: train the decoder alone, the encoder (and so the latent) kept "
+        "as it is (default: train the whole VAE)",
+    )
+    train_vae.add_argument(
         "--snapshot-every",
         type=POSITIVE,
         help="keep the weights every this many images in <run-dir>/snapshots/ (default: none)",
@@ -189,6 +195,7 @@ def _train_vae(args: argparse.Namespace) -> int:
         focal_gamma=args.focal_gamma,
         kl_warmup_images=args.kl_warmup_images,
         coordinate_channels=args.coordinate_channels,
+        decoder_only=args.decoder_only,
         snapshot_every_images=args.snapshot_every,
     )
     with stop_on_signals() as stop:

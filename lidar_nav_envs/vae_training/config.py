@@ -76,6 +76,10 @@ class TrainingConfig:
             ``coordinate_channels``, a deviation from the paper's architecture, named in the
             bundled model), so that the decoder can draw a small object where the latent says
             it is. ``False``: the paper's layers.
+        decoder_only: train the decoder alone: the encoder, and so the latent an agent sees,
+            stays as ``init_from`` has it (its batch-norm statistics too; the KL term is then
+            constant). A fine-tuning that changes how the room and the pole are drawn from the
+            same latent. Needs ``init_from``.
         snapshot_every_images: also keep the weights every this many training images, as
             ``snapshots/images-<n>.safetensors`` in the run folder (``None``: no snapshots), so
             that metrics can be traced over training (``lidar-nav bench-encoders`` takes a
@@ -101,6 +105,7 @@ class TrainingConfig:
     focal_gamma: float = 0.0
     kl_warmup_images: int = 0
     coordinate_channels: bool = False
+    decoder_only: bool = False
     snapshot_every_images: int | None = None
 
     def __post_init__(self) -> None:
@@ -162,6 +167,13 @@ class TrainingConfig:
             raise ValueError(
                 f"{name}.coordinate_channels is a layout of the image VAE's convolutions; the "
                 f"{self.model!r} model has another"
+            )
+        if not isinstance(self.decoder_only, bool):
+            raise ValueError(f"{name}.decoder_only must be a bool, got {self.decoder_only!r}")
+        if self.decoder_only and self.init_from is None:
+            raise ValueError(
+                f"{name}.decoder_only keeps the encoder as it is; it needs init_from (the "
+                "trained model whose decoder to train)"
             )
         if self.snapshot_every_images is not None:
             check_integer(

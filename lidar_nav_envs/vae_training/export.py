@@ -127,6 +127,7 @@ def _training_entry(record: dict[str, Any], position: dict[str, Any]) -> dict[st
         "soft_target_px": training.get("soft_target_px", 0.0),
         "focal_gamma": training.get("focal_gamma", 0.0),
         "kl_warmup_images": training.get("kl_warmup_images", 0),
+        "decoder_only": training.get("decoder_only", False),
         "machines": record.get(MACHINES),
         "exported_on": machine_record(),
     }

@@ -105,6 +105,16 @@ def train_vae(
     return session.result()
 
 
+def _trained_parameters(model, config: TrainingConfig) -> list:
+    """What the optimiser trains: every parameter, or with ``decoder_only`` all but the
+    encoder's (which are frozen: no gradient flows into them)."""
+    if not config.decoder_only:
+        return list(model.parameters())
+    for parameter in model.encoder.parameters():
+        parameter.requires_grad_(False)
+    return [p for name, p in model.named_parameters() if not name.startswith("encoder.")]
+
+
 def validation_losses(model, config: TrainingConfig, dataset: str | os.PathLike):
     """``(loss, reconstruction, kl)`` of ``model``: the paper's negative ELBO and its parts
     (nats per scan, unweighted) on the validation scans that a run of ``config`` on
@@ -195,7 +205,7 @@ class _VAETraining:
         inputs = Inputs(config, train)
         if inputs.channels_last:
             model = model.to(memory_format=torch.channels_last)
-        optimizer = torch.optim.Adam(model.parameters(), lr=config.learning_rate)
+        optimizer = torch.optim.Adam(_trained_parameters(model, config), lr=config.learning_rate)
         position = _Position()
         rows = read_csv_rows(run_dir / "log.csv") if resume else []
         checkpoint = run_dir / "checkpoint.pt"
@@ -239,7 +249,7 @@ class _VAETraining:
         """Train epoch after epoch until the epochs or the image budget run out."""
         done = self.position.epoch * self.batches_per_epoch + self.position.batch
         self.bar = progress(self.total_batches(), done) if progress else None
-        self.model.train()
+        self.train_mode()
         self.started_at = time.perf_counter()
         try:
             while (
@@ -254,6 +264,13 @@ class _VAETraining:
         finally:
             if self.bar is not None:
                 self.bar.close()
+
+    def train_mode(self) -> None:
+        """The model in training mode; with ``decoder_only`` its encoder in eval mode (its
+        batch-norm layers normalise with the statistics it was trained with, and keep them)."""
+        self.model.train()
+        if self.config.decoder_only:
+            self.model.encoder.eval()
 
     def train_epoch(self) -> bool:
         """The current epoch's remaining batches; whether the epoch was finished."""
@@ -322,6 +339,7 @@ class _VAETraining:
         the previous checkpoint, which drops the new log row and logs the epoch again."""
         position = self.position
         validation = evaluate(self.model, self.config, self.inputs, self.validation)
+        self.train_mode()
         train = position.sums / max(position.count, 1)
         self.rows.append(
             {
