@@ -37,11 +37,13 @@ cost, which a second ``build`` puts on the board.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import shlex
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -105,10 +107,16 @@ VAE_RUNS_OF_BOARD: tuple[VAERun, ...] = (
 )
 
 
+IMAGE_VAE_IMAGES = 16_000
+"""Training images of an image-VAE fine-tuning unless it says otherwise (batch 32, bf16
+autocast: about 25 images/s on one core of a CPU with AVX512-BF16, against 6 in fp32; the
+bundled image VAEs were trained in bf16 too)."""
+
+
 @dataclass(frozen=True)
 class ImageVAERun:
     """One image-VAE fine-tuning of the board: a bundled image VAE trained on for
-    :data:`IMAGE_VAE_IMAGES` more images with another small-object weight (the recipe tries
+    :attr:`images` more images with another small-object weight (the recipe tries
     for an image VAE that carries the pole and draws the room)."""
 
     name: str
@@ -118,6 +126,10 @@ class ImageVAERun:
     """Whether the board trains agents on it (a member); else a recipe try only."""
     beta: float = 1.0
     """KL weight of the fine-tuning (1: the paper's)."""
+    images: int = IMAGE_VAE_IMAGES
+    """Training images of the fine-tuning."""
+    decoder_only: bool = False
+    """Whether it trains the decoder alone (the encoder, so the latent, kept)."""
 
     @property
     def members(self) -> dict[str, str]:
@@ -130,10 +142,6 @@ class ImageVAERun:
         return {self.name: str(ENCODERS / self.name)}
 
 
-IMAGE_VAE_IMAGES = 16_000
-"""Training images of every image-VAE fine-tuning (batch 32, bf16 autocast: about 25 images/s
-on one core of a CPU with AVX512-BF16, against 6 in fp32; the bundled image VAEs were trained
-in bf16 too)."""
 IMAGE_SNAPSHOT_EVERY = 4_000
 
 IMAGE_VAE_RUNS_OF_BOARD: tuple[ImageVAERun, ...] = (
@@ -179,6 +187,23 @@ IMAGE_VAE_RUNS_OF_BOARD: tuple[ImageVAERun, ...] = (
         str(VAE_RUNS / "image-x1000-then-x100-then-x30"),
         10.0,
         beta=0.3,
+    ),
+    # the 1000 -> 100 -> 30 -> 10 one trained on at 10 for 32,000 more images (the walls take
+    # long: the paper-ELBO model saw 100,000)
+    ImageVAERun(
+        "image-x1000-then-x100-then-x30-then-x10-longer",
+        str(VAE_RUNS / "image-x1000-then-x100-then-x30-then-x10"),
+        10.0,
+        images=32_000,
+    ),
+    # the 1000 -> 100 -> 30 one with its encoder kept (its latent carries the pole and knows the
+    # room: obstacle probe R^2 near the paper-ELBO model's) and its decoder trained on at 10
+    ImageVAERun(
+        "image-x1000-then-x100-then-x30-then-decoder-x10",
+        str(VAE_RUNS / "image-x1000-then-x100-then-x30"),
+        10.0,
+        images=32_000,
+        decoder_only=True,
     ),
 )
 
@@ -260,9 +285,10 @@ def _training_command(run: VAERun | ImageVAERun) -> list[str]:
         return _lidar_nav(
             "train-vae", "--model", "image", "--dataset", DATASET, "--run-dir", str(folder),
             "--init-from", run.init_from, "--small-object-weight", str(run.small_object_weight),
-            "--beta", str(run.beta), "--max-images", str(IMAGE_VAE_IMAGES), "--batch-size", "32",
+            "--beta", str(run.beta), "--max-images", str(run.images), "--batch-size", "32",
             "--precision", "bf16", "--threads", "1", "--seed", "0",
             "--snapshot-every", str(IMAGE_SNAPSHOT_EVERY),
+            *(["--decoder-only"] if run.decoder_only else []),
         )  # fmt: skip
     command = _lidar_nav(
         "train-vae", "--model", "range", "--dataset", DATASET, "--run-dir", str(folder),
@@ -338,50 +364,66 @@ def _ready(item: str) -> bool:
     return kind != "agents" or name == CONTROL or _made(name)
 
 
+@contextlib.contextmanager
+def _claimed(item: str) -> Iterator[bool]:
+    """Hold the item's lock folder while its work runs (``True``), or ``False`` where another
+    copy of the script holds it: two copies, one per core, share the work."""
+    LOCKS.mkdir(parents=True, exist_ok=True)
+    lock = LOCKS / item.replace(":", "-")
+    try:
+        lock.mkdir()
+    except FileExistsError:
+        yield False
+        return
+    try:
+        yield True
+    finally:
+        lock.rmdir()
+
+
 def make(only: list[str]) -> None:
     """Work through the queue (or only the items ``only`` names, in the queue's order)."""
-    LOCKS.mkdir(parents=True, exist_ok=True)
     for item in items():
         if (only and item not in only) or _done(item) or not _ready(item):
             continue
-        lock = LOCKS / item.replace(":", "-")
-        try:
-            lock.mkdir()
-        except FileExistsError:
-            continue  # another copy of the script has it
-        try:
+        with _claimed(item) as mine:
+            if not mine:
+                continue
             kind, _, name = item.partition(":")
             print(f"== {item}", flush=True)
-            if kind == "vae":
-                _train_vae(_vae_run(name))
-            else:
-                _agents(name)
-        except subprocess.CalledProcessError as error:  # the next items need not wait for it
-            print(f"== {item} failed ({error}); the queue goes on", flush=True)
-        finally:
-            lock.rmdir()
+            try:
+                if kind == "vae":
+                    _train_vae(_vae_run(name))
+                else:
+                    _agents(name)
+            except subprocess.CalledProcessError as error:  # the next items need not wait
+                print(f"== {item} failed ({error}); the queue goes on", flush=True)
 
 
 def bench() -> None:
     """``bench-encoders`` of every member made so far and not benchmarked yet, one member per
     folder ``runs/board/bench/MEMBER`` (resumable: a member with its ``results.json`` is
-    skipped; the agent probes' probe set is built once and copied to each folder)."""
+    skipped; the agent probes' probe set is built once and copied to each folder; two copies
+    share the members through the lock folders)."""
     import shutil
 
     for name, spec in benchmarked().items():
         out = BENCH / name
         if not _made(name) or (out / "results.json").is_file():
             continue
-        probe_sets = sorted(BENCH.glob("*/probe_set.npz"))
-        out.mkdir(parents=True, exist_ok=True)
-        if probe_sets and not (out / "probe_set.npz").exists():
-            shutil.copyfile(probe_sets[0], out / "probe_set.npz")
-        _run(
-            _lidar_nav(
-                "bench-encoders", "--dataset", DATASET, "--encoders", spec,
-                "--max-scans", str(BENCH_MAX_SCANS), "--threads", "1", "--out", str(out),
-            )
-        )  # fmt: skip
+        with _claimed(f"bench:{name}") as mine:
+            if not mine:
+                continue
+            probe_sets = sorted(BENCH.glob("*/probe_set.npz"))
+            out.mkdir(parents=True, exist_ok=True)
+            if probe_sets and not (out / "probe_set.npz").exists():
+                shutil.copyfile(probe_sets[0], out / "probe_set.npz")
+            _run(
+                _lidar_nav(
+                    "bench-encoders", "--dataset", DATASET, "--encoders", spec,
+                    "--max-scans", str(BENCH_MAX_SCANS), "--threads", "1", "--out", str(out),
+                )
+            )  # fmt: skip
 
 
 def verdicts() -> None:
@@ -474,6 +516,8 @@ def recipe_rows() -> list[dict[str, object]]:
                 "member": member,
                 "start": Path(tries[member].init_from).name if member in tries else "(bundled)",
                 "weight": tries[member].small_object_weight if member in tries else None,
+                "beta": tries[member].beta if member in tries else None,
+                "images": tries[member].images if member in tries else None,
                 "pole_probability": pole.get("pole_probability"),
                 "wall_probability": pole.get("wall_probability"),
                 "mse": (row.get("mse") or {}).get("mean"),
@@ -496,14 +540,17 @@ def write_recipe(rows: list[dict[str, object]]) -> None:
     from lidar_nav_envs.io import write_json, write_text
 
     lines = [
-        "| image VAE | trained from | pole weight | p(pole) | p(wall) | MSE | pole gain (MLP) "
-        "| goal met |",
-        "|---|---|---:|---:|---:|---:|---:|---|",
+        "| image VAE | trained from | pole weight | KL weight | images | p(pole) | p(wall) | MSE "
+        "| pole gain (MLP) | goal met |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---|",
     ]
     for r in rows:
-        weight = "-" if r["weight"] is None else f"{r['weight']:g}"
+        weight, beta, images = (
+            "-" if r[key] is None else f"{r[key]:,g}" for key in ("weight", "beta", "images")
+        )
         lines.append(
-            f"| {r['member']} | {r['start']} | {weight} | {r['pole_probability']:.3f} | "
+            f"| {r['member']} | {r['start']} | {weight} | {beta} | {images} | "
+            f"{r['pole_probability']:.3f} | "
             f"{r['wall_probability']:.3f} | {r['mse']:.0f} | {r['pole_gain_mlp']:+.2f} | "
             f"{'yes' if r['meets_goal'] else 'no'} |"
         )
@@ -512,8 +559,8 @@ def write_recipe(rows: list[dict[str, object]]) -> None:
         f"Goal: MSE at most {RECIPE_GOAL_MSE:g} x the paper-ELBO image VAE's "
         f"(bundled-image-vae), the pole's pixels drawn at least {RECIPE_GOAL_POLE:g} as surely "
         "as the walls' (p(pole) >= 0.5 p(wall), the decoder's mean occupancy at those pixels) "
-        "and the latent carrying the pole (MLP gain above 0.1). Each fine-tuning trained "
-        f"{IMAGE_VAE_IMAGES:,} more images; figures from the board's benchmark (at most "
+        "and the latent carrying the pole (MLP gain above 0.1). Images: those each fine-tuning "
+        "trained on its start; figures from the board's benchmark (at most "
         f"{BENCH_MAX_SCANS:,} test scans).",
         "",
     ]
