@@ -155,6 +155,21 @@ def test_the_recipes_error_chooses_the_metric_again_without_each_encoder():
     assert chosen == ["line"] * 12 and error == pytest.approx(0.0, abs=1e-9)
 
 
+def test_the_recipes_error_chooses_as_the_board_does_by_the_intervals_lower_bound():
+    """A metric of six encoders with the higher rho but a wide interval loses to one of all
+    sixteen: choosing by |rho| alone would pick the six-encoder one and predict no other."""
+    pytest.importorskip("scipy")
+    y = np.linspace(0.0, 1.0, 16)
+    many = y.copy()
+    for i, j in [(0, 2), (3, 5), (6, 8), (9, 11), (12, 14)]:
+        many[[i, j]] = many[[j, i]]
+    few = np.full(16, np.nan)
+    few[[0, 3, 6, 9, 12, 15]] = y[[0, 3, 9, 6, 12, 15]]
+    assert rank_correlation("few", few, y).spearman > rank_correlation("many", many, y).spearman
+    error, chosen = selection_loo_error({"few": few, "many": many}, y)
+    assert "" not in chosen and chosen.count("many") >= 14 and error < 0.15
+
+
 # -- the board's file and verdict ------------------------------------------------------------
 
 

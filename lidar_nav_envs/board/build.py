@@ -167,7 +167,7 @@ def build_board(
             metric.name: [_finite(row["metrics"][metric.name]) for row in rows]
             for metric in BOARD_METRICS
         }
-        error, chosen = selection_loo_error(columns, late)
+        error, chosen = selection_loo_error(columns, late, seed=seed)
         # the predictor's own error refits its line without each encoder; this one also
         # chooses the metric again without it (the recipe's error, selection included)
         predictor["selection_loo_mean_absolute_error"] = error

@@ -68,14 +68,24 @@ def rank_correlation(metric: str, x: ArrayLike, y: ArrayLike, *, seed: int = 0) 
     tau = float(stats.kendalltau(x, y).statistic)
     rng = np.random.default_rng([seed, BOARD_BOOTSTRAP])
     draws = rng.integers(0, len(x), size=(BOOTSTRAP_RESAMPLES, len(x)))
-    rhos = []
-    for index in draws:
-        xs, ys = x[index], y[index]
-        if np.ptp(xs) > 0 and np.ptp(ys) > 0:
-            rhos.append(stats.spearmanr(xs, ys).statistic)
+    rhos = _resampled_spearman(x[draws], y[draws], stats.rankdata)
     alpha = (1.0 - CONFIDENCE) / 2.0
-    low, high = np.quantile(np.asarray(rhos, dtype=np.float64), [alpha, 1.0 - alpha])
+    low, high = np.quantile(rhos[np.isfinite(rhos)], [alpha, 1.0 - alpha])
     return RankCorrelation(metric, rho, (float(low), float(high)), tau, len(x))
+
+
+def _resampled_spearman(xs: np.ndarray, ys: np.ndarray, rankdata) -> np.ndarray:
+    """Spearman's rho of each row pair of ``xs``, ``ys`` ``(resamples, n)``: the Pearson
+    correlation of their average ranks (scipy's ``spearmanr``, row by row at once); NaN where
+    a row is constant (a resample of one value has no rank correlation)."""
+    rx, ry = rankdata(xs, axis=1), rankdata(ys, axis=1)
+    rx -= rx.mean(axis=1, keepdims=True)
+    ry -= ry.mean(axis=1, keepdims=True)
+    spread = np.sqrt((rx * rx).sum(axis=1) * (ry * ry).sum(axis=1))
+    constant = (np.ptp(xs, axis=1) == 0) | (np.ptp(ys, axis=1) == 0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rho = np.clip((rx * ry).sum(axis=1) / spread, -1.0, 1.0)
+    return np.where(constant, np.nan, rho)
 
 
 def _fit_line(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
@@ -152,23 +162,12 @@ def calibrate(metric: str, x: ArrayLike, y: ArrayLike) -> Calibration:
     )
 
 
-def spearman(x: ArrayLike, y: ArrayLike) -> float:
-    """Spearman's rho of ``x`` against ``y`` alone (NaN pairs left out; NaN with fewer than 4
-    pairs or a constant side)."""
-    try:
-        from scipy import stats
-    except ImportError as error:
-        raise ImportError(MISSING_SCIPY) from error
-
-    x, y = _finite_pairs(x, y)
-    if len(x) < 4 or np.ptp(x) == 0 or np.ptp(y) == 0:
-        return math.nan
-    return float(stats.spearmanr(x, y).statistic)
-
-
-def selection_loo_error(metrics: dict[str, ArrayLike], y: ArrayLike) -> tuple[float, list[str]]:
+def selection_loo_error(
+    metrics: dict[str, ArrayLike], y: ArrayLike, *, seed: int = 0
+) -> tuple[float, list[str]]:
     """The leave-one-encoder-out error of the whole recipe, the metric's choice included: for
-    each encoder, the metric with the highest ``|rho|`` on the others is chosen, its line
+    each encoder, the metric is chosen on the others as the board chooses it
+    (:func:`best_metric` of their :func:`rank_correlation`, ``seed`` its bootstrap's), its line
     fitted on them, and the encoder predicted; returns the mean absolute error (encoders with
     a finite prediction) and the metric chosen for each encoder (``""`` where none)."""
     y = np.asarray(y, dtype=np.float64)
@@ -176,12 +175,14 @@ def selection_loo_error(metrics: dict[str, ArrayLike], y: ArrayLike) -> tuple[fl
     errors, chosen = [], []
     for i in range(len(y)):
         keep = np.arange(len(y)) != i
-        rhos = {name: spearman(x[keep], y[keep]) for name, x in columns.items()}
-        usable = {name: abs(r) for name, r in rhos.items() if math.isfinite(r)}
-        if not usable or not math.isfinite(columns[max(usable, key=usable.get)][i]):
+        found = [rank_correlation(name, x[keep], y[keep], seed=seed) for name, x in columns.items()]
+        if not any(math.isfinite(c.spearman) for c in found):
             chosen.append("")
             continue
-        name = max(usable, key=usable.get)
+        name = best_metric(found).metric
+        if not math.isfinite(columns[name][i]):
+            chosen.append("")
+            continue
         x, ys = _finite_pairs(columns[name][keep], y[keep])
         slope, intercept = _fit_line(x, ys)
         prediction = float(np.clip(slope * columns[name][i] + intercept, 0.0, 1.0))
