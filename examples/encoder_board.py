@@ -60,6 +60,10 @@ VERDICTS = Path("runs/board/verdicts")
 BENCH_MAX_SCANS = 1000
 """Scans per split of the board's benchmark (its cost is stated beside it)."""
 BOARD = Path("results/board/board.json")
+AGENTS_RECORD = Path("results/board/agents.json")
+"""Every member's agent results (and the control's), as ``build`` last read them from
+``runs/board/agents``: kept in the repository, so a later ``build`` (a new metric, a new
+member) needs the hours of agent runs of none but the new members."""
 PACKAGED = Path("lidar_nav_envs/board/board.json")
 
 BUDGET_STEPS = 60_000
@@ -115,12 +119,14 @@ bundled image VAEs were trained in bf16 too)."""
 
 @dataclass(frozen=True)
 class ImageVAERun:
-    """One image-VAE fine-tuning of the board: a bundled image VAE trained on for
-    :attr:`images` more images with another small-object weight (the recipe tries
-    for an image VAE that carries the pole and draws the room)."""
+    """One image-VAE fine-tuning of the board: a bundled image VAE, or another try's export
+    in :data:`ENCODERS` (kept in the repository, so a fresh clone goes on from it), trained on
+    for :attr:`images` more images with another small-object weight (the recipe tries for an
+    image VAE that carries the pole and draws the room)."""
 
     name: str
     init_from: str
+    """A bundled image VAE's name or an exported try (``results/board/encoders/NAME``)."""
     small_object_weight: float
     member: bool = False
     """Whether the board trains agents on it (a member); else a recipe try only."""
@@ -130,6 +136,8 @@ class ImageVAERun:
     """Training images of the fine-tuning."""
     decoder_only: bool = False
     """Whether it trains the decoder alone (the encoder, so the latent, kept)."""
+    learning_rate: float = 1e-3
+    """Adam's step size (the bundled image VAEs': 0.001)."""
 
     @property
     def members(self) -> dict[str, str]:
@@ -158,18 +166,18 @@ IMAGE_VAE_RUNS_OF_BOARD: tuple[ImageVAERun, ...] = (
     # that one, then a weight of 30 (the pole's weight lowered in two steps)
     ImageVAERun(
         "image-x1000-then-x100-then-x30",
-        str(VAE_RUNS / "image-x1000-then-x100"),
+        str(ENCODERS / "image-x1000-then-x100"),
         30.0,
         member=True,
     ),
     # the paper's ELBO model, then a weight of 1000
     ImageVAERun("image-elbo-then-x1000", "image-vae-simple-k16", 1000.0),
     # the ELBO-then-1000 one (its latent begins to carry the pole), then a weight of 100
-    ImageVAERun("image-elbo-then-x1000-then-x100", str(VAE_RUNS / "image-elbo-then-x1000"), 100.0),
+    ImageVAERun("image-elbo-then-x1000-then-x100", str(ENCODERS / "image-elbo-then-x1000"), 100.0),
     # the two-step one, then a weight of 10 (1000 -> 100 -> 30 -> 10)
     ImageVAERun(
         "image-x1000-then-x100-then-x30-then-x10",
-        str(VAE_RUNS / "image-x1000-then-x100-then-x30"),
+        str(ENCODERS / "image-x1000-then-x100-then-x30"),
         10.0,
         member=True,
     ),
@@ -177,30 +185,41 @@ IMAGE_VAE_RUNS_OF_BOARD: tuple[ImageVAERun, ...] = (
     # for the walls than the same step at the paper's KL weight)
     ImageVAERun(
         "image-x1000-then-x100-then-x30-beta0.3",
-        str(VAE_RUNS / "image-x1000-then-x100"),
+        str(ENCODERS / "image-x1000-then-x100"),
         30.0,
         beta=0.3,
     ),
     # the two-step one, then a weight of 10 at a KL weight of 0.3
     ImageVAERun(
         "image-x1000-then-x100-then-x30-then-x10-beta0.3",
-        str(VAE_RUNS / "image-x1000-then-x100-then-x30"),
+        str(ENCODERS / "image-x1000-then-x100-then-x30"),
         10.0,
         beta=0.3,
     ),
-    # the 1000 -> 100 -> 30 -> 10 one trained on at 10 for 32,000 more images (the walls take
-    # long: the paper-ELBO model saw 100,000)
+    # the 1000 -> 100 -> 30 -> 10 one trained on at 10 for 48,000 more images (the walls take
+    # long: the paper-ELBO model saw 100,000; after 32,000 its MSE was 412.6, the goal 412.5,
+    # after 48,000 415.7: the MSE stops falling at this step size)
     ImageVAERun(
         "image-x1000-then-x100-then-x30-then-x10-longer",
-        str(VAE_RUNS / "image-x1000-then-x100-then-x30-then-x10"),
+        str(ENCODERS / "image-x1000-then-x100-then-x30-then-x10"),
         10.0,
-        images=32_000,
+        images=48_000,
+    ),
+    # that one, then 8,000 images at a tenth of the step size (the learning rate decayed): the
+    # MSE falls to 361, below the paper-ELBO model's, with the pole kept (the recipe's goal met)
+    ImageVAERun(
+        "image-x1000-then-x100-then-x30-then-x10-longer-then-lr0.0001",
+        str(ENCODERS / "image-x1000-then-x100-then-x30-then-x10-longer"),
+        10.0,
+        member=True,
+        images=8_000,
+        learning_rate=1e-4,
     ),
     # the 1000 -> 100 -> 30 one with its encoder kept (its latent carries the pole and knows the
     # room: obstacle probe R^2 near the paper-ELBO model's) and its decoder trained on at 10
     ImageVAERun(
         "image-x1000-then-x100-then-x30-then-decoder-x10",
-        str(VAE_RUNS / "image-x1000-then-x100-then-x30"),
+        str(ENCODERS / "image-x1000-then-x100-then-x30"),
         10.0,
         images=32_000,
         decoder_only=True,
@@ -286,6 +305,7 @@ def _training_command(run: VAERun | ImageVAERun) -> list[str]:
             "train-vae", "--model", "image", "--dataset", DATASET, "--run-dir", str(folder),
             "--init-from", run.init_from, "--small-object-weight", str(run.small_object_weight),
             "--beta", str(run.beta), "--max-images", str(run.images), "--batch-size", "32",
+            "--lr", str(run.learning_rate),
             "--precision", "bf16", "--threads", "1", "--seed", "0",
             "--snapshot-every", str(IMAGE_SNAPSHOT_EVERY),
             *(["--decoder-only"] if run.decoder_only else []),
@@ -458,8 +478,28 @@ def _recorded_commands() -> list[str]:
     return found
 
 
+def _agent_results() -> dict[str, dict]:
+    """:data:`AGENTS_RECORD` with what ``runs/board/agents`` holds now put in (written back):
+    the agent results ``build`` uses where a member's experiment folder is gone."""
+    from lidar_nav_envs.board import BoardError
+    from lidar_nav_envs.board.build import agent_result
+    from lidar_nav_envs.io import write_json
+
+    found = json.loads(AGENTS_RECORD.read_text()) if AGENTS_RECORD.is_file() else {}
+    for name in [CONTROL, *members()]:
+        try:
+            result = agent_result(AGENT_RUNS / name, name)
+        except BoardError:
+            continue
+        if min(result["steps"]) >= BUDGET_STEPS:
+            found[name] = result
+    write_json(AGENTS_RECORD, dict(sorted(found.items())))
+    return found
+
+
 def build() -> None:
-    """``results/board/board.json`` and its packaged copy, from the agents and the bench."""
+    """``results/board/board.json`` and its packaged copy, from the agents (their experiment
+    folders, else :data:`AGENTS_RECORD`) and the bench."""
     from lidar_nav_envs.board.build import build_board
     from lidar_nav_envs.board.report import write_board_report
     from lidar_nav_envs.io import write_json
@@ -467,6 +507,7 @@ def build() -> None:
     record = build_board(
         members=members(),
         agents=AGENT_RUNS,
+        recorded_agents=_agent_results(),
         bench_results=sorted(BENCH.glob("*/results.json")),
         control=CONTROL,
         budget_steps=BUDGET_STEPS,

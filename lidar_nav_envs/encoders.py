@@ -58,8 +58,16 @@ def _is_torch_module(obj: Any) -> bool:
     )
 
 
-def _load_named(spec: str) -> Any:
-    """A bundled model by name, or a model exported into a folder (see :func:`resolve_encoder`)."""
+def load_model(spec: str) -> Any:
+    """The torch model a string names: a bundled model's name, or a model exported by
+    ``lidar-nav export-vae`` (``FOLDER/NAME``, ``FOLDER/NAME.json`` or a folder holding one
+    such model; see :func:`resolve_encoder`). The whole VAE, decoder included, in eval mode.
+
+    Raises:
+        KeyError: neither a bundled model nor an exported file (the message lists the
+            bundled models).
+        ValueError: a run folder, or a folder of several exported models.
+    """
     from lidar_nav_envs.pretrained import list_models, load
 
     path = Path(spec)
@@ -113,7 +121,7 @@ def resolve_encoder(encoder: Any, *, precision: str = "fp32") -> Encoder:
                 target if hasattr(target, "encode") and not isinstance(target, type) else (target())
             )
         else:
-            encoder = _load_named(encoder)
+            encoder = load_model(encoder)
     if _is_torch_module(encoder) and not isinstance(encoder, Encoder):
         raise TypeError(
             f"{type(encoder).__name__} is a torch module without the encoder protocol: give it "

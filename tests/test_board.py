@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import random
+import sys
 from pathlib import Path
 
 import gymnasium as gym
@@ -198,10 +199,9 @@ def _experiment(folder: Path, setup: str, curves: list[list[float]]) -> None:
         (run / "evaluations.csv").write_text("\n".join(lines) + "\n")
 
 
-@pytest.fixture
-def small_board(tmp_path):
-    """Eight members whose late success rises with their pole gain, MSE unrelated."""
-    pytest.importorskip("scipy")
+def _small_board_inputs(tmp_path: Path) -> dict:
+    """build_board's arguments for eight members whose late success rises with their pole
+    gain, MSE unrelated (their agents' experiment folders under ``tmp_path/agents``)."""
     members, rows = {}, []
     for i in range(8):
         name = f"member-{i}"
@@ -211,15 +211,50 @@ def small_board(tmp_path):
         rows.append({**_row(0.1 * i, mse=float((i * 37) % 8)), "name": f"spec-{i}"})
     _experiment(tmp_path / "agents" / "control", "control", [[0.1, 0.4, 0.5, 0.4, 0.5, 0.45]])
     (tmp_path / "results.json").write_text(json.dumps({"encoders": rows}))
-    record = build_board(
-        members={**members, "unfinished": "spec-x"},
-        agents=tmp_path / "agents",
-        bench_results=tmp_path / "results.json",
-        control="control",
-        budget_steps=12_000,
-        seeds=(0, 1),
-    )
+    return {
+        "members": {**members, "unfinished": "spec-x"},
+        "agents": tmp_path / "agents",
+        "bench_results": tmp_path / "results.json",
+        "control": "control",
+        "budget_steps": 12_000,
+        "seeds": (0, 1),
+    }
+
+
+@pytest.fixture
+def small_board(tmp_path):
+    """Eight members whose late success rises with their pole gain, MSE unrelated."""
+    pytest.importorskip("scipy")
+    record = build_board(**_small_board_inputs(tmp_path))
     return board_from_record(json.loads(json.dumps(record)))
+
+
+def test_the_board_builds_again_from_recorded_agent_results_once_their_folders_are_gone(
+    tmp_path,
+):
+    """The agents take hours and their folders are not kept: their recorded results build
+    the same board; without them the members are missing, not silently dropped."""
+    import shutil
+
+    from lidar_nav_envs.board.build import agent_result
+
+    pytest.importorskip("scipy")
+    inputs = _small_board_inputs(tmp_path)
+    first = build_board(**inputs)
+    names = [row["encoder"] for row in first["encoders"]] + ["control"]
+    recorded = json.loads(
+        json.dumps({name: agent_result(inputs["agents"] / name, name) for name in names})
+    )
+    assert recorded["member-0"]["success_per_seed"] == [[0.1] + [0.3] * 5, [0.2] + [0.3] * 5]
+    shutil.rmtree(inputs["agents"])
+    again = build_board(**inputs, recorded_agents=recorded)
+    assert again["encoders"] == first["encoders"] and again["control"] == first["control"]
+    assert json.dumps(again["correlations"]) == json.dumps(first["correlations"])  # NaN too
+    gone = build_board(
+        **{**inputs, "members": {"member-0": "spec-0"}},
+        recorded_agents={"control": recorded["control"]},
+    )
+    assert gone["encoders"] == [] and "holds no evaluations" in gone["missing"]["member-0"]
 
 
 def test_the_board_correlates_every_metric_and_calibrates_the_best(small_board):
@@ -366,3 +401,29 @@ def test_the_board_page_says_the_image_recipe_as_its_results_have_it():
     ) in page
     met = any(row["meets_goal"] for row in rows.values())
     assert ("No try met the goal" in page) == (not met)
+
+
+def test_each_image_vae_try_goes_on_from_a_bundled_model_or_an_earlier_kept_export(
+    monkeypatch,
+):
+    """A fresh clone continues the tries' chain: each starts from a bundled image VAE or an
+    earlier try's export in results/board/encoders (kept there), never a runs/ folder."""
+    import importlib.util
+
+    script = ROOT / "examples" / "encoder_board.py"
+    if not script.exists():
+        pytest.skip("a source checkout's examples/ (not in an sdist)")
+    spec = importlib.util.spec_from_file_location("encoder_board", script)
+    board_script = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, spec.name, board_script)  # its dataclasses look it up
+    spec.loader.exec_module(board_script)
+    from lidar_nav_envs import pretrained
+
+    earlier: list[str] = []
+    for run in board_script.IMAGE_VAE_RUNS_OF_BOARD:
+        kept = [str(board_script.ENCODERS / name) for name in earlier]
+        assert run.init_from in pretrained.list_models() or run.init_from in kept, run.name
+        earlier.append(run.name)
+    recorded = json.loads((ROOT / "results" / "board" / "agents.json").read_text())
+    on_board = {row["encoder"] for row in json.loads(PACKAGED_BOARD.read_text())["encoders"]}
+    assert on_board <= set(recorded) and board_script.CONTROL in recorded

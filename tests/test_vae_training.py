@@ -232,6 +232,18 @@ def test_init_from_a_run_starts_from_its_weights_and_snapshots_trace_training(da
     load_initial_weights(fresh, str(first))
     for key, value in source.state_dict().items():
         assert torch.equal(fresh.state_dict()[key], value), key
+    # a model export-vae wrote (FOLDER/NAME or NAME.json) starts a run from its weights, the
+    # run's rounded to the export's float16
+    export_pretrained(first, "first", tmp_path / "exported")
+    for spec in ("exported/first", "exported/first.json"):
+        from_export = build_for(config, {"num_beams": 1080, "max_range": 10.0, "fov_deg": 360.0})
+        load_initial_weights(from_export, str(tmp_path / spec))
+        for key, value in source.state_dict().items():
+            loaded = from_export.state_dict()[key]
+            if value.is_floating_point():
+                assert torch.equal(loaded, value.half().float()), (spec, key)
+            else:
+                assert torch.equal(loaded, value), (spec, key)
     train_vae(config, dataset, second)
     snapshots = list_snapshots(second)
     assert [n for n, _ in snapshots] == [8, 16]
@@ -248,7 +260,7 @@ def test_init_from_a_run_starts_from_its_weights_and_snapshots_trace_training(da
 def test_init_from_refuses_unknown_names_and_other_architectures(dataset, tmp_path):
     from dataclasses import replace
 
-    with pytest.raises(RunError, match="neither a run folder nor a bundled model"):
+    with pytest.raises(RunError, match="neither a run folder, an exported model nor a bundled"):
         train_vae(replace(RANGE, init_from="no-such-model"), dataset, tmp_path / "a")
     with pytest.raises(RunError, match="choose matching"):
         train_vae(replace(RANGE, init_from="range-vae-simple-k16"), dataset, tmp_path / "b")

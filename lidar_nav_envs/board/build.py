@@ -38,8 +38,9 @@ def _seed_curves(setup_folder: Path) -> list[list[dict[str, str]]]:
 
 
 def agent_result(experiment: str | os.PathLike, setup: str) -> dict[str, Any]:
-    """One setup's agents in an experiment folder: late success per seed and their mean, the
-    area under the success curve, the epochs, and the wall seconds of its run.
+    """One setup's agents in an experiment folder: late success per seed and their mean, each
+    seed's success curve (one rate per evaluation), the area under the success curve, the
+    epochs, the steps, and the wall seconds of its run.
 
     Raises:
         BoardError: the folder holds no evaluations of ``setup``.
@@ -54,6 +55,7 @@ def agent_result(experiment: str | os.PathLike, setup: str) -> dict[str, Any]:
     return {
         "late_success": float(np.mean(per_seed)),
         "late_success_per_seed": per_seed,
+        "success_per_seed": success,
         "auc": float(np.mean([success_area(s) for s in success])),
         "epochs": [len(s) for s in success],
         "steps": [int(rows[-1]["steps"]) for rows in curves],
@@ -95,6 +97,7 @@ def build_board(
     seed: int = 0,
     bench_max_scans: int | None = None,
     verdict_results: str | os.PathLike | None = None,
+    recorded_agents: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> dict[str, Any]:
     """The board's record (``board.json``) of ``members`` (name -> encoder spec) whose agents
     trained in ``agents/NAME`` (an experiment folder with the setup ``NAME``) and whose
@@ -105,15 +108,28 @@ def build_board(
     ``bench_max_scans``: the benchmark's scans per split (recorded: ``bench-encoders
     --verdict-only`` uses it). ``verdict_results``: a ``verdict.json`` of ``bench-encoders
     --verdict-only`` on the members, whose CPU-seconds per encoder are the predictor's cost
-    (used where its metric is the predictor's).
+    (used where its metric is the predictor's). ``recorded_agents``: name -> an
+    :func:`agent_result` read earlier (the board script keeps them in ``agents.json``: the
+    agents take hours, their experiment folders are not kept), used for a member or the
+    control whose experiment folder holds none.
     """
     agents = Path(agents)
+    recorded = dict(recorded_agents or {})
+
+    def result_of(name: str) -> dict[str, Any]:
+        try:
+            return agent_result(agents / name, name)
+        except BoardError:
+            if name in recorded:
+                return dict(recorded[name])
+            raise
+
     rows_by_spec = bench_rows(bench_results)
     verdict = _verdict_costs(verdict_results)
     rows, missing = [], {}
     for name, spec in members.items():
         try:
-            result = agent_result(agents / name, name)
+            result = result_of(name)
         except BoardError as error:
             missing[name] = str(error)
             continue
@@ -186,7 +202,7 @@ def build_board(
             "auc": "mean success rate over all of a seed's evaluations (the area under the "
             "success curve over the budget, scaled to [0, 1]), mean over the seeds",
         },
-        "control": {"name": control, **agent_result(agents / control, control)},
+        "control": {"name": control, **result_of(control)},
         "encoders": rows,
         "correlations": correlations,
         "predictor": predictor,

@@ -118,8 +118,8 @@ def add_train_vae(commands) -> None:
     )
     train_vae.add_argument(
         "--init-from",
-        help="start from these weights: a bundled model name or a run folder (fine-tuning; "
-        "default: a fresh initialisation)",
+        help="start from these weights: a run folder, a model export-vae wrote (FOLDER/NAME) "
+        "or a bundled model name (fine-tuning; default: a fresh initialisation)",
     )
     train_vae.add_argument(
         "--small-object-weight",

@@ -42,8 +42,10 @@ class TrainingConfig:
         channels_last: channels-last memory format for the image VAE.
         validation_scans: at most this many validation scans are scored per epoch.
         checkpoint_every: also checkpoint every this many batches within an epoch.
-        init_from: start from these weights instead of a fresh initialisation: a bundled
-            model's name (``lidar-nav models``) or a run folder of this trainer; the
+        init_from: start from these weights instead of a fresh initialisation: a run folder
+            of this trainer, a model ``lidar-nav export-vae`` wrote (``FOLDER/NAME`` or
+            ``FOLDER/NAME.json``; its weights are the run's rounded to float16) or a bundled
+            model's name (``lidar-nav models``); the
             architecture and its parameters must match (the optimiser starts fresh).
         small_object_weight: factor on the likelihood terms of small foreground objects
             (the beams, or the image pixels drawn by the beams, that
@@ -130,7 +132,8 @@ class TrainingConfig:
             not isinstance(self.init_from, str) or not self.init_from
         ):
             raise ValueError(
-                f"{name}.init_from must be a bundled model name or a run folder, got "
+                f"{name}.init_from must be a run folder, an exported model or a bundled model "
+                "name, got "
                 f"{self.init_from!r}"
             )
         check_number(name, "small_object_weight", self.small_object_weight, low=0.0, high=1e6)

@@ -202,17 +202,27 @@ def trained_model(run_dir: str | os.PathLike):
 
 
 def load_initial_weights(model, init_from: str) -> None:
-    """Load ``init_from`` (a bundled model name or a run folder) into ``model``, checked."""
+    """Load ``init_from`` (a run folder, a model exported by ``lidar-nav export-vae`` as
+    ``FOLDER/NAME`` or ``FOLDER/NAME.json``, or a bundled model's name) into ``model``,
+    checked."""
     from lidar_nav_envs import pretrained
+    from lidar_nav_envs.encoders import load_model
 
-    if Path(init_from).is_dir():
+    path = Path(init_from)
+    if path.is_dir():
         source, _, _ = trained_model(init_from)
         label = f"the run in {init_from}"
+    elif path.with_name(path.name + pretrained.SIDECAR_SUFFIX).is_file() or (
+        path.suffix in (pretrained.SIDECAR_SUFFIX, ".safetensors") and path.is_file()
+    ):
+        source = load_model(init_from)
+        label = f"the exported model {init_from}"
     else:
         refuse_renamed("init_from", init_from, pretrained.RENAMED_MODELS)
         if init_from not in pretrained.list_models():
             raise RunError(
-                f"init_from={init_from!r} is neither a run folder nor a bundled model "
+                f"init_from={init_from!r} is neither a run folder, an exported model nor a "
+                "bundled model "
                 f"(bundled: {', '.join(pretrained.list_models())})"
             )
         source = pretrained.load(init_from)
