@@ -287,10 +287,14 @@ def items() -> list[str]:
     return queue
 
 
-def _run(command: list[str]) -> None:
+def _log(command: list[str]) -> None:
     LOG.parent.mkdir(parents=True, exist_ok=True)
     with LOG.open("a") as log:
         log.write(f"{time.strftime('%Y-%m-%d %H:%M:%S')} {shlex.join(command)}\n")
+
+
+def _run(command: list[str]) -> None:
+    _log(command)
     subprocess.run(command, check=True, cwd=ROOT)
 
 
@@ -541,6 +545,16 @@ RECIPE_GOAL_POLE = 0.5
 """...and the pole's pixels drawn at least this share as surely as the walls'."""
 
 
+def _validation_kl(spec: str) -> float | None:
+    """The KL term (nats per scan) on the validation scans at the end of the model's training,
+    from its sidecar (an export's, or a bundled model's)."""
+    from lidar_nav_envs import pretrained
+
+    sidecar = Path(spec + ".json")
+    meta = json.loads(sidecar.read_text()) if sidecar.is_file() else pretrained.metadata(spec)
+    return (meta.get("losses") or {}).get("final_validation_kl")
+
+
 def recipe_rows() -> list[dict[str, object]]:
     """Per image VAE (the bundled ones, then each fine-tuning) its pole and wall probability,
     MSE and pole gain from its benchmark row, and whether it meets the recipe's goal."""
@@ -563,6 +577,7 @@ def recipe_rows() -> list[dict[str, object]]:
                 "wall_probability": pole.get("wall_probability"),
                 "mse": (row.get("mse") or {}).get("mean"),
                 "pole_gain_mlp": ((row.get("pole_information") or {}).get("mlp") or {}).get("gain"),
+                "kl": _validation_kl(benchmarked()[member]),
             }
         )
     elbo = next((r["mse"] for r in found if r["member"] == "bundled-image-vae"), None)
@@ -582,8 +597,8 @@ def write_recipe(rows: list[dict[str, object]]) -> None:
 
     lines = [
         "| image VAE | trained from | pole weight | KL weight | images | p(pole) | p(wall) | MSE "
-        "| pole gain (MLP) | goal met |",
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|---|",
+        "| KL (nats) | pole gain (MLP) | goal met |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|",
     ]
     for r in rows:
         weight, beta, images = (
@@ -592,7 +607,8 @@ def write_recipe(rows: list[dict[str, object]]) -> None:
         lines.append(
             f"| {r['member']} | {r['start']} | {weight} | {beta} | {images} | "
             f"{r['pole_probability']:.3f} | "
-            f"{r['wall_probability']:.3f} | {r['mse']:.0f} | {r['pole_gain_mlp']:+.2f} | "
+            f"{r['wall_probability']:.3f} | {r['mse']:.0f} | "
+            f"{'-' if r['kl'] is None else format(r['kl'], '.0f')} | {r['pole_gain_mlp']:+.2f} | "
             f"{'yes' if r['meets_goal'] else 'no'} |"
         )
     lines += [
@@ -601,7 +617,8 @@ def write_recipe(rows: list[dict[str, object]]) -> None:
         f"(bundled-image-vae), the pole's pixels drawn at least {RECIPE_GOAL_POLE:g} as surely "
         "as the walls' (p(pole) >= 0.5 p(wall), the decoder's mean occupancy at those pixels) "
         "and the latent carrying the pole (MLP gain above 0.1). Images: those each fine-tuning "
-        "trained on its start; figures from the board's benchmark (at most "
+        "trained on its start; KL: the KL term on the validation scans at the end of the "
+        "training (its sidecar); the other figures from the board's benchmark (at most "
         f"{BENCH_MAX_SCANS:,} test scans).",
         "",
     ]
@@ -617,21 +634,26 @@ def _recipe_figure(rows: list[dict[str, object]]) -> None:
     if not plotting.plotting_available():
         return
     elbo = next(r["mse"] for r in rows if r["member"] == "bundled-image-vae")
-    figure, axes = plotting.new_figure(figsize=(7.0, 4.6))
+    figure, axes = plotting.new_figure(figsize=(10.0, 4.8))
     top = max(float(r["pole_gain_mlp"]) for r in rows) + 0.05
     axes.fill_between(
         [0.0, RECIPE_GOAL_MSE * elbo], 0.1, top, color="tab:green", alpha=0.12, zorder=0,
-        label="the goal",
+        label="the goal's MSE and gain",
     )  # fmt: skip
-    for index, row in enumerate(sorted(rows, key=lambda r: (r["mse"], r["pole_gain_mlp"]))):
+    # each point numbered, its name in the legend (the names are long and the points close)
+    for number, row in enumerate(rows, start=1):
         bundled = row["weight"] is None
-        axes.scatter(row["mse"], row["pole_gain_mlp"], marker="s" if bundled else "o", zorder=2)
+        name = str(row["member"]).replace("image-", "").replace("bundled-", "bundled ")
+        axes.scatter(
+            row["mse"], row["pole_gain_mlp"], marker="s" if bundled else "o", zorder=2,
+            edgecolors="black" if row["meets_goal"] else "none",
+            label=f"{number}  {name}" + ("  (the goal met)" if row["meets_goal"] else ""),
+        )  # fmt: skip
         axes.annotate(
-            str(row["member"]).replace("image-", "").replace("bundled-", "bundled "),
-            (row["mse"], row["pole_gain_mlp"]), fontsize=7, xytext=(5, 3 - 10 * (index % 3)),
+            str(number), (row["mse"], row["pole_gain_mlp"]), fontsize=7, xytext=(4, 3),
             textcoords="offset points",
         )  # fmt: skip
-    axes.legend(loc="upper right", fontsize=8)
+    axes.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize=7, frameon=False)
     axes.axvline(RECIPE_GOAL_MSE * elbo, color="0.5", linestyle=":", linewidth=1)
     axes.axhline(0.1, color="0.5", linestyle=":", linewidth=1)
     axes.set_xlim(0.0, max(float(r["mse"]) for r in rows) * 1.25)
@@ -660,6 +682,48 @@ def recipe_curves() -> None:
     )  # fmt: skip
 
 
+CLUTTERED_RUNS = Path("runs/board/cluttered")
+CLUTTERED_RESULTS = Path("results/board/cluttered")
+CLUTTERED_SETUPS: dict[str, str] = {
+    "range-x20-cluttered": "range-vae-cluttered-k32-small-objects-x20",
+    "scan-blind": "lidar_nav_envs.scan_features:ScanBlind",
+}
+"""The ClutteredRoom pilot's setups: the bundled cluttered range VAE that carries the pole,
+and the scan-blind control (a latent of zeros: the agent knows the goal, not the room)."""
+
+
+def cluttered_pilot(steps: int, seeds: int) -> None:
+    """ClutteredRoom-v0 with the goal observed (an obstacle-avoidance task), the agent on a
+    scan latent beside the scan-blind control at ``steps``: a board of ClutteredRoom encoders
+    can rank them at that budget only where the scan helps beyond knowing the goal. Each
+    setup's agent results go to ``results/board/cluttered/pilot-STEPS.json``."""
+    from lidar_nav_envs.board.build import agent_result
+    from lidar_nav_envs.experiment import run_experiment
+    from lidar_nav_envs.io import write_json
+    from lidar_nav_envs.rl import AgentConfig
+
+    _log([sys.executable, str(Path(__file__).resolve()), *sys.argv[1:]])
+    out = CLUTTERED_RUNS / f"pilot-{steps}"
+    base = AgentConfig(
+        env_id="ClutteredRoom-v0", goal_in_observation=True, total_steps=steps,
+        encoder_precision="fp32",
+    )  # fmt: skip
+    setups = {n: {"observation": "latent", "encoder": e} for n, e in CLUTTERED_SETUPS.items()}
+    run_experiment(out, setups=setups, seeds=tuple(range(seeds)), base=base)
+    found = {name: agent_result(out, name) for name in setups}
+    record = {
+        "env_id": "ClutteredRoom-v0",
+        "goal_in_observation": True,
+        "budget_steps": steps,
+        "seeds": list(range(seeds)),
+        "setups": {name: {"encoder": CLUTTERED_SETUPS[name], **found[name]} for name in found},
+    }
+    path = write_json(CLUTTERED_RESULTS / f"pilot-{steps}.json", record)
+    for name, result in found.items():
+        print(f"{name}: late success {result['late_success']:.2f}, AUC {result['auc']:.2f}")
+    print(f"written: {path}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -675,6 +739,11 @@ def main() -> None:
     agents = sub.add_parser("agents", help="one member's agent runs, in this process")
     agents.add_argument("member")
     agents.add_argument("--encoder", default=None)
+    cluttered = sub.add_parser(
+        "cluttered", help="ClutteredRoom pilot: a scan latent beside the scan-blind control"
+    )
+    cluttered.add_argument("--steps", type=int, default=BUDGET_STEPS)
+    cluttered.add_argument("--seeds", type=int, default=1)
     args = parser.parse_args()
     if args.command == "make":
         unknown = sorted(set(args.only) - set(items()))
@@ -694,6 +763,8 @@ def main() -> None:
         verdicts()
     elif args.command == "recipe":
         recipe_curves()
+    elif args.command == "cluttered":
+        cluttered_pilot(args.steps, args.seeds)
     elif args.command == "list":
         for item in items():
             print(f"{'done' if _done(item) else '    '}  {item}")

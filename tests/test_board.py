@@ -395,6 +395,21 @@ def test_the_board_page_says_the_image_recipe_as_its_results_have_it():
         f"(gain {closest['pole_gain_mlp']:.2f}) at MSE {closest['mse']:.0f}, {above} % above the "
         f"paper-ELBO model's {elbo['mse']:.0f}"
     ) in page
+    on_board = {
+        row["encoder"]: row
+        for row in json.loads((ROOT / "results" / "board" / "board.json").read_text())["encoders"]
+    }
+    for name, row in rows.items():  # a try that meets the goal is named with its figures
+        if row["meets_goal"] and name in on_board:
+            seeds = ", ".join(f"{v:.2f}" for v in on_board[name]["late_success_per_seed"])
+            late = on_board[name]["late_success"]
+            assert f"a late success of {late:.2f} ({seeds} over the seeds)" in page
+        if row["meets_goal"]:
+            assert (
+                f"`{name}`: MSE {row['mse']:.0f} (the paper-ELBO model's {elbo['mse']:.0f}), "
+                f"p(pole) {row['pole_probability']:.2f} against p(wall) "
+                f"{row['wall_probability']:.2f}, gain {row['pole_gain_mlp']:.2f}"
+            ) in page
     elbo_chain = rows["image-elbo-then-x1000-then-x100"]
     assert (
         f"it keeps the pole (gain {elbo_chain['pole_gain_mlp']:.2f}) at MSE {elbo_chain['mse']:.0f}"
