@@ -13,6 +13,8 @@ lock folder per item::
     python examples/encoder_board.py build                      # results/board/board.json
     python examples/encoder_board.py verdicts                   # the predictor's cost
     python examples/encoder_board.py recipe                     # the image-VAE tries' curves
+    python examples/encoder_board.py cluttered --steps 200000   # the ClutteredRoom pilot
+    taskset -c 1 python examples/encoder_board.py cluttered-agents  # its board's agents
 
 Items:
 
@@ -32,6 +34,11 @@ into ``results/board/board.json``, a copy into the package (``lidar_nav_envs/boa
 what ``bench-encoders``' verdict reads), and the board's figures. ``verdicts`` runs
 ``bench-encoders --verdict-only`` on the members (``runs/board/verdicts``): the predictor's own
 cost, which a second ``build`` puts on the board.
+
+``cluttered`` and ``cluttered-agents`` begin the same board for ClutteredRoom-v0 with the goal
+observed (an obstacle-avoidance task, :data:`CLUTTERED_MEMBERS` against the scan-blind
+control): a pilot at a given budget, then every member's agents at
+:data:`CLUTTERED_BUDGET_STEPS`, their results kept in ``results/board/cluttered/``.
 """
 
 from __future__ import annotations
@@ -482,6 +489,11 @@ def _recorded_commands() -> list[str]:
     return found
 
 
+def _recorded(path: Path) -> dict[str, dict]:
+    """A record of agent results kept in the repository (name -> result), or none yet."""
+    return json.loads(path.read_text()) if path.is_file() else {}
+
+
 def _agent_results() -> dict[str, dict]:
     """:data:`AGENTS_RECORD` with what ``runs/board/agents`` holds now put in (written back):
     the agent results ``build`` uses where a member's experiment folder is gone."""
@@ -489,7 +501,7 @@ def _agent_results() -> dict[str, dict]:
     from lidar_nav_envs.board.build import agent_result
     from lidar_nav_envs.io import write_json
 
-    found = json.loads(AGENTS_RECORD.read_text()) if AGENTS_RECORD.is_file() else {}
+    found = _recorded(AGENTS_RECORD)
     for name in [CONTROL, *members()]:
         try:
             result = agent_result(AGENT_RUNS / name, name)
@@ -528,7 +540,11 @@ def build() -> None:
     write_json(PACKAGED, record)
     write_board_report(record, BOARD.parent)
     write_recipe(recipe_rows())
-    print(f"{len(record['encoders'])} members on the board; {BOARD} and {PACKAGED}; {RECIPE}")
+    cluttered = write_cluttered_tables()
+    print(
+        f"{len(record['encoders'])} members on the board; {BOARD} and {PACKAGED}; {RECIPE}; "
+        f"{cluttered}"
+    )
     for name, why in record["missing"].items():
         print(f"  not on it yet: {name}: {why}")
 
@@ -684,44 +700,159 @@ def recipe_curves() -> None:
 
 CLUTTERED_RUNS = Path("runs/board/cluttered")
 CLUTTERED_RESULTS = Path("results/board/cluttered")
-CLUTTERED_SETUPS: dict[str, str] = {
-    "range-x20-cluttered": "range-vae-cluttered-k32-small-objects-x20",
-    "scan-blind": "lidar_nav_envs.scan_features:ScanBlind",
+CLUTTERED_AGENTS_RECORD = CLUTTERED_RESULTS / "agents.json"
+CLUTTERED_BUDGET_STEPS = 200_000
+"""The ClutteredRoom board's agent budget: at 60,000 steps the scan latent's agent is still
+below the scan-blind control (``results/board/cluttered/pilot-60000.json``), at 200,000 above
+it (``pilot-200000.json``)."""
+CLUTTERED_CONTROL = "scan-blind"
+"""The ClutteredRoom board's control: a latent of zeros (the agent knows the goal, not the
+room), the ``ScanBlind`` encoder."""
+CLUTTERED_MEMBERS: dict[str, str] = {
+    CLUTTERED_CONTROL: "lidar_nav_envs.scan_features:ScanBlind",
+    # the bundled ClutteredRoom range VAEs
+    "bundled-range-cluttered": "range-vae-cluttered-k32",
+    "bundled-range-cluttered-x20": "range-vae-cluttered-k32-small-objects-x20",
+    # the SimpleRoom board's range encoders (the same lidar), in ClutteredRoom's scans
+    **FIXED_MEMBERS,
+    **{name: spec for run in VAE_RUNS_OF_BOARD for name, spec in run.members.items()},
+    # the image VAE last (its agents take six times as long)
+    "bundled-image-cluttered": "image-vae-cluttered-k32",
 }
-"""The ClutteredRoom pilot's setups: the bundled cluttered range VAE that carries the pole,
-and the scan-blind control (a latent of zeros: the agent knows the goal, not the room)."""
+"""The ClutteredRoom board's members (its control first): name -> encoder spec."""
 
 
-def cluttered_pilot(steps: int, seeds: int) -> None:
-    """ClutteredRoom-v0 with the goal observed (an obstacle-avoidance task), the agent on a
-    scan latent beside the scan-blind control at ``steps``: a board of ClutteredRoom encoders
-    can rank them at that budget only where the scan helps beyond knowing the goal. Each
-    setup's agent results go to ``results/board/cluttered/pilot-STEPS.json``."""
-    from lidar_nav_envs.board.build import agent_result
-    from lidar_nav_envs.experiment import run_experiment
-    from lidar_nav_envs.io import write_json
+def _cluttered_base(steps: int):
+    """The agents' configuration on ClutteredRoom-v0 with the goal observed (an
+    obstacle-avoidance task; the paper's latent-only TD3 otherwise)."""
     from lidar_nav_envs.rl import AgentConfig
 
-    _log([sys.executable, str(Path(__file__).resolve()), *sys.argv[1:]])
-    out = CLUTTERED_RUNS / f"pilot-{steps}"
-    base = AgentConfig(
+    return AgentConfig(
         env_id="ClutteredRoom-v0", goal_in_observation=True, total_steps=steps,
         encoder_precision="fp32",
     )  # fmt: skip
-    setups = {n: {"observation": "latent", "encoder": e} for n, e in CLUTTERED_SETUPS.items()}
-    run_experiment(out, setups=setups, seeds=tuple(range(seeds)), base=base)
+
+
+def _this_command() -> list[str]:
+    return [sys.executable, str(Path(__file__).resolve()), *sys.argv[1:]]
+
+
+def cluttered_pilot(steps: int, seeds: int) -> None:
+    """ClutteredRoom-v0 with the goal observed, the agent on the bundled cluttered range VAE
+    that carries the pole beside the scan-blind control at ``steps``: a board of ClutteredRoom
+    encoders can rank them at that budget only where the scan helps beyond knowing the goal.
+    Each setup's agent results go to ``results/board/cluttered/pilot-STEPS.json``."""
+    from lidar_nav_envs.board.build import agent_result
+    from lidar_nav_envs.experiment import run_experiment
+    from lidar_nav_envs.io import write_json
+
+    _log(_this_command())
+    out = CLUTTERED_RUNS / f"pilot-{steps}"
+    pilot = {"range-x20-cluttered": "bundled-range-cluttered-x20", "scan-blind": CLUTTERED_CONTROL}
+    setups = {
+        n: {"observation": "latent", "encoder": CLUTTERED_MEMBERS[m]} for n, m in pilot.items()
+    }
+    run_experiment(out, setups=setups, seeds=tuple(range(seeds)), base=_cluttered_base(steps))
     found = {name: agent_result(out, name) for name in setups}
     record = {
         "env_id": "ClutteredRoom-v0",
         "goal_in_observation": True,
         "budget_steps": steps,
         "seeds": list(range(seeds)),
-        "setups": {name: {"encoder": CLUTTERED_SETUPS[name], **found[name]} for name in found},
+        "setups": {name: {"encoder": setups[name]["encoder"], **found[name]} for name in found},
     }
     path = write_json(CLUTTERED_RESULTS / f"pilot-{steps}.json", record)
     for name, result in found.items():
         print(f"{name}: late success {result['late_success']:.2f}, AUC {result['auc']:.2f}")
-    print(f"written: {path}")
+    print(f"written: {path}, {write_cluttered_tables()}")
+
+
+def _late(result: dict) -> str:
+    seeds = ", ".join(f"{v:.2f}" for v in result["late_success_per_seed"])
+    return f"{result['late_success']:.2f} ({seeds})"
+
+
+def cluttered_tables() -> str:
+    """The pilots (each budget's setups) and the members' agents finished so far, from their
+    JSON files in ``results/board/cluttered``, as markdown tables."""
+    lines = [
+        "| pilot budget (steps) | seeds | setup | encoder | late success (per seed) | AUC |",
+        "|---:|---:|---|---|---|---:|",
+    ]
+    pilots = sorted(CLUTTERED_RESULTS.glob("pilot-*.json"), key=lambda p: int(p.stem[6:]))
+    for path in pilots:
+        record = json.loads(path.read_text())
+        for name, result in record["setups"].items():
+            lines.append(
+                f"| {record['budget_steps']:,} | {len(record['seeds'])} | {name} | "
+                f"`{result['encoder']}` | {_late(result)} | {result['auc']:.2f} |"
+            )
+    agents = _recorded(CLUTTERED_AGENTS_RECORD)
+    lines += [
+        "",
+        f"The board's members so far ({len(agents)} of {len(CLUTTERED_MEMBERS)}, "
+        f"{CLUTTERED_BUDGET_STEPS:,} steps x {len(SEEDS)} seeds; the control "
+        f"{CLUTTERED_CONTROL} first):",
+        "",
+        "| member | encoder | late success (per seed) | AUC | agents s |",
+        "|---|---|---|---:|---:|",
+    ]
+    for name in CLUTTERED_MEMBERS:
+        if name in agents:
+            result = agents[name]
+            lines.append(
+                f"| {name} | `{result['encoder']}` | {_late(result)} | {result['auc']:.2f} | "
+                f"{result['agent_seconds']:.0f} |"
+            )
+    return "\n".join(lines) + "\n"
+
+
+def write_cluttered_tables() -> Path:
+    """``results/board/cluttered/results.md`` (the board page includes it):
+    :func:`cluttered_tables`."""
+    from lidar_nav_envs.io import write_text
+
+    return write_text(CLUTTERED_RESULTS / "results.md", cluttered_tables())
+
+
+def cluttered_agents(only: list[str]) -> None:
+    """The ClutteredRoom board's agents: each member's (or those ``only`` names), at
+    :data:`CLUTTERED_BUDGET_STEPS` x :data:`SEEDS`, into ``runs/board/cluttered/agents/NAME``,
+    each finished one's results put in :data:`CLUTTERED_AGENTS_RECORD` (kept in the
+    repository). Resumable, and two copies share the members through the lock folders."""
+    from lidar_nav_envs.board import BoardError
+    from lidar_nav_envs.board.build import agent_result
+    from lidar_nav_envs.experiment import run_experiment
+    from lidar_nav_envs.io import write_json
+
+    for name, spec in CLUTTERED_MEMBERS.items():
+        if only and name not in only:
+            continue
+        record = _recorded(CLUTTERED_AGENTS_RECORD)
+        if name in record:
+            continue
+        with _claimed(f"cluttered-agents:{name}") as mine:
+            if not mine:
+                continue
+            print(f"== cluttered-agents:{name}", flush=True)
+            _log([*_this_command()[:2], "cluttered-agents", name])
+            out = CLUTTERED_RUNS / "agents" / name
+            run_experiment(
+                out,
+                setups={name: {"observation": "latent", "encoder": spec}},
+                seeds=SEEDS,
+                base=_cluttered_base(CLUTTERED_BUDGET_STEPS),
+            )
+            try:
+                result = agent_result(out, name)
+            except BoardError as error:
+                print(f"== cluttered-agents:{name} has no results ({error})", flush=True)
+                continue
+            record = _recorded(CLUTTERED_AGENTS_RECORD)
+            record[name] = {"encoder": spec, **result}
+            write_json(CLUTTERED_AGENTS_RECORD, dict(sorted(record.items())))
+            write_cluttered_tables()
+            print(f"== {name}: late success {result['late_success']:.2f}", flush=True)
 
 
 def main() -> None:
@@ -744,6 +875,10 @@ def main() -> None:
     )
     cluttered.add_argument("--steps", type=int, default=BUDGET_STEPS)
     cluttered.add_argument("--seeds", type=int, default=1)
+    cluttered_board = sub.add_parser(
+        "cluttered-agents", help="the ClutteredRoom board's agents (resumable)"
+    )
+    cluttered_board.add_argument("only", nargs="*", metavar="MEMBER")
     args = parser.parse_args()
     if args.command == "make":
         unknown = sorted(set(args.only) - set(items()))
@@ -765,6 +900,11 @@ def main() -> None:
         recipe_curves()
     elif args.command == "cluttered":
         cluttered_pilot(args.steps, args.seeds)
+    elif args.command == "cluttered-agents":
+        unknown = sorted(set(args.only) - set(CLUTTERED_MEMBERS))
+        if unknown:
+            parser.error(f"not members of the ClutteredRoom board: {', '.join(unknown)}")
+        cluttered_agents(args.only)
     elif args.command == "list":
         for item in items():
             print(f"{'done' if _done(item) else '    '}  {item}")

@@ -442,3 +442,10 @@ def test_each_image_vae_try_goes_on_from_a_bundled_model_or_an_earlier_kept_expo
     recorded = json.loads((ROOT / "results" / "board" / "agents.json").read_text())
     on_board = {row["encoder"] for row in json.loads(PACKAGED_BOARD.read_text())["encoders"]}
     assert on_board <= set(recorded) and board_script.CONTROL in recorded
+    # the ClutteredRoom board: its control first, at least 16 members beside it, and the page's
+    # tables as its committed results have them
+    cluttered = list(board_script.CLUTTERED_MEMBERS)
+    assert cluttered[0] == board_script.CLUTTERED_CONTROL and len(cluttered) >= 17
+    monkeypatch.chdir(ROOT)
+    tables = ROOT / "results" / "board" / "cluttered" / "results.md"
+    assert tables.read_text() == board_script.cluttered_tables()
