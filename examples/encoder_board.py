@@ -15,6 +15,8 @@ lock folder per item::
     python examples/encoder_board.py recipe                     # the image-VAE tries' curves
     python examples/encoder_board.py cluttered --steps 200000   # the ClutteredRoom pilot
     taskset -c 1 python examples/encoder_board.py cluttered-agents  # its board's agents
+    python examples/encoder_board.py cluttered-bench            # their cheap metrics
+    python examples/encoder_board.py cluttered-build            # results/board/cluttered
 
 Items:
 
@@ -433,25 +435,32 @@ def make(only: list[str]) -> None:
 
 def bench() -> None:
     """``bench-encoders`` of every member made so far and not benchmarked yet, one member per
-    folder ``runs/board/bench/MEMBER`` (resumable: a member with its ``results.json`` is
-    skipped; the agent probes' probe set is built once and copied to each folder; two copies
-    share the members through the lock folders)."""
+    folder ``runs/board/bench/MEMBER``: :func:`bench_members`."""
+    made = {name: spec for name, spec in benchmarked().items() if _made(name)}
+    bench_members(made, DATASET, BENCH)
+
+
+def bench_members(specs: dict[str, str], dataset: str, root: Path) -> None:
+    """``bench-encoders`` on ``dataset`` of each member ``specs`` names, one per folder
+    ``root/MEMBER`` (resumable: a member with its ``results.json`` is skipped; the agent
+    probes' probe set is built once and copied to each folder; two copies share the members
+    through the lock folders)."""
     import shutil
 
-    for name, spec in benchmarked().items():
-        out = BENCH / name
-        if not _made(name) or (out / "results.json").is_file():
+    for name, spec in specs.items():
+        out = root / name
+        if (out / "results.json").is_file():
             continue
-        with _claimed(f"bench:{name}") as mine:
+        with _claimed(f"{root.parent.name}-bench:{name}") as mine:  # one lock per board
             if not mine:
                 continue
-            probe_sets = sorted(BENCH.glob("*/probe_set.npz"))
+            probe_sets = sorted(root.glob("*/probe_set.npz"))
             out.mkdir(parents=True, exist_ok=True)
             if probe_sets and not (out / "probe_set.npz").exists():
                 shutil.copyfile(probe_sets[0], out / "probe_set.npz")
             _run(
                 _lidar_nav(
-                    "bench-encoders", "--dataset", DATASET, "--encoders", spec,
+                    "bench-encoders", "--dataset", dataset, "--encoders", spec,
                     "--max-scans", str(BENCH_MAX_SCANS), "--threads", "1", "--out", str(out),
                 )
             )  # fmt: skip
@@ -815,6 +824,49 @@ def write_cluttered_tables() -> Path:
     return write_text(CLUTTERED_RESULTS / "results.md", cluttered_tables())
 
 
+CLUTTERED_DATASET = "runs/data-cluttered"
+"""The ClutteredRoom board's benchmark dataset: ``lidar-nav collect --preset cluttered --out
+runs/data-cluttered``."""
+
+
+def cluttered_bench() -> None:
+    """``bench-encoders`` of every ClutteredRoom member but the control on
+    :data:`CLUTTERED_DATASET`, into ``runs/board/cluttered/bench/MEMBER``."""
+    members = {n: s for n, s in CLUTTERED_MEMBERS.items() if n != CLUTTERED_CONTROL}
+    bench_members(members, CLUTTERED_DATASET, CLUTTERED_RUNS / "bench")
+
+
+def cluttered_build() -> None:
+    """``results/board/cluttered/board.json`` and its report, from the members' agents
+    (:data:`CLUTTERED_AGENTS_RECORD`) and their benchmark, as the SimpleRoom board's; the
+    members without both are listed under ``missing``."""
+    from lidar_nav_envs.board.build import build_board
+    from lidar_nav_envs.board.report import write_board_report
+    from lidar_nav_envs.io import write_json
+
+    record = build_board(
+        members={n: s for n, s in CLUTTERED_MEMBERS.items() if n != CLUTTERED_CONTROL},
+        agents=CLUTTERED_RUNS / "agents",
+        recorded_agents=_recorded(CLUTTERED_AGENTS_RECORD),
+        bench_results=sorted((CLUTTERED_RUNS / "bench").glob("*/results.json")),
+        control=CLUTTERED_CONTROL,
+        budget_steps=CLUTTERED_BUDGET_STEPS,
+        seeds=SEEDS,
+        env_id="ClutteredRoom-v0",
+        bench_max_scans=BENCH_MAX_SCANS,
+        control_what="scan-blind control (the goal observed, a latent of zeros)",
+    )
+    record["bench"] = (
+        f"lidar-nav bench-encoders --dataset {CLUTTERED_DATASET} --max-scans {BENCH_MAX_SCANS} "
+        f"(the dataset: lidar-nav collect --preset cluttered --out {CLUTTERED_DATASET})"
+    )
+    path = write_json(CLUTTERED_RESULTS / "board.json", record)
+    write_board_report(record, CLUTTERED_RESULTS)
+    print(f"{len(record['encoders'])} members on the ClutteredRoom board; {path}")
+    for name, why in record["missing"].items():
+        print(f"  not on it yet: {name}: {why}")
+
+
 def cluttered_agents(only: list[str]) -> None:
     """The ClutteredRoom board's agents: each member's (or those ``only`` names), at
     :data:`CLUTTERED_BUDGET_STEPS` x :data:`SEEDS`, into ``runs/board/cluttered/agents/NAME``,
@@ -879,6 +931,8 @@ def main() -> None:
         "cluttered-agents", help="the ClutteredRoom board's agents (resumable)"
     )
     cluttered_board.add_argument("only", nargs="*", metavar="MEMBER")
+    sub.add_parser("cluttered-bench", help="bench-encoders of the ClutteredRoom members")
+    sub.add_parser("cluttered-build", help="results/board/cluttered/board.json")
     args = parser.parse_args()
     if args.command == "make":
         unknown = sorted(set(args.only) - set(items()))
@@ -905,6 +959,10 @@ def main() -> None:
         if unknown:
             parser.error(f"not members of the ClutteredRoom board: {', '.join(unknown)}")
         cluttered_agents(args.only)
+    elif args.command == "cluttered-bench":
+        cluttered_bench()
+    elif args.command == "cluttered-build":
+        cluttered_build()
     elif args.command == "list":
         for item in items():
             print(f"{'done' if _done(item) else '    '}  {item}")

@@ -250,6 +250,16 @@ def test_the_board_builds_again_from_recorded_agent_results_once_their_folders_a
     again = build_board(**inputs, recorded_agents=recorded)
     assert again["encoders"] == first["encoders"] and again["control"] == first["control"]
     assert json.dumps(again["correlations"]) == json.dumps(first["correlations"])  # NaN too
+    assert first["control"]["what"] == "learned pole-blind control"
+    from lidar_nav_envs.board.report import board_table
+
+    other = build_board(
+        **{**inputs, "env_id": "ClutteredRoom-v0"},
+        recorded_agents=recorded,
+        control_what="scan-blind control",
+    )
+    assert board_table(other).startswith("8 ClutteredRoom-v0 encoders;")
+    assert "Scan-blind control (control): late success 0.45" in board_table(other)
     gone = build_board(
         **{**inputs, "members": {"member-0": "spec-0"}},
         recorded_agents={"control": recorded["control"]},

@@ -98,6 +98,7 @@ def build_board(
     bench_max_scans: int | None = None,
     verdict_results: str | os.PathLike | None = None,
     recorded_agents: Mapping[str, Mapping[str, Any]] | None = None,
+    control_what: str = "learned pole-blind control",
 ) -> dict[str, Any]:
     """The board's record (``board.json``) of ``members`` (name -> encoder spec) whose agents
     trained in ``agents/NAME`` (an experiment folder with the setup ``NAME``) and whose
@@ -111,7 +112,8 @@ def build_board(
     (used where its metric is the predictor's). ``recorded_agents``: name -> an
     :func:`agent_result` read earlier (the board script keeps them in ``agents.json``: the
     agents take hours, their experiment folders are not kept), used for a member or the
-    control whose experiment folder holds none.
+    control whose experiment folder holds none. ``control_what``: what the control is, in
+    words (the report's).
     """
     agents = Path(agents)
     recorded = dict(recorded_agents or {})
@@ -202,7 +204,7 @@ def build_board(
             "auc": "mean success rate over all of a seed's evaluations (the area under the "
             "success curve over the budget, scaled to [0, 1]), mean over the seeds",
         },
-        "control": {"name": control, **result_of(control)},
+        "control": {"name": control, "what": control_what, **result_of(control)},
         "encoders": rows,
         "correlations": correlations,
         "predictor": predictor,

@@ -4,7 +4,8 @@
 
 - ``budget_steps``: env steps per seed of every member's agent; ``seeds``: their seeds;
   ``env_id``; ``agent``: how the agents were trained and scored;
-- ``control``: the learned pole-blind control at the same budget (its late success);
+- ``control``: the control at the same budget (its late success; ``what`` it is: the learned
+  pole-blind control on SimpleRoom-v0);
 - ``encoders``: one row per member: ``encoder`` (its name), ``spec`` (what ``--encoders``
   takes), ``late_success`` (mean over the seeds), ``late_success_per_seed``, ``seeds``,
   ``auc`` (the mean success over all evaluations, the area under the success curve scaled to

@@ -33,11 +33,11 @@ def board_table(record: dict[str, Any]) -> str:
         shown.append(best)
     control = record["control"]
     lines = [
-        f"{len(record['encoders'])} SimpleRoom-v0 encoders; the paper's latent-only TD3 on each, "
-        f"{record['budget_steps']:,} env steps x {len(record['seeds'])} seeds; late success = "
-        f"{record['agent']['late_success']}; AUC = the mean success over all evaluations. "
-        f"Learned pole-blind control ({control['name']}): late success "
-        f"{control['late_success']:.2f}.",
+        f"{len(record['encoders'])} {record.get('env_id', 'SimpleRoom-v0')} encoders; the "
+        f"paper's latent-only TD3 on each, {record['budget_steps']:,} env steps x "
+        f"{len(record['seeds'])} seeds; late success = {record['agent']['late_success']}; AUC = "
+        f"the mean success over all evaluations. {_control_what(record).capitalize()} "
+        f"({control['name']}): late success {control['late_success']:.2f}.",
         "",
         "| encoder | late success (per seed) | AUC | "
         + " | ".join(name.replace("_", " ") for name in shown)
@@ -119,6 +119,10 @@ def _cost_sentence(cost: dict[str, Any], best: str | None) -> str:
     )
 
 
+def _control_what(record: dict[str, Any]) -> str:
+    return record["control"].get("what", "learned pole-blind control")
+
+
 def readme_sentences(record: dict[str, Any]) -> str:
     """The README's two sentences of the board's result, written from ``board.json`` (a test
     checks the README says them)."""
@@ -171,7 +175,7 @@ def _scatter(record: dict[str, Any], metric: str, path: Path, title: str) -> Pat
             r["encoder"], (r["metrics"][metric], r["late_success"]), fontsize=6, alpha=0.7
         )
     control = record["control"]["late_success"]
-    axes.axhline(control, color="grey", linestyle="--", label="learned pole-blind control")
+    axes.axhline(control, color="grey", linestyle="--", label=_control_what(record))
     correlation = next(c for c in record["correlations"] if c["metric"] == metric)
     axes.set_title(
         f"{title}: Spearman {_number(correlation['spearman'])} "
