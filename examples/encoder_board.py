@@ -59,6 +59,9 @@ from pathlib import Path
 ROOT = Path.cwd()
 """Where the board is made: the repository root (run the script from there)."""
 DATASET = "runs/data-simple"
+CLUTTERED_DATASET = "runs/data-cluttered"
+"""The ClutteredRoom board's dataset (its VAEs' and its benchmark's): ``lidar-nav collect
+--preset cluttered --out runs/data-cluttered``."""
 VAE_RUNS = Path("runs/board/vae")
 AGENT_RUNS = Path("runs/board/agents")
 ENCODERS = Path("results/board/encoders")
@@ -92,6 +95,8 @@ class VAERun:
     beta: float = 1.0
     latent_dim: int = 16
     snapshots: tuple[int, ...] = ()
+    dataset: str = DATASET
+    """The scans it trains on (the ClutteredRoom board's: :data:`CLUTTERED_DATASET`)."""
 
     @property
     def members(self) -> dict[str, str]:
@@ -275,7 +280,8 @@ def benchmarked() -> dict[str, str]:
 
 
 def _vae_run(name: str) -> VAERun | ImageVAERun:
-    return next(r for r in (*VAE_RUNS_OF_BOARD, *IMAGE_VAE_RUNS_OF_BOARD) if r.name == name)
+    runs = (*VAE_RUNS_OF_BOARD, *IMAGE_VAE_RUNS_OF_BOARD, *CLUTTERED_VAE_RUNS)
+    return next(r for r in runs if r.name == name)
 
 
 def items() -> list[str]:
@@ -324,7 +330,7 @@ def _training_command(run: VAERun | ImageVAERun) -> list[str]:
             *(["--decoder-only"] if run.decoder_only else []),
         )  # fmt: skip
     command = _lidar_nav(
-        "train-vae", "--model", "range", "--dataset", DATASET, "--run-dir", str(folder),
+        "train-vae", "--model", "range", "--dataset", run.dataset, "--run-dir", str(folder),
         "--latent-dim", str(run.latent_dim), "--beta", str(run.beta),
         "--small-object-weight", str(run.small_object_weight),
         "--max-images", str(VAE_IMAGES), "--batch-size", "64", "--threads", "1",
@@ -717,14 +723,32 @@ it (``pilot-200000.json``)."""
 CLUTTERED_CONTROL = "scan-blind"
 """The ClutteredRoom board's control: a latent of zeros (the agent knows the goal, not the
 room), the ``ScanBlind`` encoder."""
+CLUTTERED_VAE_RUNS: tuple[VAERun, ...] = tuple(
+    VAERun(f"cluttered-{name}", dataset=CLUTTERED_DATASET, **{"latent_dim": 32, **fields})
+    for name, fields in (
+        ("range-elbo", {"small_object_weight": 1.0}),
+        ("range-x20", {"snapshots": (SNAPSHOT_EVERY, 2 * SNAPSHOT_EVERY)}),
+        ("range-x3", {"small_object_weight": 3.0}),
+        ("range-x100", {"small_object_weight": 100.0}),
+        ("range-x300", {"small_object_weight": 300.0}),
+        ("range-x20-beta0.3", {"beta": 0.3}),
+        ("range-x20-beta3", {"beta": 3.0}),
+        ("range-x20-k8", {"latent_dim": 8}),
+        ("range-x20-k16", {"latent_dim": 16}),
+    )
+)
+"""The ClutteredRoom board's range VAEs, trained on :data:`CLUTTERED_DATASET` as the
+SimpleRoom board's on its own (64,000 scans, batch 64, fp32, seed 0; k = 32 as the bundled
+ClutteredRoom VAEs unless named). The SimpleRoom board's VAEs are no members: an agent refuses
+an encoder trained on another env's scans."""
 CLUTTERED_MEMBERS: dict[str, str] = {
     CLUTTERED_CONTROL: "lidar_nav_envs.scan_features:ScanBlind",
     # the bundled ClutteredRoom range VAEs
     "bundled-range-cluttered": "range-vae-cluttered-k32",
     "bundled-range-cluttered-x20": "range-vae-cluttered-k32-small-objects-x20",
-    # the SimpleRoom board's range encoders (the same lidar), in ClutteredRoom's scans
-    **FIXED_MEMBERS,
-    **{name: spec for run in VAE_RUNS_OF_BOARD for name, spec in run.members.items()},
+    # encoders that are not VAEs (fixed maps of any scan, and an untrained network)
+    **{name: spec for name, spec in FIXED_MEMBERS.items() if not spec.startswith("range-vae")},
+    **{name: spec for run in CLUTTERED_VAE_RUNS for name, spec in run.members.items()},
     # the image VAE last (its agents take six times as long)
     "bundled-image-cluttered": "image-vae-cluttered-k32",
 }
@@ -824,11 +848,6 @@ def write_cluttered_tables() -> Path:
     return write_text(CLUTTERED_RESULTS / "results.md", cluttered_tables())
 
 
-CLUTTERED_DATASET = "runs/data-cluttered"
-"""The ClutteredRoom board's benchmark dataset: ``lidar-nav collect --preset cluttered --out
-runs/data-cluttered``."""
-
-
 def cluttered_bench() -> None:
     """``bench-encoders`` of every ClutteredRoom member but the control on
     :data:`CLUTTERED_DATASET`, into ``runs/board/cluttered/bench/MEMBER``."""
@@ -887,6 +906,9 @@ def cluttered_agents(only: list[str]) -> None:
             if not mine:
                 continue
             print(f"== cluttered-agents:{name}", flush=True)
+            run = next((r for r in CLUTTERED_VAE_RUNS if name in r.members), None)
+            if run is not None:  # its VAE trained and exported first (resumable)
+                _train_vae(run)
             _log([*_this_command()[:2], "cluttered-agents", name])
             out = CLUTTERED_RUNS / "agents" / name
             run_experiment(
