@@ -509,22 +509,29 @@ def _recorded(path: Path) -> dict[str, dict]:
     return json.loads(path.read_text()) if path.is_file() else {}
 
 
-def _agent_results() -> dict[str, dict]:
-    """:data:`AGENTS_RECORD` with what ``runs/board/agents`` holds now put in (written back):
-    the agent results ``build`` uses where a member's experiment folder is gone."""
+def _agent_results(
+    record: Path = AGENTS_RECORD,
+    runs: Path = AGENT_RUNS,
+    specs: dict[str, str | None] | None = None,
+    budget_steps: int = BUDGET_STEPS,
+) -> dict[str, dict]:
+    """``record`` (:data:`AGENTS_RECORD`) with what the experiment folders in ``runs`` hold
+    now put in, for each name of ``specs`` (name -> encoder spec, kept beside the results where
+    given; default: the control and every member) that reached ``budget_steps`` (written
+    back): the agent results a build uses where a member's experiment folder is gone."""
     from lidar_nav_envs.board import BoardError
     from lidar_nav_envs.board.build import agent_result
     from lidar_nav_envs.io import write_json
 
-    found = _recorded(AGENTS_RECORD)
-    for name in [CONTROL, *members()]:
+    found = _recorded(record)
+    for name, spec in (specs or dict.fromkeys([CONTROL, *members()])).items():
         try:
-            result = agent_result(AGENT_RUNS / name, name)
+            result = agent_result(runs / name, name)
         except BoardError:
             continue
-        if min(result["steps"]) >= BUDGET_STEPS:
-            found[name] = result
-    write_json(AGENTS_RECORD, dict(sorted(found.items())))
+        if min(result["steps"]) >= budget_steps:
+            found[name] = result if spec is None else {"encoder": spec, **result}
+    write_json(record, dict(sorted(found.items())))
     return found
 
 
@@ -555,7 +562,7 @@ def build() -> None:
     write_json(PACKAGED, record)
     write_board_report(record, BOARD.parent)
     write_recipe(recipe_rows())
-    cluttered = write_cluttered_tables()
+    cluttered = write_cluttered_results()
     print(
         f"{len(record['encoders'])} members on the board; {BOARD} and {PACKAGED}; {RECIPE}; "
         f"{cluttered}"
@@ -797,7 +804,7 @@ def cluttered_pilot(steps: int, seeds: int) -> None:
     path = write_json(CLUTTERED_RESULTS / f"pilot-{steps}.json", record)
     for name, result in found.items():
         print(f"{name}: late success {result['late_success']:.2f}, AUC {result['auc']:.2f}")
-    print(f"written: {path}, {write_cluttered_tables()}")
+    print(f"written: {path}, {write_cluttered_results()}")
 
 
 def _late(result: dict) -> str:
@@ -840,12 +847,54 @@ def cluttered_tables() -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_cluttered_tables() -> Path:
+def write_cluttered_results() -> Path:
     """``results/board/cluttered/results.md`` (the board page includes it):
-    :func:`cluttered_tables`."""
+    :func:`cluttered_tables`; and ``pilot.png``, the pilots' success curves."""
     from lidar_nav_envs.io import write_text
 
+    _cluttered_pilot_figure()
     return write_text(CLUTTERED_RESULTS / "results.md", cluttered_tables())
+
+
+def _cluttered_pilot_figure() -> None:
+    """``pilot.png``: each pilot's setups, success rate per evaluation against the steps
+    (the mean over the seeds, their range shaded), one panel per budget."""
+    import numpy as np
+
+    from lidar_nav_envs import plotting
+
+    pilots = [json.loads(p.read_text()) for p in CLUTTERED_RESULTS.glob("pilot-*.json")]
+    pilots = sorted(
+        (p for p in pilots if all("success_per_seed" in r for r in p["setups"].values())),
+        key=lambda p: p["budget_steps"],
+    )
+    if not pilots or not plotting.plotting_available():
+        return
+    figure, axes = plotting.new_figure(
+        1, len(pilots), figsize=(5.0 * len(pilots), 3.8), squeeze=False
+    )
+    for panel, pilot in zip(axes[0], pilots, strict=True):
+        for name, result in pilot["setups"].items():
+            curves = np.array(result["success_per_seed"], dtype=np.float64)
+            thousands = pilot["budget_steps"] / 1000 / curves.shape[1]
+            steps = np.arange(1, curves.shape[1] + 1) * thousands
+            panel.plot(steps, curves.mean(axis=0), label=f"{name} ({result['encoder']})")
+            panel.fill_between(steps, curves.min(axis=0), curves.max(axis=0), alpha=0.2)
+        panel.set_ylim(0.0, 1.0)
+        panel.set_xlabel("env steps (thousands)")
+        panel.set_ylabel("success rate per evaluation")
+        seeds = len(pilot["seeds"])
+        panel.set_title(
+            f"{pilot['budget_steps']:,} steps x {seeds} seed{'s' if seeds > 1 else ''}",
+            fontsize=9,
+        )
+        panel.legend(loc="lower right", fontsize=6)
+    figure.suptitle(
+        "ClutteredRoom-v0, the goal observed: a scan latent against the scan-blind control",
+        fontsize=9,
+    )
+    figure.tight_layout()
+    plotting.save_figure(CLUTTERED_RESULTS / "pilot.png", figure)
 
 
 def cluttered_bench() -> None:
@@ -866,7 +915,7 @@ def cluttered_build() -> None:
     record = build_board(
         members={n: s for n, s in CLUTTERED_MEMBERS.items() if n != CLUTTERED_CONTROL},
         agents=CLUTTERED_RUNS / "agents",
-        recorded_agents=_recorded(CLUTTERED_AGENTS_RECORD),
+        recorded_agents=_cluttered_agent_results(),
         bench_results=sorted((CLUTTERED_RUNS / "bench").glob("*/results.json")),
         control=CLUTTERED_CONTROL,
         budget_steps=CLUTTERED_BUDGET_STEPS,
@@ -886,15 +935,20 @@ def cluttered_build() -> None:
         print(f"  not on it yet: {name}: {why}")
 
 
+def _cluttered_agent_results() -> dict[str, dict]:
+    """:data:`CLUTTERED_AGENTS_RECORD` with the finished experiment folders put in."""
+    return _agent_results(
+        CLUTTERED_AGENTS_RECORD, CLUTTERED_RUNS / "agents", CLUTTERED_MEMBERS,
+        CLUTTERED_BUDGET_STEPS,
+    )  # fmt: skip
+
+
 def cluttered_agents(only: list[str]) -> None:
     """The ClutteredRoom board's agents: each member's (or those ``only`` names), at
     :data:`CLUTTERED_BUDGET_STEPS` x :data:`SEEDS`, into ``runs/board/cluttered/agents/NAME``,
     each finished one's results put in :data:`CLUTTERED_AGENTS_RECORD` (kept in the
     repository). Resumable, and two copies share the members through the lock folders."""
-    from lidar_nav_envs.board import BoardError
-    from lidar_nav_envs.board.build import agent_result
     from lidar_nav_envs.experiment import run_experiment
-    from lidar_nav_envs.io import write_json
 
     for name, spec in CLUTTERED_MEMBERS.items():
         if only and name not in only:
@@ -917,15 +971,11 @@ def cluttered_agents(only: list[str]) -> None:
                 seeds=SEEDS,
                 base=_cluttered_base(CLUTTERED_BUDGET_STEPS),
             )
-            try:
-                result = agent_result(out, name)
-            except BoardError as error:
-                print(f"== cluttered-agents:{name} has no results ({error})", flush=True)
+            result = _cluttered_agent_results().get(name)
+            write_cluttered_results()
+            if result is None:
+                print(f"== cluttered-agents:{name} has no finished results", flush=True)
                 continue
-            record = _recorded(CLUTTERED_AGENTS_RECORD)
-            record[name] = {"encoder": spec, **result}
-            write_json(CLUTTERED_AGENTS_RECORD, dict(sorted(record.items())))
-            write_cluttered_tables()
             print(f"== {name}: late success {result['late_success']:.2f}", flush=True)
 
 
