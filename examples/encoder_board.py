@@ -40,7 +40,8 @@ cost, which a second ``build`` puts on the board.
 ``cluttered`` and ``cluttered-agents`` begin the same board for ClutteredRoom-v0 with the goal
 observed (an obstacle-avoidance task, :data:`CLUTTERED_MEMBERS` against the scan-blind
 control): a pilot at a given budget, then every member's agents at
-:data:`CLUTTERED_BUDGET_STEPS`, their results kept in ``results/board/cluttered/``.
+:data:`CLUTTERED_BUDGET_STEPS`, their results and their commands (``commands.log``) kept in
+``results/board/cluttered/``.
 """
 
 from __future__ import annotations
@@ -302,14 +303,15 @@ def items() -> list[str]:
     return queue
 
 
-def _log(command: list[str]) -> None:
-    LOG.parent.mkdir(parents=True, exist_ok=True)
-    with LOG.open("a") as log:
-        log.write(f"{time.strftime('%Y-%m-%d %H:%M:%S')} {shlex.join(command)}\n")
+def _log(command: list[str], log: Path = LOG) -> None:
+    """Append ``command`` to ``log`` (a board's ``commands.log``) as it starts."""
+    log.parent.mkdir(parents=True, exist_ok=True)
+    with log.open("a") as handle:
+        handle.write(f"{time.strftime('%Y-%m-%d %H:%M:%S')} {shlex.join(command)}\n")
 
 
-def _run(command: list[str]) -> None:
-    _log(command)
+def _run(command: list[str], log: Path = LOG) -> None:
+    _log(command, log)
     subprocess.run(command, check=True, cwd=ROOT)
 
 
@@ -341,14 +343,14 @@ def _training_command(run: VAERun | ImageVAERun) -> list[str]:
     return command
 
 
-def _train_vae(run: VAERun | ImageVAERun) -> None:
+def _train_vae(run: VAERun | ImageVAERun, log: Path = LOG) -> None:
     folder = VAE_RUNS / run.name
     exported = ENCODERS / f"{run.name}.json"
     if not exported.is_file():
         command = _training_command(run)
         if (folder / "checkpoint.pt").is_file():
             command.append("--resume")
-        _run(command)
+        _run(command, log)
     for member, spec in run.exports.items():
         if Path(spec + ".json").is_file():
             continue
@@ -356,7 +358,7 @@ def _train_vae(run: VAERun | ImageVAERun) -> None:
         command += ["--out", str(ENCODERS)]
         if member != run.name:
             command += ["--snapshot", str(int(member.rsplit("-at-", 1)[1][:-1]) * 1000)]
-        _run(command)
+        _run(command, log)
 
 
 def _agents(member: str) -> None:
@@ -446,11 +448,11 @@ def bench() -> None:
     bench_members(made, DATASET, BENCH)
 
 
-def bench_members(specs: dict[str, str], dataset: str, root: Path) -> None:
+def bench_members(specs: dict[str, str], dataset: str, root: Path, log: Path = LOG) -> None:
     """``bench-encoders`` on ``dataset`` of each member ``specs`` names, one per folder
-    ``root/MEMBER`` (resumable: a member with its ``results.json`` is skipped; the agent
-    probes' probe set is built once and copied to each folder; two copies share the members
-    through the lock folders)."""
+    ``root/MEMBER``, each command appended to ``log`` (resumable: a member with its
+    ``results.json`` is skipped; the agent probes' probe set is built once and copied to each
+    folder; two copies share the members through the lock folders)."""
     import shutil
 
     for name, spec in specs.items():
@@ -468,7 +470,8 @@ def bench_members(specs: dict[str, str], dataset: str, root: Path) -> None:
                 _lidar_nav(
                     "bench-encoders", "--dataset", dataset, "--encoders", spec,
                     "--max-scans", str(BENCH_MAX_SCANS), "--threads", "1", "--out", str(out),
-                )
+                ),
+                log,
             )  # fmt: skip
 
 
@@ -488,11 +491,11 @@ def verdicts() -> None:
     )  # fmt: skip
 
 
-def _recorded_commands() -> list[str]:
-    """``commands.log`` as a user would type it: ``lidar-nav ...`` and
+def _recorded_commands(log: Path = LOG) -> list[str]:
+    """A board's ``commands.log`` as a user would type it: ``lidar-nav ...`` and
     ``python examples/encoder_board.py ...`` (the interpreter's path left out)."""
     found = []
-    for line in LOG.read_text().splitlines() if LOG.is_file() else []:
+    for line in log.read_text().splitlines() if log.is_file() else []:
         words = shlex.split(line)[2:]
         if words[1:3] == ["-m", "lidar_nav_envs.cli"]:
             words = ["lidar-nav", *words[3:]]
@@ -535,28 +538,41 @@ def _agent_results(
     return found
 
 
+def _board_record(dataset: str, preset: str, **board) -> dict:
+    """``build_board(**board)`` at the board's seeds and scans per split, with the benchmark's
+    command on ``dataset`` (made by ``lidar-nav collect --preset PRESET``) recorded."""
+    from lidar_nav_envs.board.build import build_board
+
+    record = build_board(seeds=SEEDS, bench_max_scans=BENCH_MAX_SCANS, **board)
+    record["bench"] = (
+        f"lidar-nav bench-encoders --dataset {dataset} --max-scans {BENCH_MAX_SCANS} "
+        f"(the dataset: lidar-nav collect --preset {preset} --out {dataset})"
+    )
+    return record
+
+
+def _say_missing(record: dict) -> None:
+    for name, why in record["missing"].items():
+        print(f"  not on it yet: {name}: {why}")
+
+
 def build() -> None:
     """``results/board/board.json`` and its packaged copy, from the agents (their experiment
     folders, else :data:`AGENTS_RECORD`) and the bench."""
-    from lidar_nav_envs.board.build import build_board
     from lidar_nav_envs.board.report import write_board_report
     from lidar_nav_envs.io import write_json
 
-    record = build_board(
+    record = _board_record(
+        DATASET,
+        "simple",
         members=members(),
         agents=AGENT_RUNS,
         recorded_agents=_agent_results(),
         bench_results=sorted(BENCH.glob("*/results.json")),
         control=CONTROL,
         budget_steps=BUDGET_STEPS,
-        seeds=SEEDS,
         commands=_recorded_commands(),
-        bench_max_scans=BENCH_MAX_SCANS,
         verdict_results=found if (found := VERDICTS / "verdict.json").is_file() else None,
-    )
-    record["bench"] = (
-        f"lidar-nav bench-encoders --dataset runs/data-simple --max-scans {BENCH_MAX_SCANS} "
-        "(the dataset: lidar-nav collect --preset simple --out runs/data-simple)"
     )
     write_json(BOARD, record)
     write_json(PACKAGED, record)
@@ -567,8 +583,7 @@ def build() -> None:
         f"{len(record['encoders'])} members on the board; {BOARD} and {PACKAGED}; {RECIPE}; "
         f"{cluttered}"
     )
-    for name, why in record["missing"].items():
-        print(f"  not on it yet: {name}: {why}")
+    _say_missing(record)
 
 
 RECIPE_DIR = Path("results/board/image_recipe")
@@ -723,6 +738,8 @@ def recipe_curves() -> None:
 CLUTTERED_RUNS = Path("runs/board/cluttered")
 CLUTTERED_RESULTS = Path("results/board/cluttered")
 CLUTTERED_AGENTS_RECORD = CLUTTERED_RESULTS / "agents.json"
+CLUTTERED_LOG = CLUTTERED_RESULTS / "commands.log"
+"""The ClutteredRoom board's commands (the SimpleRoom board's are in :data:`LOG`)."""
 CLUTTERED_BUDGET_STEPS = 200_000
 """The ClutteredRoom board's agent budget: at 60,000 steps the scan latent's agent is still
 below the scan-blind control (``results/board/cluttered/pilot-60000.json``), at 200,000 above
@@ -786,7 +803,7 @@ def cluttered_pilot(steps: int, seeds: int) -> None:
     from lidar_nav_envs.experiment import run_experiment
     from lidar_nav_envs.io import write_json
 
-    _log(_this_command())
+    _log(_this_command(), CLUTTERED_LOG)
     out = CLUTTERED_RUNS / f"pilot-{steps}"
     pilot = {"range-x20-cluttered": "bundled-range-cluttered-x20", "scan-blind": CLUTTERED_CONTROL}
     setups = {
@@ -901,38 +918,33 @@ def cluttered_bench() -> None:
     """``bench-encoders`` of every ClutteredRoom member but the control on
     :data:`CLUTTERED_DATASET`, into ``runs/board/cluttered/bench/MEMBER``."""
     members = {n: s for n, s in CLUTTERED_MEMBERS.items() if n != CLUTTERED_CONTROL}
-    bench_members(members, CLUTTERED_DATASET, CLUTTERED_RUNS / "bench")
+    bench_members(members, CLUTTERED_DATASET, CLUTTERED_RUNS / "bench", CLUTTERED_LOG)
 
 
 def cluttered_build() -> None:
     """``results/board/cluttered/board.json`` and its report, from the members' agents
     (:data:`CLUTTERED_AGENTS_RECORD`) and their benchmark, as the SimpleRoom board's; the
     members without both are listed under ``missing``."""
-    from lidar_nav_envs.board.build import build_board
     from lidar_nav_envs.board.report import write_board_report
     from lidar_nav_envs.io import write_json
 
-    record = build_board(
+    record = _board_record(
+        CLUTTERED_DATASET,
+        "cluttered",
         members={n: s for n, s in CLUTTERED_MEMBERS.items() if n != CLUTTERED_CONTROL},
         agents=CLUTTERED_RUNS / "agents",
         recorded_agents=_cluttered_agent_results(),
         bench_results=sorted((CLUTTERED_RUNS / "bench").glob("*/results.json")),
         control=CLUTTERED_CONTROL,
         budget_steps=CLUTTERED_BUDGET_STEPS,
-        seeds=SEEDS,
         env_id="ClutteredRoom-v0",
-        bench_max_scans=BENCH_MAX_SCANS,
+        commands=_recorded_commands(CLUTTERED_LOG),
         control_what="scan-blind control (the goal observed, a latent of zeros)",
-    )
-    record["bench"] = (
-        f"lidar-nav bench-encoders --dataset {CLUTTERED_DATASET} --max-scans {BENCH_MAX_SCANS} "
-        f"(the dataset: lidar-nav collect --preset cluttered --out {CLUTTERED_DATASET})"
     )
     path = write_json(CLUTTERED_RESULTS / "board.json", record)
     write_board_report(record, CLUTTERED_RESULTS)
     print(f"{len(record['encoders'])} members on the ClutteredRoom board; {path}")
-    for name, why in record["missing"].items():
-        print(f"  not on it yet: {name}: {why}")
+    _say_missing(record)
 
 
 def _cluttered_agent_results() -> dict[str, dict]:
@@ -962,8 +974,8 @@ def cluttered_agents(only: list[str]) -> None:
             print(f"== cluttered-agents:{name}", flush=True)
             run = next((r for r in CLUTTERED_VAE_RUNS if name in r.members), None)
             if run is not None:  # its VAE trained and exported first (resumable)
-                _train_vae(run)
-            _log([*_this_command()[:2], "cluttered-agents", name])
+                _train_vae(run, CLUTTERED_LOG)
+            _log([*_this_command()[:2], "cluttered-agents", name], CLUTTERED_LOG)
             out = CLUTTERED_RUNS / "agents" / name
             run_experiment(
                 out,

@@ -208,25 +208,20 @@ def load_initial_weights(model, init_from: str) -> None:
     from lidar_nav_envs import pretrained
     from lidar_nav_envs.encoders import load_model
 
-    path = Path(init_from)
-    if path.is_dir():
+    if Path(init_from).is_dir():
         source, _, _ = trained_model(init_from)
         label = f"the run in {init_from}"
-    elif path.with_name(path.name + pretrained.SIDECAR_SUFFIX).is_file() or (
-        path.suffix in (pretrained.SIDECAR_SUFFIX, ".safetensors") and path.is_file()
-    ):
-        source = load_model(init_from)
-        label = f"the exported model {init_from}"
     else:
         refuse_renamed("init_from", init_from, pretrained.RENAMED_MODELS)
-        if init_from not in pretrained.list_models():
+        try:
+            source = load_model(init_from)  # a bundled model's name or an export's FOLDER/NAME
+        except KeyError:
             raise RunError(
                 f"init_from={init_from!r} is neither a run folder, an exported model nor a "
-                "bundled model "
-                f"(bundled: {', '.join(pretrained.list_models())})"
-            )
-        source = pretrained.load(init_from)
-        label = f"the bundled model {init_from!r}"
+                f"bundled model (bundled: {', '.join(pretrained.list_models())})"
+            ) from None
+        bundled = init_from in pretrained.list_models()
+        label = f"the bundled model {init_from!r}" if bundled else f"the exported model {init_from}"
     if (source.architecture, source.config()) != (model.architecture, model.config()):
         raise RunError(
             f"{label} is a {source.architecture} {source.config()}, but this run trains a "
