@@ -49,6 +49,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import os
 import shlex
 import subprocess
 import sys
@@ -393,10 +394,15 @@ def _done(item: str) -> bool:
     return curves.is_file() and len(curves.read_text().splitlines()) - 1 >= epochs
 
 
-def _made(member: str) -> bool:
-    """Whether the member's encoder exists (bundled, a fixed map, or exported by its item)."""
-    spec = benchmarked()[member]
+def _exists(spec: str) -> bool:
+    """Whether an encoder spec names an encoder there is (bundled, a fixed map, or an export
+    its VAE run has made in :data:`ENCODERS`)."""
     return not spec.startswith(str(ENCODERS)) or Path(spec + ".json").is_file()
+
+
+def _made(member: str) -> bool:
+    """Whether the SimpleRoom member's encoder exists (:func:`_exists`)."""
+    return _exists(benchmarked()[member])
 
 
 def _ready(item: str) -> bool:
@@ -405,20 +411,47 @@ def _ready(item: str) -> bool:
     return kind != "agents" or name == CONTROL or _made(name)
 
 
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
+
+
+def _holder(lock: Path) -> int | None:
+    """The process id written in a lock folder (``None``: none written yet)."""
+    try:
+        return int((lock / "pid").read_text())
+    except (FileNotFoundError, ValueError):
+        return None
+
+
 @contextlib.contextmanager
 def _claimed(item: str) -> Iterator[bool]:
-    """Hold the item's lock folder while its work runs (``True``), or ``False`` where another
-    copy of the script holds it: two copies, one per core, share the work."""
+    """Hold the item's lock folder (with this process's id in it) while its work runs
+    (``True``), or ``False`` where another running copy of the script holds it: two copies,
+    one per core, share the work. A lock whose process is gone (a copy stopped by a crash or
+    the end of a session) is taken over."""
+    from lidar_nav_envs.io import write_text
+
     LOCKS.mkdir(parents=True, exist_ok=True)
     lock = LOCKS / item.replace(":", "-")
     try:
         lock.mkdir()
     except FileExistsError:
-        yield False
-        return
+        holder = _holder(lock)
+        if holder is None or _alive(holder):
+            yield False
+            return
+        print(f"== {item}: its lock's process {holder} is gone; taking it over", flush=True)
+    write_text(lock / "pid", str(os.getpid()))
     try:
         yield True
     finally:
+        (lock / "pid").unlink(missing_ok=True)
         lock.rmdir()
 
 
@@ -915,9 +948,10 @@ def _cluttered_pilot_figure() -> None:
 
 
 def cluttered_bench() -> None:
-    """``bench-encoders`` of every ClutteredRoom member but the control on
-    :data:`CLUTTERED_DATASET`, into ``runs/board/cluttered/bench/MEMBER``."""
-    members = {n: s for n, s in CLUTTERED_MEMBERS.items() if n != CLUTTERED_CONTROL}
+    """``bench-encoders`` of every ClutteredRoom member but the control whose encoder exists
+    (its VAE trained by ``cluttered-agents``) on :data:`CLUTTERED_DATASET`, into
+    ``runs/board/cluttered/bench/MEMBER``."""
+    members = {n: s for n, s in CLUTTERED_MEMBERS.items() if n != CLUTTERED_CONTROL and _exists(s)}
     bench_members(members, CLUTTERED_DATASET, CLUTTERED_RUNS / "bench", CLUTTERED_LOG)
 
 

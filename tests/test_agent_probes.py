@@ -142,6 +142,23 @@ def test_collision_probe_reads_the_walls(probe_set):
     assert random["collision_auc_linear"] < 0.65
 
 
+def test_goal_observed_expert_probe_reads_what_the_scan_adds_to_the_goal():
+    """In ClutteredRoom-v0 the oracle's detours round the obstacles are in the scan, not in the
+    goal: a few of the scan's ranges add to the goal, noise only costs the MLP (it overfits);
+    the goal-alone figure is the same whatever the latent."""
+    cluttered = build_probe_set(
+        ProbeSetConfig(env_id="ClutteredRoom-v0", episodes=300, candidates=2)
+    )
+    walls = np.minimum(cluttered.scans[:, ::30], 10.0).astype(np.float64)
+    seen = probes.goal_observed_expert_probe(walls, cluttered, seed=0)
+    blind = probes.goal_observed_expert_probe(noise(cluttered), cluttered, seed=0)
+    assert seen.r2_goal_alone_mlp == blind.r2_goal_alone_mlp
+    assert 0.2 < seen.r2_goal_alone_mlp < 0.9  # the goal tells much of the move, not all
+    assert seen.gain_mlp > blind.gain_mlp + 0.05
+    assert blind.gain_mlp < 0.02
+    assert seen.gain_mlp == pytest.approx(seen.r2_mlp - seen.r2_goal_alone_mlp)
+
+
 def test_probes_are_deterministic_for_a_seed(probe_set):
     z = noise(probe_set) + reference_features(probe_set)["pole-position"][:, :1]
     first, again = (probe_latents(z, probe_set, seed=3) for _ in range(2))

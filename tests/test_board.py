@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import random
 import sys
 from pathlib import Path
@@ -23,10 +24,12 @@ from lidar_nav_envs.board import (
 )
 from lidar_nav_envs.board.build import build_board
 from lidar_nav_envs.board.records import board_from_record
+from lidar_nav_envs.board.report import board_table
 from lidar_nav_envs.board.statistics import (
     best_metric,
     calibrate,
     rank_correlation,
+    seed_reliability,
     selection_loo_error,
 )
 from lidar_nav_envs.board.verdict import board_summary, verdict_entry
@@ -132,6 +135,22 @@ def test_rank_correlation_of_a_monotone_metric_is_one_and_of_noise_near_zero():
     assert best_metric([noise, perfect]).metric == "m"
 
 
+def test_seed_reliability_is_one_where_the_seeds_agree_and_near_zero_where_they_are_noise():
+    pytest.importorskip("scipy")
+    spread = np.linspace(0.0, 1.0, 40)
+    agreeing = seed_reliability(np.column_stack([spread, spread**2, np.sqrt(spread)]))
+    assert agreeing.between_seeds == pytest.approx(1.0) and agreeing.ceiling == pytest.approx(1.0)
+    noise = seed_reliability(np.random.default_rng(0).random((40, 3)))
+    assert abs(noise.between_seeds) < 0.2 and noise.ceiling < 0.6
+    # a small spread among members beside the seeds' noise: the mean of 3 is surer than one seed
+    rng = np.random.default_rng(1)
+    some = seed_reliability(spread[:, None] * 0.1 + rng.normal(0.0, 0.03, (40, 3)))
+    assert 0.3 < some.between_seeds < some.of_mean < some.ceiling < 1.0
+    assert (some.seeds, some.members) == (3, 40)
+    with pytest.raises(ValueError, match=r"needs \(members >= 4, seeds >= 2\)"):
+        seed_reliability(np.zeros((10, 1)))
+
+
 def test_calibration_on_a_line_predicts_it_and_its_interval_covers_the_encoders():
     rng = np.random.default_rng(1)
     x = np.linspace(0.0, 1.0, 20)
@@ -226,7 +245,7 @@ def small_board(tmp_path):
     """Eight members whose late success rises with their pole gain, MSE unrelated."""
     pytest.importorskip("scipy")
     record = build_board(**_small_board_inputs(tmp_path))
-    return board_from_record(json.loads(json.dumps(record)))
+    return board_from_record(json.loads(json.dumps(record, allow_nan=False)))  # strict JSON
 
 
 def test_the_board_builds_again_from_recorded_agent_results_once_their_folders_are_gone(
@@ -280,11 +299,19 @@ def test_the_board_correlates_every_metric_and_calibrates_the_best(small_board):
     assert [c["metric"] for c in board.correlations] == [m.name for m in BOARD_METRICS]
     assert by_metric["pole_gain_ridge"]["spearman"] == pytest.approx(1.0)
     assert abs(by_metric["reconstruction_mse"]["spearman"]) < 0.8
-    assert math.isnan(by_metric["reward_auc_mlp"]["spearman"])  # no member has it
+    unmeasured = by_metric["reward_auc_mlp"]  # no member has it: no figure, and the page says so
+    assert (
+        unmeasured["n"] == 0 and unmeasured["spearman"] is None and unmeasured["ci"] == [None] * 2
+    )
+    table = board_table(board.record)
+    assert "| reward_auc_mlp |" not in table
+    assert "Not measured on this board's members: " in table and "reward_auc_mlp" in table
     assert board.predictor is not None
     assert board.predictor.metric in {"pole_gain_ridge", "pole_gain_knn", "expert_action_r2_ridge"}
     assert board.predictor.loo_mean_absolute_error < 0.02
     assert board.record["predictor"]["selection_loo_mean_absolute_error"] < 0.05
+    reliability = board.record["seed_reliability"]  # each member's two seeds agree exactly
+    assert reliability["seeds"] == 2 and reliability["ceiling"] == pytest.approx(1.0)
 
 
 def test_the_verdict_predicts_places_and_says_when_it_cannot_be_trusted(small_board):
@@ -428,20 +455,48 @@ def test_the_board_page_says_the_image_recipe_as_its_results_have_it():
     assert ("No try met the goal" in page) == (not met)
 
 
-def test_each_image_vae_try_goes_on_from_a_bundled_model_or_an_earlier_kept_export(
-    monkeypatch,
-):
-    """A fresh clone continues the tries' chain: each starts from a bundled image VAE or an
-    earlier try's export in results/board/encoders (kept there), never a runs/ folder."""
+@pytest.fixture
+def board_script(monkeypatch):
+    """examples/encoder_board.py, the maintainers' script that makes the board, as a module."""
     import importlib.util
 
     script = ROOT / "examples" / "encoder_board.py"
     if not script.exists():
         pytest.skip("a source checkout's examples/ (not in an sdist)")
     spec = importlib.util.spec_from_file_location("encoder_board", script)
-    board_script = importlib.util.module_from_spec(spec)
-    monkeypatch.setitem(sys.modules, spec.name, board_script)  # its dataclasses look it up
-    spec.loader.exec_module(board_script)
+    module = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, spec.name, module)  # its dataclasses look it up
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_a_lock_of_a_process_that_is_gone_is_taken_over(board_script, tmp_path, monkeypatch):
+    """Two copies of the board script share the work through lock folders; a copy stopped by a
+    crash or the end of a session leaves its lock, which the next copy takes over, while a lock
+    of a running copy is respected."""
+    import subprocess
+
+    monkeypatch.setattr(board_script, "LOCKS", tmp_path / "locks")
+    with board_script._claimed("agents:a") as mine:
+        assert mine and (tmp_path / "locks" / "agents-a" / "pid").read_text() == str(os.getpid())
+        with board_script._claimed("agents:a") as again:
+            assert not again  # held by a running process (this one)
+    assert not (tmp_path / "locks" / "agents-a").exists()  # released
+    gone = subprocess.Popen([sys.executable, "-c", "pass"])
+    gone.wait()
+    stale = tmp_path / "locks" / "agents-b"
+    stale.mkdir(parents=True)
+    (stale / "pid").write_text(str(gone.pid))
+    with board_script._claimed("agents:b") as mine:
+        assert mine
+    assert not stale.exists()
+
+
+def test_each_image_vae_try_goes_on_from_a_bundled_model_or_an_earlier_kept_export(
+    board_script, monkeypatch
+):
+    """A fresh clone continues the tries' chain: each starts from a bundled image VAE or an
+    earlier try's export in results/board/encoders (kept there), never a runs/ folder."""
     from lidar_nav_envs import pretrained
 
     earlier: list[str] = []

@@ -23,6 +23,7 @@ from lidar_nav_envs.board.statistics import (
     best_metric,
     calibrate,
     rank_correlation,
+    seed_reliability,
     selection_loo_error,
 )
 from lidar_nav_envs.io import read_csv_rows
@@ -82,6 +83,28 @@ def bench_rows(
 
 def _finite(value: float | None) -> float:
     return math.nan if value is None else float(value)
+
+
+def _or_none(value: float) -> float | None:
+    """A figure for ``board.json``: ``None`` where it is not a number (JSON has no NaN)."""
+    return value if math.isfinite(value) else None
+
+
+def _seed_reliability_entry(rows: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """``board.json``'s ``seed_reliability``
+    (:func:`~lidar_nav_envs.board.statistics.seed_reliability` of the members' late success
+    per seed), or ``None`` where the members do not share 2 or more seeds or are fewer than 4."""
+    seeds = {len(row["late_success_per_seed"]) for row in rows}
+    if len(rows) < 4 or len(seeds) != 1 or seeds.pop() < 2:
+        return None
+    found = seed_reliability([row["late_success_per_seed"] for row in rows])
+    return {
+        "between_seeds": _or_none(found.between_seeds),
+        "of_mean": _or_none(found.of_mean),
+        "ceiling": _or_none(found.ceiling),
+        "seeds": found.seeds,
+        "members": found.members,
+    }
 
 
 def build_board(
@@ -168,9 +191,9 @@ def build_board(
         correlations.append(
             {
                 "metric": metric.name,
-                "spearman": found.spearman,
-                "ci": list(found.ci),
-                "kendall": found.kendall,
+                "spearman": _or_none(found.spearman),
+                "ci": [_or_none(bound) for bound in found.ci],
+                "kendall": _or_none(found.kendall),
                 "n": found.n,
                 "cost": metric.cost,
                 "definition": metric.definition,
@@ -207,6 +230,7 @@ def build_board(
         "control": {"name": control, "what": control_what, **result_of(control)},
         "encoders": rows,
         "correlations": correlations,
+        "seed_reliability": _seed_reliability_entry(rows),
         "predictor": predictor,
         "missing": missing,
         "commands": list(commands),

@@ -130,6 +130,13 @@ BOARD_METRICS: tuple[BoardMetric, ...] = (
         "from the latent and the target (small MLP), held-out episodes",
         "agent probes",
     ),
+    BoardMetric(
+        "expert_action_gain_goal_observed",
+        ("expert_action_gain_goal_observed",),
+        "R^2 of the scripted oracle's next target from the latent and the goal minus from the "
+        "goal alone (small MLP), held-out episodes: what the latent adds to an observed goal",
+        "agent probes",
+    ),
 )
 """Every metric the board correlates with the agent's late success, in the page's order."""
 

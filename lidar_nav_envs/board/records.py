@@ -12,7 +12,11 @@
   ``[0, 1]``), ``agent_seconds`` (one core, all seeds), ``bench_cpu_seconds``, ``metrics``
   (name -> value, :data:`~lidar_nav_envs.board.metrics.BOARD_METRICS`);
 - ``correlations``: one row per metric: ``metric``, ``spearman``, ``ci`` (``[low, high]``,
-  bootstrap 95 % over encoders), ``kendall``, ``n`` (encoders with the metric);
+  bootstrap 95 % over encoders), ``kendall``, ``n`` (encoders with the metric; ``null``
+  figures where fewer than 4 have it);
+- ``seed_reliability``: how surely the seeds rank the members alike (``between_seeds``,
+  ``of_mean``, ``ceiling``: about the highest rank correlation a metric can reach;
+  :func:`~lidar_nav_envs.board.statistics.seed_reliability`);
 - ``predictor``: the calibrated line on the best metric, its leave-one-out lines and
   residuals (what :mod:`~lidar_nav_envs.board.verdict` predicts with);
 - ``commands``: how each member and its agents were made.

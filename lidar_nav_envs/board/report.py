@@ -23,17 +23,31 @@ def _number(value: Any, spec: str = ".2f") -> str:
     return format(value, spec)
 
 
+SHOWN_METRICS: dict[str, tuple[str, ...]] = {
+    "SimpleRoom-v0": (
+        "reconstruction_mse", "pole_gain_ridge", "expert_action_r2_ridge", "reward_auc_linear",
+    ),
+    "ClutteredRoom-v0": (
+        "reconstruction_mse", "collision_auc_linear", "expert_action_gain_goal_observed",
+    ),
+}  # fmt: skip
+"""The metrics in a board's member table, by its env (the best metric is added): in
+ClutteredRoom-v0 with the goal observed, what the scan adds to the goal (the obstacles)."""
+
+
 def board_table(record: dict[str, Any]) -> str:
     """The board as markdown: the members by late success with their headline metrics, the
-    correlations of every metric, and the predictor's error."""
+    correlations of every metric the board measured (those it did not are named), and the
+    predictor's error."""
     predictor = record.get("predictor") or {}
     best = predictor.get("metric")
-    shown = ["reconstruction_mse", "pole_gain_ridge", "expert_action_r2_ridge", "reward_auc_linear"]
+    env_id = record.get("env_id", "SimpleRoom-v0")
+    shown = list(SHOWN_METRICS.get(env_id, SHOWN_METRICS["SimpleRoom-v0"]))
     if best and best not in shown:
         shown.append(best)
     control = record["control"]
     lines = [
-        f"{len(record['encoders'])} {record.get('env_id', 'SimpleRoom-v0')} encoders; the "
+        f"{len(record['encoders'])} {env_id} encoders; the "
         f"paper's latent-only TD3 on each, {record['budget_steps']:,} env steps x "
         f"{len(record['seeds'])} seeds; late success = {record['agent']['late_success']}; AUC = "
         f"the mean success over all evaluations. {_control_what(record).capitalize()} "
@@ -61,12 +75,26 @@ def board_table(record: dict[str, Any]) -> str:
         "cost | what it measures |",
         "|---|---|---:|---:|---|---|",
     ]
-    for c in sorted(record["correlations"], key=lambda c: -abs(_finite(c["spearman"]))):
+    measured = [c for c in record["correlations"] if c["n"]]
+    for c in sorted(measured, key=lambda c: -abs(_finite(c["spearman"]))):
         interval = f"[{_number(c['ci'][0])}, {_number(c['ci'][1])}]"
         lines.append(
             f"| {c['metric']} | {_number(c['spearman'])} {interval} | {_number(c['kendall'])} "
             f"| {c['n']} | {c['cost']} | {c['definition']} |"
         )
+    reliability = record.get("seed_reliability")
+    if reliability:
+        lines += [
+            "",
+            f"Seed reliability: the seeds rank the members alike with Spearman's rho "
+            f"{_number(reliability['between_seeds'])} (mean over the pairs of seeds); the mean "
+            f"over {reliability['seeds']} seeds has a reliability of "
+            f"{_number(reliability['of_mean'])} (Spearman-Brown), so no metric can "
+            f"rank the late success above about {_number(reliability['ceiling'])}.",
+        ]
+    unmeasured = [c["metric"] for c in record["correlations"] if not c["n"]]
+    if unmeasured:
+        lines += ["", f"Not measured on this board's members: {', '.join(unmeasured)}."]
     if predictor:
         lines += [
             "",
@@ -204,4 +232,4 @@ def write_board_report(record: dict[str, Any], folder: str | os.PathLike) -> lis
     return written
 
 
-__all__ = ["FIGURES", "board_table", "readme_sentences", "write_board_report"]
+__all__ = ["FIGURES", "SHOWN_METRICS", "board_table", "readme_sentences", "write_board_report"]

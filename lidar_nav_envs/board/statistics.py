@@ -1,5 +1,6 @@
 """The board's statistics over a population of encoders: rank correlations with bootstrap
-intervals, and a calibrated predictor of the agent's late success with a jackknife+ interval.
+intervals, how surely the seeds rank the members alike, and a calibrated predictor of the
+agent's late success with a jackknife+ interval.
 
 Everything here works on plain arrays (one value per encoder); scipy computes the rank
 correlations (it comes with the ``real`` and ``all`` extras), numpy the bootstrap, the line and
@@ -72,6 +73,48 @@ def rank_correlation(metric: str, x: ArrayLike, y: ArrayLike, *, seed: int = 0) 
     alpha = (1.0 - CONFIDENCE) / 2.0
     low, high = np.quantile(rhos[np.isfinite(rhos)], [alpha, 1.0 - alpha])
     return RankCorrelation(metric, rho, (float(low), float(high)), tau, len(x))
+
+
+@dataclass(frozen=True)
+class SeedReliability:
+    """How surely the board's seeds rank its members alike: ``between_seeds``, the mean
+    Spearman's rho over the pairs of seeds of the members' late success; ``of_mean``, the
+    reliability of the mean over ``seeds`` seeds (Spearman-Brown: ``k r / (1 + (k - 1) r)``);
+    ``ceiling``, ``sqrt(of_mean)``, about the highest rank correlation any metric can reach
+    with the board's late success (the seeds' noise attenuates every correlation by it)."""
+
+    between_seeds: float
+    of_mean: float
+    ceiling: float
+    seeds: int
+    members: int
+
+
+def seed_reliability(late_success_per_seed: ArrayLike) -> SeedReliability:
+    """:class:`SeedReliability` of a ``(members, seeds)`` array of late success (at least 2
+    seeds and 4 members; NaN figures where the seeds rank nothing: a member's seeds all alike
+    everywhere)."""
+    try:
+        from scipy import stats
+    except ImportError as error:
+        raise ImportError(MISSING_SCIPY) from error
+
+    values = np.asarray(late_success_per_seed, dtype=np.float64)
+    if values.ndim != 2 or values.shape[1] < 2 or values.shape[0] < 4:
+        raise ValueError(
+            f"seed reliability needs (members >= 4, seeds >= 2) late successes, got {values.shape}"
+        )
+    members, k = values.shape
+    pairs = [
+        float(stats.spearmanr(values[:, i], values[:, j]).statistic)
+        for i in range(k)
+        for j in range(i + 1, k)
+        if np.ptp(values[:, i]) > 0 and np.ptp(values[:, j]) > 0
+    ]
+    r = float(np.mean(pairs)) if pairs else math.nan
+    of_mean = k * r / (1.0 + (k - 1) * r) if math.isfinite(r) else math.nan
+    ceiling = math.sqrt(max(of_mean, 0.0)) if math.isfinite(of_mean) else math.nan
+    return SeedReliability(r, of_mean, ceiling, k, members)
 
 
 def _resampled_spearman(xs: np.ndarray, ys: np.ndarray, rankdata) -> np.ndarray:

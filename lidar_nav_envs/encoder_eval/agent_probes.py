@@ -25,6 +25,14 @@ Reward probe (:func:`reward_probe`)
     the AUC on the held-out candidates. 0.5: chance; the candidates alone (no latent) score
     above it (those near the pole cluster where poles stand), which the reference rows show.
 
+Goal-observed expert probe (:func:`goal_observed_expert_probe`)
+    The oracle's action from the latent *and the goal* (the pole's centre, robot frame, metres:
+    what an agent on ClutteredRoom-v0 with the goal observed is given beside the latent), by
+    the small MLP, against the same MLP on the goal alone: the gain in R^2 is what the latent
+    adds to the goal about the expert's move, the detours its obstacles ask for. In SimpleRoom
+    the straight move to the pole is nearly always free and the goal alone tells the move: the
+    gain is near 0 there.
+
 Collision probe (:func:`collision_probe`)
     The same two models and candidates, for whether the straight path hits a wall or another
     pole first (the env's own outcome, the ``-1`` of that step): does the latent tell which
@@ -73,7 +81,7 @@ HELD_OUT_FRACTION = 0.5
 CV_FOLDS = 5
 """Cross-validation folds (of episodes) of the fit half; the first one early-stops the MLPs."""
 
-EXPERT_PROBE, REWARD_PROBE, COLLISION_PROBE = 0, 1, 2
+EXPERT_PROBE, REWARD_PROBE, COLLISION_PROBE, GOAL_OBSERVED_EXPERT_PROBE = 0, 1, 2, 3
 """The parts of the named stream :data:`~lidar_nav_envs.seeds.AGENT_PROBE_FITS` per probe."""
 
 HEADLINE_KEYS = (
@@ -83,6 +91,7 @@ HEADLINE_KEYS = (
     "reward_auc_mlp",
     "collision_auc_linear",
     "collision_auc_mlp",
+    "expert_action_gain_goal_observed",
 )
 """The agent probes' figures in each encoder's row of ``results.json`` (beside
 ``probe_cpu_seconds``)."""
@@ -144,19 +153,73 @@ def expert_action_probe(
     fit, test = folds >= 0, folds < 0
     penalty = ridge_cv(z[fit], y[fit], folds[fit])
     r2_ridge, _ = score_prediction(y[test], fit_ridge(z[fit], y[fit], penalty).predict(z[test]))
-    train, stop = fit & (folds != 0), folds == 0
-    mlp = fit_mlp(
-        z[train], y[train], (z[stop], y[stop]), loss="squared",
-        rng=seeds.stream(seed, seeds.AGENT_PROBE_FITS, EXPERT_PROBE),
-    )  # fmt: skip
-    r2_mlp, _ = score_prediction(y[test], mlp.predict(z[test]))
+    r2_mlp, epochs = _expert_mlp_r2(z, probe_set, folds, seed=seed, part=EXPERT_PROBE)
     return ExpertActionResult(
         r2_ridge=r2_ridge,
         r2_mlp=r2_mlp,
         ridge_lambda=penalty,
-        mlp_epochs=mlp.epochs,
+        mlp_epochs=epochs,
         fit_states=int(fit.sum()),
         test_states=int(test.sum()),
+        cpu_seconds=time.process_time() - started,
+    )
+
+
+def _expert_mlp_r2(
+    features: FloatArray, probe_set: ProbeSet, folds: NDArray[np.int64], *, seed: int, part: int
+) -> tuple[float, int]:
+    """The small MLP from ``features`` (one row per probe state) to the oracle's action, trained
+    on the fit episodes but fold 0, early-stopped on fold 0: its R^2 on the held-out episodes,
+    and its kept epoch (``part``: its part of the named stream
+    :data:`~lidar_nav_envs.seeds.AGENT_PROBE_FITS`)."""
+    y = probe_set.actions.astype(np.float64)
+    train, stop, test = (folds >= 0) & (folds != 0), folds == 0, folds < 0
+    mlp = fit_mlp(
+        features[train], y[train], (features[stop], y[stop]), loss="squared",
+        rng=seeds.stream(seed, seeds.AGENT_PROBE_FITS, part),
+    )  # fmt: skip
+    r2, _ = score_prediction(y[test], mlp.predict(features[test]))
+    return r2, mlp.epochs
+
+
+@dataclass(frozen=True)
+class GoalObservedExpertResult:
+    """The goal-observed expert probe on held-out episodes (see the module docstring).
+
+    Attributes:
+        r2_mlp: R^2 of the oracle's action from the latent and the goal (small MLP).
+        r2_goal_alone_mlp: the same MLP's R^2 from the goal alone (the same for every encoder
+            of a probe set: what an agent told the goal knows without the scan).
+        gain_mlp: ``r2_mlp - r2_goal_alone_mlp``, what the latent adds to the goal.
+        mlp_epochs: the kept epoch of the MLP on latent and goal; cpu_seconds: the probe's
+            cost (both MLPs).
+    """
+
+    r2_mlp: float
+    r2_goal_alone_mlp: float
+    gain_mlp: float
+    mlp_epochs: int
+    cpu_seconds: float
+
+
+def goal_observed_expert_probe(
+    latents: np.ndarray, probe_set: ProbeSet, *, seed: int
+) -> GoalObservedExpertResult:
+    """The small MLP from ``latents`` (one row per probe state) and the goal (the pole's centre,
+    robot frame, m) to the oracle's action, and from the goal alone, both fitted on the fit
+    episodes (the same MLP initialisation and batch order), R^2 on the held-out ones."""
+    started = time.process_time()
+    z = _check(latents, probe_set)
+    goal = probe_set.target_relative.astype(np.float64)
+    folds = episode_folds(probe_set.episode, seed)
+    part = GOAL_OBSERVED_EXPERT_PROBE
+    r2, epochs = _expert_mlp_r2(np.hstack([z, goal]), probe_set, folds, seed=seed, part=part)
+    alone, _ = _expert_mlp_r2(goal, probe_set, folds, seed=seed, part=part)
+    return GoalObservedExpertResult(
+        r2_mlp=r2,
+        r2_goal_alone_mlp=alone,
+        gain_mlp=r2 - alone,
+        mlp_epochs=epochs,
         cpu_seconds=time.process_time() - started,
     )
 
@@ -251,6 +314,7 @@ class AgentProbes:
     expert_action: ExpertActionResult
     reward: OutcomeResult
     collision: OutcomeResult
+    goal_observed_expert: GoalObservedExpertResult
     encoding_cpu_seconds: float = 0.0
 
     def headline(self) -> dict[str, float]:
@@ -262,12 +326,13 @@ class AgentProbes:
             "reward_auc_mlp": self.reward.auc_mlp,
             "collision_auc_linear": self.collision.auc_linear,
             "collision_auc_mlp": self.collision.auc_mlp,
+            "expert_action_gain_goal_observed": self.goal_observed_expert.gain_mlp,
         }
 
     @property
     def cpu_seconds(self) -> float:
-        """Encoding and the three probes."""
-        probes = (self.expert_action, self.reward, self.collision)
+        """Encoding and the four probes."""
+        probes = (self.expert_action, self.reward, self.collision, self.goal_observed_expert)
         return self.encoding_cpu_seconds + sum(probe.cpu_seconds for probe in probes)
 
     def entry(self) -> dict[str, Any]:
@@ -282,6 +347,9 @@ class AgentProbes:
                 name: {k: v for k, v in asdict(probe).items() if not k.startswith("auc_")}
                 for name, probe in (("reward", self.reward), ("collision", self.collision))
             },
+            "goal_observed_expert": {
+                k: v for k, v in asdict(self.goal_observed_expert).items() if k != "gain_mlp"
+            },
         }
         return {**self.headline(), "probe_cpu_seconds": self.cpu_seconds, "agent_probes": detail}
 
@@ -295,11 +363,12 @@ NO_AGENT_PROBES: dict[str, Any] = {
 
 
 def probe_latents(latents: np.ndarray, probe_set: ProbeSet, *, seed: int) -> AgentProbes:
-    """The three probes of ``latents`` (one row per probe state; no encoding)."""
+    """The four probes of ``latents`` (one row per probe state; no encoding)."""
     return AgentProbes(
         expert_action_probe(latents, probe_set, seed=seed),
         reward_probe(latents, probe_set, seed=seed),
         collision_probe(latents, probe_set, seed=seed),
+        goal_observed_expert_probe(latents, probe_set, seed=seed),
     )
 
 
@@ -312,7 +381,7 @@ def score_agent_probes(
     batch_size: int = DEFAULT_BATCH_SIZE,
 ) -> AgentProbes:
     """Encode the probe set's scans with ``encoder`` (posterior means, the wrappers' pipeline)
-    and run the three probes, timing the encoding and each probe in CPU-seconds.
+    and run the four probes, timing the encoding and each probe in CPU-seconds.
 
     Raises:
         EncoderError: the encoder does not take the probe set's scans (naming it).
@@ -378,10 +447,12 @@ __all__ = [
     "NO_AGENT_PROBES",
     "AgentProbes",
     "ExpertActionResult",
+    "GoalObservedExpertResult",
     "OutcomeResult",
     "collision_probe",
     "episode_folds",
     "expert_action_probe",
+    "goal_observed_expert_probe",
     "interaction_features",
     "probe_latents",
     "probe_set_entry",

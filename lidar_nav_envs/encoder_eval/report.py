@@ -81,6 +81,11 @@ METRIC_DEFINITIONS = {
         "AUC of whether the straight path to a candidate target hits a wall or another "
         "obstacle first (the env's collision), with the reward probe's candidates and models"
     ),
+    "goal_observed_expert": (
+        "R^2 of the oracle's action from the latent and the goal (the pole's centre, robot "
+        "frame, m: what an agent with the goal observed is given) minus from the goal alone, "
+        "by a small MLP: what the latent adds to the goal about the expert's move"
+    ),
     "bench_cpu_seconds": (
         "CPU-seconds (time.process_time, every thread) of the encoder's whole evaluation: "
         "reconstruction, probes, pole metrics and agent probes (probe_cpu_seconds: encoding "
@@ -96,6 +101,7 @@ HEADLINE_HEADINGS: dict[str, str] = {
     "reward_auc_mlp": "reward AUC MLP",
     "collision_auc_linear": "collision AUC linear",
     "collision_auc_mlp": "collision AUC MLP",
+    "expert_action_gain_goal_observed": "expert gain, goal observed",
 }
 """The tables' heading of each of the agent probes' :data:`HEADLINE_KEYS`."""
 
@@ -332,6 +338,11 @@ def _agent_probe_lines(results: Mapping[str, Any], definitions: Mapping[str, str
         f"Agent probes: {definitions['agent_probes']}. Expert action: "
         f"{definitions['expert_action']}. Reward: {definitions['reward']}. "
         + (f"Collision: {definitions['collision']}. " if "collision_auc_mlp" in held else "")
+        + (
+            f"Expert gain, goal observed: {definitions['goal_observed_expert']}. "
+            if "expert_action_gain_goal_observed" in held
+            else ""
+        )
         + f"CPU-s: {definitions['bench_cpu_seconds']}.",
         "",
         f"Probe set: {config['episodes']:,} {config['env_id']} episodes of the {config['agent']} "
