@@ -323,6 +323,9 @@ def test_the_verdict_predicts_places_and_says_when_it_cannot_be_trusted(small_bo
     assert inside.trusted and inside.below[0] == "member-3" and inside.above[0] == "member-4"
     outside = verdict("far", {metric: 5.0 * gain}, small_board)
     assert not outside.trusted and "outside the board's" in outside.reason
+    collapsed = verdict("collapsed", {metric: 0.35 * gain, "active_dims": 0}, small_board)
+    assert not collapsed.trusted and "latent is collapsed (0 active dims" in collapsed.reason
+    assert verdict("mine", {metric: 0.35 * gain, "active_dims": 3}, small_board).trusted
     missing = verdict("blind", {metric: None}, small_board)
     assert math.isnan(missing.predicted_late_success) and not missing.trusted
     text = "\n".join(verdict_lines([inside, outside, missing], small_board))

@@ -33,6 +33,14 @@ class BoardMetric:
 
 BOARD_METRICS: tuple[BoardMetric, ...] = (
     BoardMetric(
+        "active_dims",
+        ("latent_activity", "active"),
+        "latent dimensions whose posterior mean varies across the test scans (variance above "
+        "0.01); 0: a collapsed latent, a near-constant input for the agent (the probes "
+        "standardise their inputs and do not see it)",
+        "pole probes",
+    ),
+    BoardMetric(
         "reconstruction_mse",
         ("mse", "mean"),
         "squared error of the decoded occupancy image, summed over its 320 x 320 pixels "

@@ -4,9 +4,12 @@ metrics, with an interval, its place among the board's members, and whether to t
 The prediction is the board's calibrated line on its best metric
 (:class:`~lidar_nav_envs.board.statistics.Calibration`), its interval the jackknife+ interval
 of the line's leave-one-encoder-out fits (90 % coverage, at the board's budget and seeds). It is
-*too wide to trust* when the interval is wider than :data:`MAX_TRUSTED_WIDTH`, or when the
-encoder's metric lies outside the range the board has seen (an extrapolation): then the
-experiment at the board's budget is the way to know.
+*too wide to trust* when the interval is wider than :data:`MAX_TRUSTED_WIDTH`, when the
+encoder's metric lies outside the range the board has seen (an extrapolation), or when its
+latent is collapsed (no active dimension: every scan gives about the same latent, which the
+probes, standardising their inputs, read as if it varied; the agent does not, and on both
+boards the one such member learns nothing): then the experiment at the board's budget is the
+way to know.
 """
 
 from __future__ import annotations
@@ -94,6 +97,8 @@ def verdict(encoder: str, metrics: Mapping[str, float | None], board: Board) -> 
         reasons.append(f"interval wider than {MAX_TRUSTED_WIDTH:g}")
     if not lo - margin <= value <= hi + margin:
         reasons.append(f"{calibration.metric} {value:.3g} outside the board's [{lo:.3g}, {hi:.3g}]")
+    if metrics.get("active_dims") == 0:
+        reasons.append("its latent is collapsed (0 active dims: about one input for every scan)")
     return Verdict(
         encoder=encoder,
         metric=calibration.metric,

@@ -26,7 +26,7 @@ from lidar_nav_envs.board.records import Board
 from lidar_nav_envs.board.verdict import board_summary, row_verdict, verdict_entry
 from lidar_nav_envs.encoder_eval.agent_probes import score_agent_probes
 from lidar_nav_envs.encoder_eval.errors import BenchmarkError
-from lidar_nav_envs.encoder_eval.latents import DEFAULT_BATCH_SIZE
+from lidar_nav_envs.encoder_eval.latents import DEFAULT_BATCH_SIZE, latent_activity
 from lidar_nav_envs.encoder_eval.pole import POLE_INPUTS, pole_information
 from lidar_nav_envs.encoder_eval.probe_set import DEFAULT_EPISODES, ProbeSet
 from lidar_nav_envs.encoder_eval.probes import PROBE_TARGETS, probe_latents, probe_targets
@@ -103,6 +103,7 @@ def _metric_entries(
         )
         return probes.entry()
     latents = split_latents(encoder, label, splits, None, settings)
+    activity = {"latent_activity": latent_activity(latents["test"])}  # the verdict's check
     if metric.path[0] == "pole_information":
         information = pole_information(
             latents,
@@ -113,9 +114,9 @@ def _metric_entries(
             baseline_scores=shared.pole.baseline_scores,
             rng=pole_probe_rng(settings.seed),
         )
-        return {"pole_information": information.as_dict()}
+        return {"pole_information": information.as_dict(), **activity}
     probes = probe_latents(latents, probe_targets(dict(splits.named())))
-    return {target.key: probes[target.name].as_dict() for target in PROBE_TARGETS}
+    return {**{target.key: probes[target.name].as_dict() for target in PROBE_TARGETS}, **activity}
 
 
 def _dataset_part(
