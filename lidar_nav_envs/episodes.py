@@ -28,6 +28,7 @@ from lidar_nav_envs.intervals import (
     wilson_interval,
 )
 from lidar_nav_envs.progress import track
+from lidar_nav_envs.task import event_name
 
 OUTCOMES = ("reached", "collision", "timeout")
 """How an episode ends: the pole reached (a success), a collision, or the episode limit (or the
@@ -72,6 +73,9 @@ def play_episodes(
     ``watch(i, env)``, if given, is called after env ``i``'s reset and after each of its steps
     (to render a frame, say); ``ended(i, episode)``, if given, as soon as env ``i``'s episode
     has ended, with its :class:`Episode` (to caption its frames with the outcome, say).
+    An episode's outcome is the ``event`` of the info of the step that terminated it (its
+    name, or the name of its code from an env made with ``numeric_info=True``), else
+    ``"timeout"``.
     """
     if len(envs) != len(seeds):
         raise ValueError(f"play_episodes needs one seed per env, got {len(seeds)} for {len(envs)}")
@@ -93,7 +97,7 @@ def play_episodes(
             if watch is not None:
                 watch(i, envs[i])
             if terminated:
-                outcomes[i] = info["event"]
+                outcomes[i] = event_name(info["event"])
             if not (terminated or truncated):
                 observations[i] = obs
                 still.append(i)

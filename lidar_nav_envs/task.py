@@ -40,6 +40,13 @@ from lidar_nav_envs.worlds.world import World, WorldGenerationError
 
 Event = Literal["none", "reached", "collision"]
 EVENTS: tuple[Event, ...] = ("none", "reached", "collision")
+"""The events in the order of their codes (``info["event"]`` with ``numeric_info=True``)."""
+
+
+def event_name(event: str | int) -> str:
+    """The name of an info's ``event``: a name is returned as it is, a code (an integer, its
+    index in :data:`EVENTS`, as envs made with ``numeric_info=True`` give it) as its name."""
+    return event if isinstance(event, str) else EVENTS[int(event)]
 
 
 @dataclass(frozen=True)

@@ -147,6 +147,16 @@ def test_seed_reliability_is_one_where_the_seeds_agree_and_near_zero_where_they_
     some = seed_reliability(spread[:, None] * 0.1 + rng.normal(0.0, 0.03, (40, 3)))
     assert 0.3 < some.between_seeds < some.of_mean < some.ceiling < 1.0
     assert (some.seeds, some.members) == (3, 40)
+    # Spearman-Brown: k seeds whose mean reaches the ceiling asked for, none for noise
+    needed = some.seeds_for(0.99)
+    r = some.between_seeds
+    assert needed > 3 and needed * r / (1 + (needed - 1) * r) >= 0.99**2
+    assert (needed - 1) * r / (1 + (needed - 2) * r) < 0.99**2
+    assert some.seeds_for(0.5) == 1 and agreeing.seeds_for(0.9) == 1
+    opposite = seed_reliability(np.column_stack([spread, -spread]))
+    assert opposite.ceiling == 0.0 and opposite.seeds_for(0.9) is None
+    with pytest.raises(ValueError, match=r"ceiling must lie in \(0, 1\)"):
+        some.seeds_for(1.0)
     with pytest.raises(ValueError, match=r"needs \(members >= 4, seeds >= 2\)"):
         seed_reliability(np.zeros((10, 1)))
 

@@ -17,6 +17,7 @@ from lidar_nav_envs.wrappers import OBSERVATIONS, VECTOR_OBSERVATIONS
 import lidar_nav_envs
 from lidar_nav_envs import registration
 from lidar_nav_envs.registration import SIMULATED_ENV_IDS as ENV_IDS
+from lidar_nav_envs.task import EVENTS
 
 ALL_IDS = [*ENV_IDS, *(f"{lidar_nav_envs.NAMESPACE}/{i}" for i in ENV_IDS)]
 
@@ -353,6 +354,50 @@ def test_target_left_out_of_the_scan_is_still_reached(env_id, backend):
 def test_target_in_scan_must_be_a_bool():
     with pytest.raises(TypeError, match="target_in_scan must be a bool"):
         gym.make("SimpleRoom-v0", target_in_scan="no")
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_numeric_info_gives_the_event_code_and_changes_nothing_else(env_id):
+    """numeric_info=True: info["event"] is EVENTS.index of the name the default env gives for
+    the same seed and actions, every info value is a number or an array, the rest is equal."""
+    named = rollout(gym.make(env_id, backend="analytic"), 5, 30)
+    coded = rollout(gym.make(env_id, backend="analytic", numeric_info=True), 5, 30)
+    assert len(named) == len(coded)
+    events = set()
+    for a, b in zip(named, coded, strict=True):
+        name_info, code_info = a[-1], b[-1]
+        assert isinstance(name_info["event"], str) and type(code_info["event"]) is int
+        assert code_info["event"] == EVENTS.index(name_info["event"])
+        events.add(name_info["event"])
+        assert all(isinstance(v, (int, float, np.ndarray)) for v in code_info.values())
+        rest = {k: v for k, v in code_info.items() if k != "event"}
+        assert data_equivalence(a[:-1], b[:-1], exact=True)
+        assert data_equivalence({k: name_info[k] for k in rest}, rest, exact=True)
+    assert {"none", "collision"} <= events  # both kinds of step were compared
+
+
+def test_an_episode_ends_as_its_event_says_by_name_or_by_code():
+    """play_episodes (every evaluation's loop) reads ``info["event"]`` as a name or a code."""
+    from lidar_nav_envs.episodes import play_episodes
+
+    def straight_on(indices, observations):
+        return [np.array([2.0, 0.0], dtype=np.float32)] * len(indices)
+
+    played = [
+        play_episodes(
+            straight_on,
+            [gym.make("SimpleRoom-v0", backend="analytic", numeric_info=numeric) for _ in range(4)],
+            range(4),
+        )
+        for numeric in (False, True)
+    ]
+    assert played[0] == played[1]
+    assert "collision" in {episode.outcome for episode in played[1]}
+
+
+def test_numeric_info_must_be_a_bool():
+    with pytest.raises(TypeError, match="numeric_info must be a bool"):
+        gym.make("SimpleRoom-v0", numeric_info=1)
 
 
 def test_the_last_scan_is_the_observed_scan_and_a_copy():

@@ -87,6 +87,28 @@ def test_seeded_determinism():
     assert data_equivalence(rollout(1), rollout(1), exact=True)
 
 
+def test_numeric_info_gives_the_event_code_and_numbers_only(env):
+    """The same steps as the default env's, ``event`` its code, every info value a number."""
+    from gymnasium.utils.env_checker import data_equivalence
+
+    from lidar_nav_envs.task import EVENTS
+
+    coded = gym.make("RealScanReplay-v0", numeric_info=True)
+    assert data_equivalence(env.reset(seed=2)[0], coded.reset(seed=2)[0], exact=True)
+    env.action_space.seed(2)
+    for _ in range(5):
+        action = env.action_space.sample()
+        *named_step, named = env.step(action)
+        *coded_step, info = coded.step(action)
+        assert data_equivalence(named_step, coded_step, exact=True)
+        assert info["event"] == EVENTS.index(named["event"]) and type(info["event"]) is int
+        assert all(isinstance(v, (int, float, np.ndarray)) for v in info.values())
+        assert data_equivalence({**info, "event": named["event"]}, named, exact=True)
+        if named_step[2] or named_step[3]:
+            break
+    coded.close()
+
+
 def test_path_through_a_mapped_wall_collides_and_path_to_the_pole_succeeds(env):
     base = env.unwrapped
     obs, info = env.reset(seed=5)

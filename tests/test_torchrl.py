@@ -1,6 +1,7 @@
 """TorchRL over the registered ids: ``torchrl.envs.GymEnv`` builds both rooms and a latent
 observation, ``check_env_specs`` passes and seeded rollouts run and repeat, one env and four
-(issue 41).
+(issue 41), and four in gymnasium's async vector env (``GymEnv(id, num_envs=4)``) with
+``numeric_info=True``.
 
 ``GymEnv`` passes ``frameskip=`` to ``gymnasium.make`` and drops it only when the env refuses it
 in Python's own words ("unexpected keyword argument 'frameskip'"): building at all is what the
@@ -83,15 +84,42 @@ def test_four_envs_pass_the_spec_check_and_roll_out_repeatably(name):
     env.close()
 
 
+def gym_env_of_four(**kwargs) -> GymEnv:
+    """``GymEnv(id, num_envs=4)``: gymnasium's async vector env of four, in subprocesses
+    (started by "spawn" under torchrl: hence the module-prefixed id)."""
+    return GymEnv("lidar_nav_envs:SimpleRoom-v0", num_envs=4, **kwargs)
+
+
+def test_gym_env_num_envs_with_numeric_info_passes_the_spec_check_and_rolls_out_repeatably():
+    """``numeric_info=True`` (``info["event"]`` the event's code): every info key is a number
+    or an array, which ``GymEnv(num_envs=N)`` reads into its specs and its data alike.
+
+    The steps repeat under a seed; the first step's root does not: where the env's previous
+    rollout (``check_env_specs``'s, here) ended with some sub-envs done, TorchRL's
+    ``VecGymEnvTransform`` writes that rollout's last data there in place of the reset's."""
+    env = gym_env_of_four(numeric_info=True)
+    check_env_specs(env, seed=0)
+    first = seeded_rollout(env, 0)
+    assert first.batch_size == torch.Size([4, STEPS])
+    assert first["next", "event"].dtype == torch.int64
+    again = gym_env_of_four(numeric_info=True)
+    second = seeded_rollout(again, 0)
+    assert (first["next"] == second["next"]).all()
+    assert (first[:, 1:] == second[:, 1:]).all()
+    assert not (first[0] == first[1]).all()
+    again.close()
+    env.close()
+
+
 @pytest.mark.xfail(
     strict=True,
     raises=KeyError,
-    reason="GymEnv(num_envs=N) reads every info key into its specs; info['event'] is a string "
-    "(the step's outcome), which its batched info reader leaves out of the spec but not of the "
-    "data",
+    reason="TorchRL's behaviour: GymEnv(num_envs=N) reads every info key into its specs, and "
+    "its batched info reader leaves the default info['event'] (a string: gymnasium batches it "
+    "as an object array) out of the specs but not of the data, so its own check_env_specs "
+    "fails in the constructor; numeric_info=True gives the event's code instead",
 )
-def test_gym_env_num_envs_builds_an_async_vector_env():
-    env = GymEnv("lidar_nav_envs:SimpleRoom-v0", num_envs=4)
+def test_gym_env_num_envs_with_the_default_string_event_fails():
+    env = gym_env_of_four()
     check_env_specs(env, seed=0)
-    assert seeded_rollout(env, 0).batch_size == torch.Size([4, STEPS])
     env.close()

@@ -276,6 +276,26 @@ def test_same_step_autoreset_is_sync_vector_envs(env_id, observation):
     assert sum("final_obs" in infos for *_, infos in native[1:]) >= 3  # episodes restarted
 
 
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_numeric_info_gives_event_codes_as_the_single_envs_and_sync_vector_envs(env_id):
+    """numeric_info=True: ``event`` an int64 array of codes, the single envs' codes step by
+    step, and SAME_STEP's infos (final_info too) those of a ``SyncVectorEnv`` of single envs."""
+    kwargs = {"lidar": NOISELESS, "numeric_info": True}
+    venv = make_vec(env_id, 3, **kwargs)
+    singles = [gym.make(env_id, backend="analytic", **kwargs) for _ in range(3)]
+    assert venv.reset(seed=0)[1]["event"].dtype == np.int64
+    assert assert_matches_single_envs(venv, singles, 11, 40, np.random.default_rng(1)) >= 3
+    kwargs = {**kwargs, "max_episode_steps": 6}
+    venv = make_vec(env_id, 3, autoreset_mode=AutoresetMode.SAME_STEP, **kwargs)
+    sync = gym.vector.SyncVectorEnv(
+        [lambda: gym.make(env_id, backend="analytic", **kwargs)] * 3,
+        autoreset_mode=AutoresetMode.SAME_STEP,
+    )
+    native = same_step_rollout(venv, 11, 25)
+    assert data_equivalence(native, same_step_rollout(sync, 11, 25), exact=True)
+    assert sum("final_info" in infos for *_, infos in native[1:]) >= 3  # episodes restarted
+
+
 def test_autoreset_mode_is_checked():
     assert (
         make_vec("SimpleRoom-v0", 2, autoreset_mode="SameStep").metadata["autoreset_mode"]

@@ -29,6 +29,11 @@ from lidar_nav_envs.board.statistics import (
 from lidar_nav_envs.io import read_csv_rows
 from lidar_nav_envs.success import LATE_EPOCHS, late_success, success_area
 
+WANTED_CEILING = 0.9
+"""The seed-reliability ceiling for which ``board.json`` says how many seeds it takes
+(``seed_reliability.seeds_for_ceiling``): a board whose seeds rank its members this surely can
+show a metric at the goal's rho of 0.8."""
+
 
 def _seed_curves(setup_folder: Path) -> list[list[dict[str, str]]]:
     return [
@@ -104,6 +109,10 @@ def _seed_reliability_entry(rows: list[dict[str, Any]]) -> dict[str, Any] | None
         "ceiling": _or_none(found.ceiling),
         "seeds": found.seeds,
         "members": found.members,
+        "seeds_for_ceiling": {
+            "ceiling": WANTED_CEILING,
+            "seeds": found.seeds_for(WANTED_CEILING),
+        },
     }
 
 

@@ -16,6 +16,7 @@
   figures where fewer than 4 have it);
 - ``seed_reliability``: how surely the seeds rank the members alike (``between_seeds``,
   ``of_mean``, ``ceiling``: about the highest rank correlation a metric can reach;
+  ``seeds_for_ceiling``: how many seeds per member would lift the ceiling to 0.9;
   :func:`~lidar_nav_envs.board.statistics.seed_reliability`);
 - ``predictor``: the calibrated line on the best metric, its leave-one-out lines and
   residuals (what :mod:`~lidar_nav_envs.board.verdict` predicts with);

@@ -90,7 +90,8 @@ def board_table(record: dict[str, Any]) -> str:
             f"{_number(reliability['between_seeds'])} (mean over the pairs of seeds); the mean "
             f"over {reliability['seeds']} seeds has a reliability of "
             f"{_number(reliability['of_mean'])} (Spearman-Brown), so no metric can "
-            f"rank the late success above about {_number(reliability['ceiling'])}.",
+            f"rank the late success above about {_number(reliability['ceiling'])}"
+            f"{_seeds_needed(reliability)}.",
         ]
     unmeasured = [c["metric"] for c in record["correlations"] if not c["n"]]
     if unmeasured:
@@ -110,6 +111,18 @@ def board_table(record: dict[str, Any]) -> str:
     if cost.get("agent_over_bench"):
         lines += ["", _cost_sentence(cost, best)]
     return "\n".join(lines) + "\n"
+
+
+def _seeds_needed(reliability: dict[str, Any]) -> str:
+    """Where the ceiling is below the one ``board.json`` asks about: how many seeds would lift
+    it there."""
+    wanted = reliability.get("seeds_for_ceiling") or {}
+    ceiling = reliability.get("ceiling")
+    if not wanted or ceiling is None or ceiling >= wanted["ceiling"]:
+        return ""
+    if wanted["seeds"] is None:
+        return f"; no number of seeds would lift it to {wanted['ceiling']:g}"
+    return f"; about {wanted['seeds']} seeds per member would lift it to {wanted['ceiling']:g}"
 
 
 KIND_WORDS = {"ranges": "range", "image": "image"}

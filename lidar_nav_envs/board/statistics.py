@@ -89,6 +89,19 @@ class SeedReliability:
     seeds: int
     members: int
 
+    def seeds_for(self, ceiling: float) -> int | None:
+        """How many seeds per member would lift :attr:`ceiling` to ``ceiling`` (in (0, 1)):
+        the Spearman-Brown prophecy of ``between_seeds`` solved for the number of seeds;
+        ``None`` where the seeds do not rank the members alike at all (``between_seeds`` <= 0
+        or NaN: no number of seeds would)."""
+        if not 0.0 < ceiling < 1.0:
+            raise ValueError(f"ceiling must lie in (0, 1), got {ceiling!r}")
+        r = self.between_seeds
+        if not math.isfinite(r) or r <= 0.0:
+            return None
+        wanted = ceiling**2
+        return max(1, math.ceil(wanted * (1.0 - r) / (r * (1.0 - wanted)) - 1e-9))
+
 
 def seed_reliability(late_success_per_seed: ArrayLike) -> SeedReliability:
     """:class:`SeedReliability` of a ``(members, seeds)`` array of late success (at least 2
@@ -112,6 +125,8 @@ def seed_reliability(late_success_per_seed: ArrayLike) -> SeedReliability:
         if np.ptp(values[:, i]) > 0 and np.ptp(values[:, j]) > 0
     ]
     r = float(np.mean(pairs)) if pairs else math.nan
+    if math.isfinite(r) and 1.0 + (k - 1) * r <= 0.0:  # the seeds rank the members opposite
+        return SeedReliability(r, math.nan, 0.0, k, members)
     of_mean = k * r / (1.0 + (k - 1) * r) if math.isfinite(r) else math.nan
     ceiling = math.sqrt(max(of_mean, 0.0)) if math.isfinite(of_mean) else math.nan
     return SeedReliability(r, of_mean, ceiling, k, members)

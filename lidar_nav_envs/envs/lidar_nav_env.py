@@ -16,6 +16,7 @@ from lidar_nav_envs.rendering import PathSketch, render_top_down
 from lidar_nav_envs.sensor import LidarConfig
 from lidar_nav_envs.sim import LidarBackend, make_backend
 from lidar_nav_envs.task import (
+    EVENTS,
     ConfigurationSpace,
     Event,
     TaskConfig,
@@ -53,6 +54,7 @@ class LidarNavEnv(gym.Env):
         backend: str | LidarBackend = "pybullet",
         goal_in_observation: bool | None = None,
         target_in_scan: bool = True,
+        numeric_info: bool = False,
         render_mode: str | None = None,
     ) -> None:
         self.room = coerce_config(self.room_type, room, "room")
@@ -73,6 +75,9 @@ class LidarNavEnv(gym.Env):
         if not isinstance(target_in_scan, bool):
             raise TypeError(f"target_in_scan must be a bool, got {target_in_scan!r}")
         self.target_in_scan = target_in_scan
+        if not isinstance(numeric_info, bool):
+            raise TypeError(f"numeric_info must be a bool, got {numeric_info!r}")
+        self.numeric_info = numeric_info
 
         limit = self.task.action_limit
         self.action_space = spaces.Box(-limit, limit, shape=(2,), dtype=np.float32)
@@ -288,7 +293,7 @@ class LidarNavEnv(gym.Env):
         target = world.target_position
         gap = target_gap(world, self._pose[:2], self.task.robot_radius)
         return {
-            "event": event,
+            "event": EVENTS.index(event) if self.numeric_info else event,
             "is_success": event == "reached",
             "action_clipped": action_clipped,
             "robot_pose": self._pose.copy(),

@@ -56,7 +56,7 @@ class LidarNavVectorEnv(gym.vector.VectorEnv):
 
     ## Arguments
     ``num_envs`` (at least 1), then the single env's keyword arguments (``room``, ``lidar``,
-    ``task``, ``goal_in_observation``, ``target_in_scan``, ``render_mode``; see
+    ``task``, ``goal_in_observation``, ``target_in_scan``, ``numeric_info``, ``render_mode``; see
     :class:`~lidar_nav_envs.envs.SimpleRoomEnv`) with ``backend="analytic"`` (the default here;
     ``"pybullet"`` is refused: use ``vectorization_mode="sync"`` for it), and
     ``max_episode_steps`` (as ``gymnasium.make``'s time limit: truncated after that many steps).
@@ -98,7 +98,8 @@ class LidarNavVectorEnv(gym.vector.VectorEnv):
 
     ## Infos
     The single env's keys, batched as ``SyncVectorEnv`` batches them (``event`` an object
-    array of names, ``robot_pose`` ``(N, 3)``, ...), each with its ``_key`` mask (all True).
+    array of names, or with ``numeric_info=True`` an ``int64`` array of event codes;
+    ``robot_pose`` ``(N, 3)``, ...), each with its ``_key`` mask (all True).
 
     ## Sub-envs
     ``envs`` holds the sub-envs, whose state (pose, room, last scan, counters) the vector env
@@ -123,6 +124,7 @@ class LidarNavVectorEnv(gym.vector.VectorEnv):
         backend: str = "analytic",
         goal_in_observation: bool | None = None,
         target_in_scan: bool = True,
+        numeric_info: bool = False,
         render_mode: str | None = None,
         max_episode_steps: int | None = None,
         use_numba: bool | None = None,
@@ -168,6 +170,7 @@ class LidarNavVectorEnv(gym.vector.VectorEnv):
                 backend=AnalyticBackend(use_numba=use_numba),
                 goal_in_observation=goal_in_observation,
                 target_in_scan=target_in_scan,
+                numeric_info=numeric_info,
                 render_mode=render_mode,
             )
             for _ in range(self.num_envs)
@@ -175,6 +178,7 @@ class LidarNavVectorEnv(gym.vector.VectorEnv):
         first = self.envs[0]
         self.room, self.lidar, self.task = first.room, first.lidar, first.task
         self.goal_in_observation = first.goal_in_observation
+        self.numeric_info = first.numeric_info
         self.render_mode = render_mode
         self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
         self.use_numba = use_numba
@@ -484,7 +488,7 @@ class LidarNavVectorEnv(gym.vector.VectorEnv):
 
     def _infos(self, codes: np.ndarray, clipped: np.ndarray) -> dict[str, Any]:
         info = {
-            "event": EVENT_NAMES[codes],
+            "event": codes.astype(np.int64) if self.numeric_info else EVENT_NAMES[codes],
             "is_success": codes == 1,
             "action_clipped": clipped,
             "robot_pose": self._poses.copy(),

@@ -216,8 +216,9 @@ class RealScanReplayEnv(LidarNavEnv):
     ## Arguments
     ``room``: :class:`ReplayConfig` (dataset, range, map resolution, coverage tolerance, pole,
     what to do with odometry-only poses);
-    ``task``, ``goal_in_observation`` (default True) and ``render_mode`` as SimpleRoom. The lidar
-    is the recording's (noise off: the scans are real); ``backend`` is always the replay.
+    ``task``, ``goal_in_observation`` (default True), ``numeric_info`` and ``render_mode`` as
+    SimpleRoom (the replay's own info values are numbers already). The lidar is the
+    recording's (noise off: the scans are real); ``backend`` is always the replay.
 
     ## Version History
     - v0: initial release; any recording as ``dataset``, odometry-only poses refused.
@@ -232,6 +233,7 @@ class RealScanReplayEnv(LidarNavEnv):
         room: ReplayConfig | Mapping[str, Any] | None = None,
         task: TaskConfig | Mapping[str, Any] | None = None,
         goal_in_observation: bool | None = None,
+        numeric_info: bool = False,
         render_mode: str | None = None,
     ) -> None:
         from lidar_nav_envs._validation import coerce_config
@@ -255,6 +257,7 @@ class RealScanReplayEnv(LidarNavEnv):
             task=task_config,
             backend=backend,
             goal_in_observation=goal_in_observation,
+            numeric_info=numeric_info,
             render_mode=render_mode,
         )
 

@@ -61,6 +61,9 @@ class SimpleRoomEnv(LidarNavEnv):
     ``robot_pose`` (x, y, yaw in the world frame), ``target_position`` (world frame),
     ``target_relative`` (robot frame), ``target_gap`` (metres between the disc and the pole),
     ``targets_proposed`` and ``room_seed``. ``target_*`` are privileged: not observed by default.
+    With ``numeric_info=True`` every value is a number or an array: ``event`` is then the
+    event's code, its index in :data:`lidar_nav_envs.task.EVENTS` (0 none, 1 reached,
+    2 collision).
 
     ## Arguments
     - ``room``: :class:`~lidar_nav_envs.worlds.SimpleRoomConfig` (or a mapping of its fields).
@@ -75,6 +78,10 @@ class SimpleRoomEnv(LidarNavEnv):
       ``False`` the pole is left out of the scan only: it is still reached (and rewarded) and
       drawn by ``render``. A *pole-blind control*: an agent trained so can only learn to
       explore the room, so an encoder whose agent does better than it carries the pole.
+    - ``numeric_info``: give ``info["event"]`` as the event's code (an ``int``, its index in
+      :data:`lidar_nav_envs.task.EVENTS`) instead of its name (default ``False``), so that every
+      info value is a number or an array: what libraries that read each info key into a tensor
+      need (TorchRL's ``GymEnv(id, num_envs=N)``).
     - ``render_mode``: ``None`` or ``"rgb_array"`` (a top-down picture: walls, pole, robot, lidar
       end points, last path).
 
