@@ -70,6 +70,9 @@ ENCODERS = Path("results/board/encoders")
 LOG = Path("results/board/commands.log")
 LOCKS = Path("runs/board/locks")
 BENCH = Path("runs/board/bench")
+BENCH_KEPT = Path("results/board/bench")
+"""Each member's ``bench-encoders`` ``results.json``, kept in the repository as ``MEMBER.json``
+(the ``runs/`` folders go with the machine; a build reads these)."""
 VERDICTS = Path("runs/board/verdicts")
 BENCH_MAX_SCANS = 1000
 """Scans per split of the board's benchmark (its cost is stated beside it)."""
@@ -478,19 +481,40 @@ def bench() -> None:
     """``bench-encoders`` of every member made so far and not benchmarked yet, one member per
     folder ``runs/board/bench/MEMBER``: :func:`bench_members`."""
     made = {name: spec for name, spec in benchmarked().items() if _made(name)}
-    bench_members(made, DATASET, BENCH)
+    bench_members(made, DATASET, BENCH, BENCH_KEPT)
 
 
-def bench_members(specs: dict[str, str], dataset: str, root: Path, log: Path = LOG) -> None:
+def _keep(results: Path, kept: Path) -> None:
+    """Copy a member's ``results.json`` to ``kept`` (atomically: a build never reads half)."""
+    from lidar_nav_envs.io import write_text
+
+    write_text(kept, results.read_text())
+
+
+def _bench_results(root: Path, kept: Path) -> list[Path]:
+    """The members' ``results.json``: those kept in the repository, and those in ``root``'s
+    folders not kept (a build reads both; a later file's row replaces an earlier one's)."""
+    names = {path.stem for path in kept.glob("*.json")}
+    found = [path for path in root.glob("*/results.json") if path.parent.name not in names]
+    return sorted(found) + sorted(kept.glob("*.json"))
+
+
+def bench_members(
+    specs: dict[str, str], dataset: str, root: Path, kept: Path, log: Path = LOG
+) -> None:
     """``bench-encoders`` on ``dataset`` of each member ``specs`` names, one per folder
-    ``root/MEMBER``, each command appended to ``log`` (resumable: a member with its
-    ``results.json`` is skipped; the agent probes' probe set is built once and copied to each
-    folder; two copies share the members through the lock folders)."""
+    ``root/MEMBER``, its ``results.json`` kept as ``kept/MEMBER.json`` and each command
+    appended to ``log`` (resumable: a member with its results is skipped; the agent probes'
+    probe set is built once and copied to each folder; two copies share the members through
+    the lock folders)."""
     import shutil
 
     for name, spec in specs.items():
         out = root / name
+        if (kept / f"{name}.json").is_file():
+            continue
         if (out / "results.json").is_file():
+            _keep(out / "results.json", kept / f"{name}.json")
             continue
         with _claimed(f"{root.parent.name}-bench:{name}") as mine:  # one lock per board
             if not mine:
@@ -506,6 +530,7 @@ def bench_members(specs: dict[str, str], dataset: str, root: Path, log: Path = L
                 ),
                 log,
             )  # fmt: skip
+            _keep(out / "results.json", kept / f"{name}.json")
 
 
 def verdicts() -> None:
@@ -601,7 +626,7 @@ def build() -> None:
         members=members(),
         agents=AGENT_RUNS,
         recorded_agents=_agent_results(),
-        bench_results=sorted(BENCH.glob("*/results.json")),
+        bench_results=_bench_results(BENCH, BENCH_KEPT),
         control=CONTROL,
         budget_steps=BUDGET_STEPS,
         commands=_recorded_commands(),
@@ -950,9 +975,13 @@ def _cluttered_pilot_figure() -> None:
 def cluttered_bench() -> None:
     """``bench-encoders`` of every ClutteredRoom member but the control whose encoder exists
     (its VAE trained by ``cluttered-agents``) on :data:`CLUTTERED_DATASET`, into
-    ``runs/board/cluttered/bench/MEMBER``."""
+    ``runs/board/cluttered/bench/MEMBER``, each ``results.json`` kept as
+    ``results/board/cluttered/bench/MEMBER.json``."""
     members = {n: s for n, s in CLUTTERED_MEMBERS.items() if n != CLUTTERED_CONTROL and _exists(s)}
-    bench_members(members, CLUTTERED_DATASET, CLUTTERED_RUNS / "bench", CLUTTERED_LOG)
+    bench_members(
+        members, CLUTTERED_DATASET, CLUTTERED_RUNS / "bench", CLUTTERED_RESULTS / "bench",
+        CLUTTERED_LOG,
+    )  # fmt: skip
 
 
 def cluttered_build() -> None:
@@ -968,7 +997,7 @@ def cluttered_build() -> None:
         members={n: s for n, s in CLUTTERED_MEMBERS.items() if n != CLUTTERED_CONTROL},
         agents=CLUTTERED_RUNS / "agents",
         recorded_agents=_cluttered_agent_results(),
-        bench_results=sorted((CLUTTERED_RUNS / "bench").glob("*/results.json")),
+        bench_results=_bench_results(CLUTTERED_RUNS / "bench", CLUTTERED_RESULTS / "bench"),
         control=CLUTTERED_CONTROL,
         budget_steps=CLUTTERED_BUDGET_STEPS,
         env_id="ClutteredRoom-v0",

@@ -505,6 +505,37 @@ def test_a_lock_of_a_process_that_is_gone_is_taken_over(board_script, tmp_path, 
     assert not stale.exists()
 
 
+def test_each_members_bench_results_are_kept_and_a_build_reads_them(
+    board_script, tmp_path, monkeypatch
+):
+    """A member's ``results.json`` is kept in the repository as it is written (the runs/
+    folders go with the machine), a kept member is not benchmarked again, and a build reads
+    the kept results beside any only its runs/ folder has."""
+    monkeypatch.setattr(board_script, "LOCKS", tmp_path / "locks")
+    ran: list[str] = []
+
+    def bench(command, log):
+        out = Path(command[command.index("--out") + 1])
+        (out / "results.json").write_text(json.dumps({"encoders": [{"name": out.name}]}))
+        ran.append(out.name)
+
+    monkeypatch.setattr(board_script, "_run", bench)
+    root, kept = tmp_path / "runs" / "bench", tmp_path / "results" / "bench"
+    board_script.bench_members({"a": "spec-a", "b": "spec-b"}, "data", root, kept)
+    assert (
+        ran == ["a", "b"]
+        and (kept / "a.json").read_text() == (root / "a" / "results.json").read_text()
+    )
+    (kept / "b.json").unlink()  # benchmarked, not yet kept: kept now, not run again
+    board_script.bench_members({"a": "spec-a", "b": "spec-b"}, "data", root, kept)
+    assert ran == ["a", "b"] and (kept / "b.json").is_file()
+    only_run = root / "c" / "results.json"
+    only_run.parent.mkdir()
+    only_run.write_text(json.dumps({"encoders": [{"name": "c"}]}))
+    found = board_script._bench_results(root, kept)
+    assert found == [only_run, kept / "a.json", kept / "b.json"]
+
+
 def test_each_image_vae_try_goes_on_from_a_bundled_model_or_an_earlier_kept_export(
     board_script, monkeypatch
 ):
