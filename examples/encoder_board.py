@@ -888,8 +888,9 @@ def _late(result: dict) -> str:
 
 
 def cluttered_tables() -> str:
-    """The pilots (each budget's setups) and the members' agents finished so far, from their
-    JSON files in ``results/board/cluttered``, as markdown tables."""
+    """The pilots (each budget's setups) and, until every member's are in, the members' agents
+    finished so far (then the board's own table has them), from their JSON files in
+    ``results/board/cluttered``, as markdown tables."""
     lines = [
         "| pilot budget (steps) | seeds | setup | encoder | late success (per seed) | AUC |",
         "|---:|---:|---|---|---|---:|",
@@ -903,6 +904,8 @@ def cluttered_tables() -> str:
                 f"`{result['encoder']}` | {_late(result)} | {result['auc']:.2f} |"
             )
     agents = _recorded(CLUTTERED_AGENTS_RECORD)
+    if set(CLUTTERED_MEMBERS) <= set(agents):
+        return "\n".join(lines) + "\n"
     lines += [
         "",
         f"The board's members so far ({len(agents)} of {len(CLUTTERED_MEMBERS)}, "
