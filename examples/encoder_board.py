@@ -988,9 +988,9 @@ def cluttered_bench() -> None:
 
 
 def cluttered_build() -> None:
-    """``results/board/cluttered/board.json`` and its report, from the members' agents
-    (:data:`CLUTTERED_AGENTS_RECORD`) and their benchmark, as the SimpleRoom board's; the
-    members without both are listed under ``missing``."""
+    """``results/board/cluttered/board.json``, its report and ``results.md``, from the
+    members' agents (:data:`CLUTTERED_AGENTS_RECORD`) and their benchmark, as the SimpleRoom
+    board's; the members without both are listed under ``missing``."""
     from lidar_nav_envs.board.report import write_board_report
     from lidar_nav_envs.io import write_json
 
@@ -1009,7 +1009,8 @@ def cluttered_build() -> None:
     )
     path = write_json(CLUTTERED_RESULTS / "board.json", record)
     write_board_report(record, CLUTTERED_RESULTS)
-    print(f"{len(record['encoders'])} members on the ClutteredRoom board; {path}")
+    tables = write_cluttered_results()
+    print(f"{len(record['encoders'])} members on the ClutteredRoom board; {path}; {tables}")
     _say_missing(record)
 
 

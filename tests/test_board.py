@@ -28,6 +28,7 @@ from lidar_nav_envs.board.report import board_table
 from lidar_nav_envs.board.statistics import (
     best_metric,
     calibrate,
+    mean_loo_error,
     rank_correlation,
     seed_reliability,
     selection_loo_error,
@@ -159,6 +160,15 @@ def test_seed_reliability_is_one_where_the_seeds_agree_and_near_zero_where_they_
         some.seeds_for(1.0)
     with pytest.raises(ValueError, match=r"needs \(members >= 4, seeds >= 2\)"):
         seed_reliability(np.zeros((10, 1)))
+
+
+def test_the_mean_predictor_errs_by_the_spread_of_the_members():
+    # each left out of 0, 1, 2, 3 is predicted by the mean of the other three
+    expected = np.mean([abs(0 - 2), abs(1 - 5 / 3), abs(2 - 4 / 3), abs(3 - 1)])
+    assert mean_loo_error([0.0, 1.0, 2.0, 3.0]) == pytest.approx(expected)
+    assert mean_loo_error([0.7, 0.7, 0.7]) == pytest.approx(0.0, abs=1e-12)
+    with pytest.raises(ValueError, match="two or more late successes"):
+        mean_loo_error([0.5])
 
 
 def test_calibration_on_a_line_predicts_it_and_its_interval_covers_the_encoders():
@@ -427,6 +437,47 @@ def test_the_readme_says_the_boards_result_as_board_json_has_it():
     readme = " ".join((ROOT / "README.md").read_text().split())
     assert readme_sentences(record) in readme
     assert (ROOT / "results" / "board" / "board.md").read_text() == board_table(record)
+
+
+def test_the_board_page_and_readme_say_the_cluttered_board_as_its_board_json_has_it():
+    """The ClutteredRoom board's table is its board.json's, and the page's and the README's
+    figures (the control, the members' span, the seeds' reliability with and without the
+    collapsed latent, the metrics' rho) are those board.json holds."""
+    committed = ROOT / "results" / "board" / "cluttered" / "board.json"
+    if not committed.exists():
+        pytest.skip("a source checkout's results/board/cluttered (not in an sdist)")
+    pytest.importorskip("scipy")
+    from lidar_nav_envs.board.report import board_table, readme_sentences_without_verdict
+
+    record = json.loads(committed.read_text())
+    assert (committed.parent / "board.md").read_text() == board_table(record)
+    readme = " ".join((ROOT / "README.md").read_text().split())
+    assert readme_sentences_without_verdict(record) in readme
+    page = " ".join((ROOT / "docs" / "results" / "board.md").read_text().split())
+    rows = record["encoders"]
+    active = [row for row in rows if row["metrics"].get("active_dims") != 0]
+    collapsed = [row for row in rows if row["metrics"].get("active_dims") == 0]
+    assert f"the scan-blind control's {record['control']['late_success']:.2f}" in page
+    low, high = (f(row["late_success"] for row in active) for f in (min, max))
+    assert f"from {low:.2f} to {high:.2f}" in page
+    for row in collapsed:
+        assert f"`{row['encoder']}` (0 active dims) reaches {row['late_success']:.2f}" in page
+    everyone = record["seed_reliability"]
+    among = seed_reliability([row["late_success_per_seed"] for row in active])
+    assert (
+        f"rho {everyone['between_seeds']:.2f} between the seeds (a ceiling of about "
+        f"{everyone['ceiling']:.2f})"
+    ) in page
+    assert (
+        f"without the collapsed latent {among.between_seeds:.2f} (a ceiling of about "
+        f"{among.ceiling:.2f}; about {among.seeds_for(0.9)} seeds per member would lift it to 0.9)"
+    ) in page
+    by_metric = {c["metric"]: c for c in record["correlations"]}
+    named = [record["predictor"]["metric"], "reconstruction_mse", "collision_auc_linear"]
+    named += ["expert_action_gain_goal_observed", "active_dims"]
+    for metric in named:
+        c = by_metric[metric]
+        assert f"`{metric}` {c['spearman']:.2f} [{c['ci'][0]:.2f}, {c['ci'][1]:.2f}]" in page
 
 
 def test_the_board_page_says_the_image_recipe_as_its_results_have_it():

@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from lidar_nav_envs import plotting
+from lidar_nav_envs.board.statistics import mean_loo_error
 from lidar_nav_envs.io import write_text
 
 FIGURES = {"mse": "late_success_vs_mse.png", "best": "late_success_vs_best_metric.png"}
@@ -105,12 +106,18 @@ def board_table(record: dict[str, Any]) -> str:
             f"again without each encoder: "
             f"{_number(predictor.get('selection_loo_mean_absolute_error'), '.3f')}); {best} on "
             f"the board "
-            f"spans [{predictor['metric_range'][0]:.3g}, {predictor['metric_range'][1]:.3g}].",
+            f"spans [{predictor['metric_range'][0]:.3g}, {predictor['metric_range'][1]:.3g}]; "
+            f"the board's mean for every encoder (no metric) errs by "
+            f"{_mean_error(record):.3f} (leave-one-encoder-out).",
         ]
     cost = record.get("cost") or {}
     if cost.get("agent_over_bench"):
         lines += ["", _cost_sentence(cost, best)]
     return "\n".join(lines) + "\n"
+
+
+def _mean_error(record: dict[str, Any]) -> float:
+    return mean_loo_error([row["late_success"] for row in record["encoders"]])
 
 
 def _seeds_needed(reliability: dict[str, Any]) -> str:
@@ -194,6 +201,45 @@ def readme_sentences(record: dict[str, Any]) -> str:
     )
 
 
+def readme_sentences_without_verdict(record: dict[str, Any]) -> str:
+    """The README's sentences of a board that gives no verdict, as no cheap metric ranks its
+    members surely (the ClutteredRoom board), written from ``board.json`` (a test checks the
+    README says them): the control and the members' span, how the encoder that reconstructs
+    best does, reconstruction MSE's and the best metric's rho beside the seeds' ceiling, and
+    the predictor's error beside the board mean's."""
+    by_metric = {c["metric"]: c for c in record["correlations"]}
+    mse = by_metric["reconstruction_mse"]
+    predictor = record["predictor"]
+    best = by_metric[predictor["metric"]]
+    control = record["control"]
+    rows = record["encoders"]
+    above = sum(row["late_success"] > control["late_success"] for row in rows)
+    sharpest = min(
+        (row for row in rows if row["metrics"].get("reconstruction_mse") is not None),
+        key=lambda row: row["metrics"]["reconstruction_mse"],
+    )
+    place = sorted(-row["late_success"] for row in rows).index(-sharpest["late_success"]) + 1
+
+    def rho(c: dict[str, Any]) -> str:
+        return f"{_number(c['spearman'])} [{_number(c['ci'][0])}, {_number(c['ci'][1])}]"
+
+    return (
+        f"On a board of {len(rows)} {record['env_id']} encoders with the goal observed "
+        f"({record['budget_steps']:,} steps x {len(record['seeds'])} seeds), {above} agents "
+        f"beat the {_control_what(record).split(' (')[0]} ({control['late_success']:.2f}; the "
+        f"members {min(r['late_success'] for r in rows):.2f}-"
+        f"{max(r['late_success'] for r in rows):.2f}); the encoder that reconstructs best, "
+        f"{sharpest['encoder']} (MSE {sharpest['metrics']['reconstruction_mse']:.0f}), comes "
+        f"{place} of {len(rows)} ({sharpest['late_success']:.2f}), and reconstruction MSE ranks "
+        f"the late success with Spearman's rho {rho(mse)} ({mse['n']} encoders with a decoder). "
+        f"No cheap metric ranks it surely (the best, {best['metric']}, {rho(best)}, where the "
+        f"seeds would allow about {_number(record['seed_reliability']['ceiling'])}), and its "
+        f"predictor errs by {predictor['loo_mean_absolute_error']:.3f} against "
+        f"{_mean_error(record):.3f} for the board's mean, so `bench-encoders` gives no "
+        f"{record['env_id']} verdict."
+    )
+
+
 def _finite(value: Any) -> float:
     return float(value) if isinstance(value, int | float) and math.isfinite(value) else 0.0
 
@@ -245,4 +291,11 @@ def write_board_report(record: dict[str, Any], folder: str | os.PathLike) -> lis
     return written
 
 
-__all__ = ["FIGURES", "SHOWN_METRICS", "board_table", "readme_sentences", "write_board_report"]
+__all__ = [
+    "FIGURES",
+    "SHOWN_METRICS",
+    "board_table",
+    "readme_sentences",
+    "readme_sentences_without_verdict",
+    "write_board_report",
+]

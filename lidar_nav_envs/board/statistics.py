@@ -249,6 +249,18 @@ def selection_loo_error(
     return (float(np.mean(errors)) if errors else math.nan), chosen
 
 
+def mean_loo_error(late_success: ArrayLike) -> float:
+    """The leave-one-encoder-out mean absolute error of the predictor that knows no metric:
+    each member's late success predicted by the other members' mean. The error a calibrated
+    predictor has to beat (on a board whose members' agents differ little, a small error
+    says little)."""
+    values = np.asarray(late_success, dtype=np.float64)
+    if values.ndim != 1 or len(values) < 2:
+        raise ValueError(f"mean_loo_error needs two or more late successes, got {values.shape}")
+    others = (values.sum() - values) / (len(values) - 1)
+    return float(np.mean(np.abs(values - others)))
+
+
 def best_metric(correlations: Sequence[RankCorrelation]) -> RankCorrelation:
     """The metric whose interval's lower bound of ``|rho|`` is highest (the one most surely
     tied to the agent), ties broken by ``|rho|``."""
