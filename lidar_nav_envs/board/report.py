@@ -226,7 +226,7 @@ def readme_sentences_without_verdict(record: dict[str, Any]) -> str:
     return (
         f"On a board of {len(rows)} {record['env_id']} encoders with the goal observed "
         f"({record['budget_steps']:,} steps x {len(record['seeds'])} seeds), {above} agents "
-        f"beat the {_control_what(record).split(' (')[0]} ({control['late_success']:.2f}; the "
+        f"beat the {control['name']} control ({control['late_success']:.2f}; the "
         f"members {min(r['late_success'] for r in rows):.2f}-"
         f"{max(r['late_success'] for r in rows):.2f}); the encoder that reconstructs best, "
         f"{sharpest['encoder']} (MSE {sharpest['metrics']['reconstruction_mse']:.0f}), comes "
